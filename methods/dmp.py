@@ -27,13 +27,14 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float
+from methods._validation import positive_float, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs.demonstration import check_times
@@ -234,68 +235,101 @@ class SPDDMP(Policy):
                 "regularization or reduce n_basis"
             )
         self.weights_ = weights
-        self.base_ = base
-        self.start_ = base.copy()
-        self.goal_ = goal
+        self.base_ = np.array(base)
+        self.start_ = np.array(base)
+        self.goal_ = np.array(goal)
         self.t_ = samples[0][0].copy()
         self.tau_ = float(samples[0][0][-1] - samples[0][0][0])
-        self._derive(root, inv_root, coords)
+        self._online = None
+        self._cache = self._build_model(self._gains(), (root, inv_root, coords))
         return self
 
     def _restore(self) -> None:
-        """Validate the attributes read by :meth:`load`, then derive the rest."""
-        n_basis = self._gains()[0]
-        base = check_spd(self.base_, "base_")
+        """Validate the attributes read by :meth:`load` (and derive the rest)."""
+        self._model()
+
+    def _model(self) -> _Model:
+        """The validated model the fitted attributes and hyper-parameters describe.
+
+        Fitted attributes are the model's state: whatever was assigned to
+        ``weights_``, ``base_``, ... (or changed in place) is what runs. The
+        derived quantities (square roots of ``base_``, frame weights, basis)
+        are cached with a copy of what they were derived from and rebuilt, after
+        validation, whenever it differs.
+        """
+        self._check_fitted()
+        gains = self._gains()
+        cached: _Model | None = self.__dict__.get("_cache")
+        if cached is not None and cached.describes(self, gains):
+            return cached
+        model = self._build_model(gains)
+        self._cache = model
+        return model
+
+    def _build_model(
+        self,
+        gains: tuple[int, float, float, float, float, float],
+        derived: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+        | None = None,
+    ) -> _Model:
+        """Validate the fitted attributes and derive frame, basis and frame weights.
+
+        ``fit`` passes ``derived = (root, inv_root, coords)`` of ``base_``,
+        which it has already computed.
+        """
+        n_basis, _, _, alpha_x, _, _ = gains
+        base = check_spd(real_array(self.base_, "base_"), "base_")
         if base.ndim != 2:
-            raise ValueError(f"base_ must have shape (m, m); found {base.shape}")
+            raise ValueError(
+                f"base_ must have shape (m, m); found {base.shape} (assign one SPD matrix)"
+            )
         m = base.shape[-1]
         n = m * (m + 1) // 2
-        weights = np.asarray(self.weights_, dtype=np.float64)
-        if weights.shape != (n_basis, n) or not np.all(np.isfinite(weights)):
+        weights = real_array(self.weights_, "weights_")
+        if weights.shape != (n_basis, n):
             raise ValueError(
-                f"weights_ must be a finite array of shape (n_basis, n) = ({n_basis}, {n}); "
-                f"found shape {weights.shape}"
+                f"weights_ must have shape (n_basis, n) = ({n_basis}, {n}) for n_basis="
+                f"{n_basis} and {m}x{m} matrices; found shape {weights.shape} (assign an "
+                "array of that shape, or change n_basis and fit again)"
             )
+        ends = {}
         for name in ("start_", "goal_"):
-            if check_spd(getattr(self, name), name).shape != (m, m):
-                raise ValueError(f"{name} must have shape ({m}, {m})")
-        check_times(self.t_, "t_")
-        positive_float(self.tau_, "tau_")
-        self._derive()
-
-    def _derive(
-        self,
-        root: NDArray[np.float64] | None = None,
-        inv_root: NDArray[np.float64] | None = None,
-        coords: NDArray[np.float64] | None = None,
-    ) -> None:
-        """Frame, basis and frame weights from the fitted attributes.
-
-        ``fit`` passes the square roots of ``base_`` and the coordinate matrix
-        it has already computed.
-        """
-        n_basis, alpha_z, beta_z, alpha_x, alpha_g, _ = self._gains()
-        m = self.base_.shape[-1]
-        weights = self.weights_
-        self._m = m
-        self._gain = (alpha_z, beta_z, alpha_x, alpha_g)
-        if root is None or inv_root is None:
-            root, inv_root = _sqrt_invsqrt(self.base_, "base_")
-        self._root, self._inv_root = root, inv_root
-        self._centers, self._widths = nx.rbf_basis(n_basis, alpha_x)
-        if self.whiten:
-            self._frame_weights = weights
+            value = check_spd(real_array(getattr(self, name), name), name)
+            if value.shape != (m, m):
+                raise ValueError(
+                    f"{name} must have shape ({m}, {m}), the shape of base_; found {value.shape}"
+                )
+            ends[name] = value
+        t = check_times(real_array(self.t_, "t_"), "t_")
+        tau = positive_float(self.tau_, "tau_")
+        if derived is None:
+            root, inv_root = _sqrt_invsqrt(base, "base_")
+            coords = None if self.whiten else nx.frame_coordinates_matrix(root)
         else:
-            if coords is None:
-                coords = nx.frame_coordinates_matrix(root)
-            self._frame_weights = np.linalg.solve(coords, weights.T).T
-        self._online: dict[str, Any] | None = None
+            root, inv_root, coords = derived
+        if self.whiten:
+            frame_weights = weights
+        else:
+            frame_weights = np.linalg.solve(coords, weights.T).T
+        centers, widths = nx.rbf_basis(n_basis, alpha_x)
+        return _Model(
+            gains=gains,
+            whiten=bool(self.whiten),
+            source=(weights, base, ends["start_"], ends["goal_"], t, tau),
+            m=m,
+            root=root,
+            inv_root=inv_root,
+            centers=centers,
+            widths=widths,
+            frame_weights=frame_weights,
+        )
 
     # ------------------------------------------------------------------ helpers
 
-    def _spd(self, value: ArrayLike, name: str, *, batch: bool) -> NDArray[np.float64]:
+    @staticmethod
+    def _spd(value: ArrayLike, name: str, model: _Model, *, batch: bool) -> NDArray[np.float64]:
         shape = np.shape(value)
-        m = self._m
+        m = model.m
         ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
         if not ok:
             expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
@@ -305,12 +339,14 @@ class SPDDMP(Policy):
             )
         return check_spd(value, name)
 
-    def _tau(self, tau: float | None) -> float:
-        return self.tau_ if tau is None else positive_float(tau, "tau")
+    @staticmethod
+    def _tau(tau: float | None, model: _Model) -> float:
+        return model.tau if tau is None else positive_float(tau, "tau")
 
-    def _warn_if_unstable(self, step: float) -> None:
+    @staticmethod
+    def _warn_if_unstable(step: float, model: _Model) -> None:
         """Warn when ``dt / tau`` exceeds :func:`~methods._dmp_numerics.max_stable_step`."""
-        alpha_z, beta_z = self._gain[:2]
+        alpha_z, beta_z = model.gains[1:3]
         bound = nx.max_stable_step(alpha_z, beta_z)
         if step > bound:
             warnings.warn(
@@ -323,9 +359,10 @@ class SPDDMP(Policy):
                 stacklevel=3,
             )
 
-    def _forcing(self, phases: NDArray[np.float64]) -> NDArray[np.float64]:
-        features = nx.forcing_features(phases, self._centers, self._widths)
-        return nx.blocked_matmul(features, self._frame_weights)
+    @staticmethod
+    def _forcing(phases: NDArray[np.float64], model: _Model) -> NDArray[np.float64]:
+        features = nx.forcing_features(phases, model.centers, model.widths)
+        return nx.blocked_matmul(features, model.frame_weights)
 
     # ------------------------------------------------------------------ reproduction
 
@@ -367,17 +404,17 @@ class SPDDMP(Policy):
             SPD matrices; a leading batch axis when ``goal``, ``start`` or the
             new goal is a batch.
         """
-        self._check_fitted()
-        tau_run = self._tau(tau)
+        md = self._model()
+        tau_run = self._tau(tau, md)
         if t is None:
-            grid = self.t_[0] + (self.t_ - self.t_[0]) * (tau_run / self.tau_)
+            grid = md.t[0] + (md.t - md.t[0]) * (tau_run / md.tau)
         else:
             grid = check_times(t, "t")
-        goal_x = self.goal_ if goal is None else self._spd(goal, "goal", batch=True)
-        start_x = self.start_ if start is None else self._spd(start, "start", batch=True)
+        goal_x = md.goal if goal is None else self._spd(goal, "goal", md, batch=True)
+        start_x = md.start if start is None else self._spd(start, "start", md, batch=True)
         switch = None
         if goal_switch is not None:
-            switch = self._parse_switch(goal_switch)
+            switch = self._parse_switch(goal_switch, md)
         batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
         try:
             batch = np.broadcast_shapes(*batches)
@@ -386,28 +423,29 @@ class SPDDMP(Policy):
                 f"goal, start and the new goal must have the same batch size B; found "
                 f"batch shapes {batches}"
             ) from None
-        alpha_z, beta_z, alpha_x, alpha_g = self._gain
+        alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
         s = np.diff(grid) / tau_run
         if s.size:
-            self._warn_if_unstable(float(s.max()))
-        forcing = self._forcing(nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0]))
-        g = nx.to_frame(goal_x, self._inv_root)
+            self._warn_if_unstable(float(s.max()), md)
+        phases = nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0])
+        forcing = self._forcing(phases, md)
+        g = nx.to_frame(goal_x, md.inv_root)
         goals = np.broadcast_to(g, (1,) + batch + g.shape[-2:])
         if switch is not None and s.size:
             k = int(np.searchsorted(grid[:-1], switch[0], side="left"))
             if k < s.size:
-                new = nx.to_frame(switch[1], self._inv_root)
+                new = nx.to_frame(switch[1], md.inv_root)
                 g, new = np.broadcast_arrays(g, new)
                 factors = nx.geodesic_factors(g, new)
                 u = nx.goal_filter_fractions(alpha_g * s[k:-1])
                 goals = np.empty((s.size,) + batch + g.shape[-2:])
                 goals[: k + 1] = g
                 goals[k + 1 :] = nx.geodesic_at(factors, u)
-        y0 = nx.to_frame(start_x, self._inv_root)
+        y0 = nx.to_frame(start_x, md.inv_root)
         y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
-        return nx.from_frame(y, self._root)
+        return nx.from_frame(y, md.root)
 
-    def _parse_switch(self, goal_switch: Any) -> tuple[float, NDArray[np.float64]]:
+    def _parse_switch(self, goal_switch: Any, md: _Model) -> tuple[float, NDArray[np.float64]]:
         try:
             t_switch, new_goal = goal_switch
         except (TypeError, ValueError):
@@ -421,7 +459,7 @@ class SPDDMP(Policy):
             t_switch = float("nan")
         if not math.isfinite(t_switch):
             raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
-        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)", batch=True)
+        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)", md, batch=True)
 
     # ------------------------------------------------------------------ online
 
@@ -448,29 +486,36 @@ class SPDDMP(Policy):
         tau : float, optional
             As in :meth:`reproduce`.
         """
-        self._check_fitted()
+        md = self._model()
         dt = positive_float(dt, "dt")
-        tau_run = self._tau(tau)
-        goal_x = self.goal_ if goal is None else self._spd(goal, "goal", batch=False)
-        start_x = self.start_ if start is None else self._spd(start, "start", batch=False)
-        self._warn_if_unstable(dt / tau_run)
-        n = self._m * (self._m + 1) // 2
+        tau_run = self._tau(tau, md)
+        goal_x = md.goal if goal is None else self._spd(goal, "goal", md, batch=False)
+        start_x = md.start if start is None else self._spd(start, "start", md, batch=False)
+        self._warn_if_unstable(dt / tau_run, md)
+        n = md.m * (md.m + 1) // 2
         self._online = {
+            "model": md,
             "dt": dt,
             "tau": tau_run,
             "k": 0,
-            "y": nx.to_frame(start_x, self._inv_root),
+            "y": nx.to_frame(start_x, md.inv_root),
             "z": np.zeros(n),
-            "g": nx.to_frame(goal_x, self._inv_root),
+            "g": nx.to_frame(goal_x, md.inv_root),
             "factors": None,
             "remaining": 1.0,
         }
 
     def _state(self, what: str) -> dict[str, Any]:
-        self._check_fitted()
-        if getattr(self, "_online", None) is None:
+        model = self._model()
+        state = getattr(self, "_online", None)
+        if state is None:
             raise RuntimeError(f"call reset(dt=...) before {what}")
-        return self._online  # type: ignore[return-value]
+        if state["model"] is not model:
+            raise RuntimeError(
+                f"the fitted attributes or hyper-parameters changed since reset(); call "
+                f"reset(dt=...) again before {what} so that the rollout runs them"
+            )
+        return state
 
     def act(self, observation: ArrayLike | None = None) -> NDArray[np.float64]:
         """Return the SPD matrix of the current control period and step on.
@@ -486,12 +531,14 @@ class SPDDMP(Policy):
         ndarray, shape (m, m)
         """
         state = self._state("act")
-        alpha_z, beta_z, alpha_x, alpha_g = self._gain
+        md = state["model"]
+        alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
         s = state["dt"] / state["tau"]
         t_now = state["k"] * state["dt"]
-        forcing = self._forcing(nx.phase(np.array([t_now]), tau=state["tau"], alpha_x=alpha_x))
+        phases = nx.phase(np.array([t_now]), tau=state["tau"], alpha_x=alpha_x)
+        forcing = self._forcing(phases, md)
         y = state["y"]
-        out = nx.from_frame(y, self._root)
+        out = nx.from_frame(y, md.root)
         state["y"], state["z"] = nx.single_step(
             y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z
         )
@@ -511,7 +558,8 @@ class SPDDMP(Policy):
             current goal towards it, as ``reproduce(goal_switch=...)`` does.
         """
         state = self._state("set_goal")
-        new = nx.to_frame(self._spd(goal, "goal", batch=False), self._inv_root)
+        md = state["model"]
+        new = nx.to_frame(self._spd(goal, "goal", md, batch=False), md.inv_root)
         state["factors"] = nx.geodesic_factors(state["g"], new)
         state["remaining"] = 1.0
 
@@ -527,4 +575,57 @@ class SPDDMP(Policy):
             SPD matrix.
         """
         state = self._state("set_state")
-        state["y"] = nx.to_frame(self._spd(X, "X", batch=False), self._inv_root)
+        md = state["model"]
+        state["y"] = nx.to_frame(self._spd(X, "X", md, batch=False), md.inv_root)
+
+
+_STATE = ("weights_", "base_", "start_", "goal_", "t_", "tau_")
+
+
+def _same(copy: Any, value: Any) -> bool:
+    """Whether the user's ``value`` still equals the validated ``copy`` (NaN never does)."""
+    if type(value) is np.ndarray and value.dtype == copy.dtype and value.shape == copy.shape:
+        return value.tobytes() == copy.tobytes()  # ten times faster than array_equal
+    if type(value) is float:
+        return value == copy
+    try:
+        return bool(np.array_equal(copy, value))
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass(frozen=True, eq=False)
+class _Model:
+    """A validated SPD-DMP: copies of its fitted attributes and what derives from them."""
+
+    gains: tuple[int, float, float, float, float, float]
+    whiten: bool
+    source: tuple[Any, ...]
+    m: int
+    root: NDArray[np.float64]
+    inv_root: NDArray[np.float64]
+    centers: NDArray[np.float64]
+    widths: NDArray[np.float64]
+    frame_weights: NDArray[np.float64]
+
+    @property
+    def start(self) -> NDArray[np.float64]:
+        return self.source[2]
+
+    @property
+    def goal(self) -> NDArray[np.float64]:
+        return self.source[3]
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        return self.source[4]
+
+    @property
+    def tau(self) -> float:
+        return self.source[5]
+
+    def describes(self, policy: SPDDMP, gains: tuple[Any, ...]) -> bool:
+        """Whether ``policy``'s hyper-parameters and fitted attributes are still these."""
+        if gains != self.gains or bool(policy.whiten) != self.whiten:
+            return False
+        return all(_same(copy, getattr(policy, name)) for name, copy in zip(_STATE, self.source))

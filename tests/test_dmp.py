@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import numpy as np
@@ -308,6 +309,81 @@ def test_load_rejects_inconsistent_arrays(tmp_path, demo):
     np.savez(bad, **arrays)
     with pytest.raises(ValueError, match="weights_"):
         methods.load(bad)
+
+
+# ------------------------------------------------------------------ fitted attributes
+
+
+def _saved_and_loaded(dmp: SPDDMP, tmp_path) -> SPDDMP:
+    """``dmp`` through a file: a model built afresh from its attributes."""
+    dmp.save(tmp_path / "copy.npz")
+    return SPDDMP.load(tmp_path / "copy.npz")
+
+
+def test_assigned_weights_are_what_reproduce_and_act_run(dmp, tmp_path):
+    edited = copy.deepcopy(dmp)
+    before = edited.reproduce()
+    edited.weights_ = np.zeros_like(edited.weights_)
+    edited.goal_ = edited.start_.copy()
+    after = edited.reproduce()
+    # no forcing and the goal at the start: the attractor stays at rest
+    np.testing.assert_allclose(after, np.broadcast_to(edited.start_, after.shape), rtol=1e-12)
+    assert mf.log_euclidean(after, before).max() > 0.1
+    edited.reset(dt=0.01)
+    online = np.array([edited.act() for _ in range(50)])
+    np.testing.assert_allclose(online, after[:50], rtol=1e-12)
+
+
+def test_in_place_edits_of_weights_are_honoured(dmp, tmp_path):
+    edited = copy.deepcopy(dmp)
+    edited.reproduce()
+    edited.weights_[:] *= 2.0
+    reference = _saved_and_loaded(edited, tmp_path)
+    np.testing.assert_array_equal(edited.reproduce(), reference.reproduce())
+    assert mf.log_euclidean(edited.reproduce(), dmp.reproduce()).max() > 1e-3
+
+
+def test_assigned_base_and_gains_are_what_runs(dmp, tmp_path):
+    edited = copy.deepcopy(dmp)
+    before = edited.reproduce()
+    edited.base_ = mf.random_spd(2, rng=3, cond=4.0, scale=100.0)
+    edited.alpha_z = 40.0
+    fresh = _saved_and_loaded(edited, tmp_path)
+    np.testing.assert_array_equal(edited.reproduce(), fresh.reproduce())
+    assert mf.log_euclidean(edited.reproduce(), before).max() > 1e-3
+
+
+@pytest.mark.parametrize(
+    "name, value, match",
+    [
+        ("weights_", np.zeros((3, 3)), r"weights_ must have shape \(n_basis, n\) = \(50, 3\)"),
+        ("weights_", np.full((50, 3), np.nan), "weights_ must be finite"),
+        ("weights_", np.zeros((50, 3), dtype=complex), "weights_ must be an array of real"),
+        ("base_", np.eye(3), r"weights_ must have shape .* 3x3 matrices"),
+        ("base_", -np.eye(2), "base_ must be symmetric positive definite"),
+        ("goal_", np.eye(3), r"goal_ must have shape \(2, 2\)"),
+        ("t_", np.array([0.0, 0.0, 1.0]), "t_"),
+        ("tau_", -1.0, "tau_ must be a finite number > 0"),
+    ],
+)
+def test_bad_assigned_attributes_are_refused_on_use(dmp, name, value, match):
+    edited = copy.deepcopy(dmp)
+    setattr(edited, name, value)
+    with pytest.raises(ValueError, match=match):
+        edited.reproduce()
+    with pytest.raises(ValueError, match=match):
+        edited.reset(dt=0.01)
+
+
+def test_editing_the_model_during_a_rollout_asks_for_reset(dmp):
+    edited = copy.deepcopy(dmp)
+    edited.reset(dt=0.01)
+    edited.act()
+    edited.weights_ = edited.weights_ * 0.5
+    with pytest.raises(RuntimeError, match="changed since reset"):
+        edited.act()
+    edited.reset(dt=0.01)
+    edited.act()
 
 
 # ------------------------------------------------------------------ bad input

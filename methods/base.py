@@ -34,6 +34,8 @@ P = TypeVar("P", bound="Policy")
 #: Name of the JSON metadata entry inside a saved ``.npz`` file.
 METADATA_KEY = "__metadata__"
 FILE_FORMAT = "spd-dmp-policy"
+#: Layout version of saved files; files of a later version are refused by :func:`load`.
+FORMAT_VERSION = 1
 
 _REGISTRY: dict[str, type[Policy]] = {}
 
@@ -216,6 +218,7 @@ class Policy(ABC):
             ) from None
         meta = {
             "format": FILE_FORMAT,
+            "format_version": FORMAT_VERSION,
             "method": self.method,
             "version": __version__,
             "params": params,
@@ -249,7 +252,13 @@ class Policy(ABC):
 def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
     where = repr(os.fspath(path))
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError(
+                f"{where} is not a saved spd-dmp policy: it holds a single array (.npy), not "
+                "the .npz archive Policy.save writes"
+            )
+        with data:
             if METADATA_KEY not in data.files:
                 raise ValueError(f"{where} is not a saved spd-dmp policy (no metadata entry)")
             meta = json.loads(str(data[METADATA_KEY][()]))
@@ -257,12 +266,13 @@ def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
     except (OSError, zipfile.BadZipFile, EOFError, json.JSONDecodeError) as exc:
         raise ValueError(f"{where} is not a readable spd-dmp policy file: {exc}") from None
     except ValueError as exc:
-        if "is not a saved" in str(exc):
+        if "is not a saved spd-dmp policy" in str(exc):
             raise
         # np.load raises ValueError for pickled object arrays with allow_pickle=False
         raise ValueError(f"{where} is not a valid spd-dmp policy file: {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != FILE_FORMAT:
         raise ValueError(f"{where} is not a saved spd-dmp policy (unknown format)")
+    _check_format_version(meta, where)
     method = meta.get("method")
     if method not in _REGISTRY:
         raise ValueError(
@@ -278,15 +288,40 @@ def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
     return meta, arrays
 
 
+def _check_format_version(meta: dict[str, Any], where: str) -> None:
+    """Refuse a file whose layout is newer than this package reads.
+
+    Files written before ``format_version`` existed have layout 1.
+    """
+    version = meta.get("format_version", 1)
+    writer = meta.get("version")
+    if not isinstance(writer, str):
+        raise ValueError(
+            f"{where} is not a valid spd-dmp policy file: its version field must be the "
+            f"package version string; found {writer!r}"
+        )
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise ValueError(
+            f"{where} is not a valid spd-dmp policy file: format_version must be an integer "
+            f">= 1; found {version!r}"
+        )
+    if version > FORMAT_VERSION:
+        raise ValueError(
+            f"{where} has file format version {version} (written by spd-dmp {writer}); this "
+            f"spd-dmp {__version__} reads versions up to {FORMAT_VERSION}: upgrade spd-dmp "
+            "to load it"
+        )
+
+
 def _build(cls: type[P], meta: dict[str, Any], arrays: dict[str, NDArray]) -> P:
     try:
         policy = cls(**meta["params"])
     except TypeError as exc:
         raise ValueError(f"saved hyper-parameters do not fit {cls.__name__}: {exc}") from None
-    for name in cls._fitted_attributes:
-        value = arrays[name]
-        setattr(policy, name, value.item() if value.ndim == 0 else value)
     try:
+        for name in cls._fitted_attributes:
+            value = arrays[name]
+            setattr(policy, name, value.item() if value.ndim == 0 else value)
         policy._restore()
     except (ValueError, TypeError, IndexError, KeyError, np.linalg.LinAlgError) as exc:
         # the file's arrays are foreign data: any failure to rebuild is a bad file

@@ -13,9 +13,11 @@ from methods._riemannian_gmm import (
     fit_gmm,
     gmr,
 )
-from methods._validation import positive_float, positive_int
+from methods._validation import positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
+from spd_envs.demonstration import check_times
+from spd_envs.manifold import check_spd
 
 __all__ = ["RiemannianGMR"]
 
@@ -207,9 +209,76 @@ class RiemannianGMR(Policy):
 
     @property
     def params_(self) -> GMMParams:
-        """The fitted parameters as one :class:`~methods._riemannian_gmm.GMMParams`."""
+        """The fitted parameters as one :class:`~methods._riemannian_gmm.GMMParams`.
+
+        Built from the fitted attributes as they are now (assigned or edited
+        in place), validated whenever they changed since the last call.
+
+        Raises
+        ------
+        ValueError
+            If an attribute has the wrong shape, is not finite, or a prior or
+            covariance is not positive (definite).
+        """
         self._check_fitted()
-        return GMMParams(self.priors_, self.means_t_, self.means_X_, self.covariances_)
+        current = tuple(getattr(self, name) for name in self._fitted_attributes)
+        cached = self.__dict__.get("_validated")
+        if cached is not None and all(_same(a, b) for a, b in zip(cached[0], current)):
+            return cached[1]
+        params, copies = self._validate_fitted()
+        self._validated = (copies, params)
+        return params
+
+    def _validate_fitted(self) -> tuple[GMMParams, tuple]:
+        """Check every fitted attribute; return the parameters and copies of all."""
+        priors = real_array(self.priors_, "priors_")
+        if priors.ndim != 1 or priors.size == 0:
+            raise ValueError(f"priors_ must have shape (K,) with K >= 1; found {priors.shape}")
+        k = priors.size
+        if np.any(priors <= 0) or abs(priors.sum() - 1.0) > 1e-9 * k:
+            raise ValueError(
+                f"priors_ must be positive and sum to 1; found min {priors.min():.3g}, sum "
+                f"{priors.sum():.12g} (normalize them, or drop empty components)"
+            )
+        means_t = real_array(self.means_t_, "means_t_")
+        if means_t.shape != (k,):
+            raise ValueError(
+                f"means_t_ must have shape (K,) = ({k},), one per prior; found {means_t.shape}"
+            )
+        means_x = check_spd(real_array(self.means_X_, "means_X_"), "means_X_")
+        if means_x.ndim != 3 or means_x.shape[0] != k:
+            raise ValueError(
+                f"means_X_ must have shape (K, m, m) with K = {k}; found {means_x.shape}"
+            )
+        m = means_x.shape[-1]
+        d = 1 + m * (m + 1) // 2
+        cov = real_array(self.covariances_, "covariances_")
+        if cov.shape != (k, d, d):
+            raise ValueError(
+                f"covariances_ must have shape (K, d, d) = ({k}, {d}, {d}), d = 1 + m (m + 1) / 2 "
+                f"for {m}x{m} means; found {cov.shape}"
+            )
+        cov = check_spd(cov, "covariances_")
+        loglik = real_array(self.loglik_, "loglik_")
+        n_iter = self.n_iter_
+        if isinstance(n_iter, (bool, np.bool_)) or not isinstance(n_iter, (int, np.integer)):
+            raise ValueError(f"n_iter_ must be an integer >= 0; found {n_iter!r}")
+        if n_iter < 0 or loglik.shape != (n_iter + 1,):
+            raise ValueError(
+                f"loglik_ must have shape (n_iter_ + 1,) with n_iter_ >= 0; found n_iter_ = "
+                f"{n_iter} and loglik_ of shape {loglik.shape}"
+            )
+        if not isinstance(self.converged_, (bool, np.bool_)):
+            raise ValueError(f"converged_ must be True or False; found {self.converged_!r}")
+        t = check_times(real_array(self.t_, "t_"), "t_")
+        params = GMMParams(priors, means_t, means_x, cov)
+        copies = (priors, means_t, means_x, cov, loglik, int(n_iter), bool(self.converged_), t)
+        return params, copies
+
+    def _restore(self) -> None:
+        """Validate the hyper-parameters and attributes read by :meth:`load`."""
+        self._check_params()
+        _ = self.params_
 
     # ------------------------------------------------------------------ regression
 
@@ -235,11 +304,12 @@ class RiemannianGMR(Policy):
         cov : ndarray, shape (T, n, n)
             Only with ``return_cov``.
         """
-        self._check_fitted()
+        params = self.params_
+        self._check_params()
         times = _as_times(t)
         mean, cov, _ = gmr(
             times,
-            self.params_,
+            params,
             max_iter=self.gmr_max_iter,
             tol=self.gmr_tol,
             return_cov=return_cov,
@@ -279,7 +349,7 @@ class RiemannianGMR(Policy):
         """
         if goal is not None:
             self._refuse_goal_switching("reset(goal=...)")
-        self._check_fitted()
+        _ = self.params_
         self._dt = positive_float(dt, "dt")
         self._step = 0
 
@@ -308,3 +378,16 @@ def _as_times(t: ArrayLike) -> NDArray[np.float64]:
     if not np.all(np.isfinite(times)):
         raise ValueError("t must be finite; found NaN or inf (query finite times)")
     return times
+
+
+def _same(copy: object, value: object) -> bool:
+    """Whether ``value`` still equals the validated ``copy`` (NaN never does)."""
+    if type(value) is np.ndarray and value.shape == np.shape(copy):
+        return value.dtype == np.asarray(copy).dtype and value.tobytes() == copy.tobytes()
+    flags = (bool, np.bool_)
+    if isinstance(value, flags) or isinstance(copy, flags):
+        return isinstance(value, flags) and isinstance(copy, flags) and bool(value) == copy
+    try:
+        return bool(np.array_equal(copy, value))
+    except (TypeError, ValueError):
+        return False

@@ -10,7 +10,7 @@ import pytest
 
 import methods
 from methods import GoalSwitchingNotSupported, NotFittedError, Policy, as_demonstrations
-from methods.base import FILE_FORMAT, METADATA_KEY
+from methods.base import FILE_FORMAT, FORMAT_VERSION, METADATA_KEY
 from spd_envs import Demonstration
 from spd_envs.manifold import expm, logm
 
@@ -282,3 +282,50 @@ def test_zip_with_a_pickled_metadata_entry(tmp_path):
         zf.write(tmp_path / f"{METADATA_KEY}.npy", f"{METADATA_KEY}.npy")
     with pytest.raises(ValueError):
         methods.load(path)
+
+
+def test_a_plain_npy_file_is_a_clear_value_error(tmp_path):
+    path = tmp_path / "weights.npy"
+    np.save(path, np.eye(2))
+    with pytest.raises(ValueError, match=r"single array \(.npy\)"):
+        methods.load(path)
+    with pytest.raises(ValueError, match=r"single array \(.npy\)"):
+        MeanPolicy.load(path)
+
+
+def test_files_of_a_later_format_version_are_refused(tmp_path, fitted):
+    path = tmp_path / "p.npz"
+    fitted.save(path)
+    with np.load(path) as data:
+        meta = json.loads(str(data[METADATA_KEY][()]))
+    assert meta["format_version"] == FORMAT_VERSION
+    _write(path, _meta(format_version=FORMAT_VERSION + 1, version="99.0"), **GOOD)
+    with pytest.raises(ValueError, match="format version 2 .*upgrade spd-dmp"):
+        methods.load(path)
+    for bad in ("1", 0, True, 1.5):
+        _write(path, _meta(format_version=bad), **GOOD)
+        with pytest.raises(ValueError, match="format_version must be an integer"):
+            methods.load(path)
+    _write(path, _meta(version=3), **GOOD)
+    with pytest.raises(ValueError, match="version field"):
+        methods.load(path)
+    # files written before the field existed have layout 1
+    _write(path, _meta(), **GOOD)
+    assert methods.load(path).restored_
+
+
+def test_a_saved_dmp_of_a_later_format_version_is_refused(tmp_path):
+    rng = np.random.default_rng(0)
+    demo = Demonstration(t=0.1 * np.arange(20), X=expm(0.1 * np.cumsum(
+        np.broadcast_to(np.diag([1.0, -1.0]), (20, 2, 2)) * rng.uniform(0.5, 1.0, (20, 1, 1)),
+        axis=0)))
+    path = tmp_path / "dmp.npz"
+    methods.SPDDMP(n_basis=5).fit(demo).save(path)
+    with np.load(path) as data:
+        content = dict(data)
+    meta = json.loads(str(content[METADATA_KEY][()]))
+    meta["format_version"] = FORMAT_VERSION + 1
+    content[METADATA_KEY] = np.array(json.dumps(meta))
+    np.savez(path, **content)
+    with pytest.raises(ValueError, match="format version 2"):
+        methods.SPDDMP.load(path)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -194,3 +196,74 @@ def test_bad_query_times(fitted):
         fitted.reproduce(np.array([]))
     with pytest.raises(ValueError, match="t must be a real array"):
         fitted.reproduce(["a"])
+
+
+# ------------------------------------------------------------------ fitted attributes and files
+
+
+def test_assigned_attributes_are_what_predict_runs(fitted):
+    edited = copy.deepcopy(fitted)
+    before = edited.reproduce()
+    # one component: the profile follows its regression line exactly
+    edited.priors_ = np.ones(1)
+    edited.means_t_ = edited.means_t_[:1].copy()
+    edited.means_X_ = edited.means_X_[:1].copy()
+    edited.covariances_ = edited.covariances_[:1].copy()
+    alone = edited.reproduce()
+    assert log_euclidean(alone, before).max() > 1e-2
+    edited.covariances_[0, 0, 1:] = edited.covariances_[0, 1:, 0] = 0.0  # in place
+    flat = edited.reproduce()
+    np.testing.assert_allclose(flat, np.broadcast_to(edited.means_X_[0], flat.shape), rtol=1e-9)
+
+
+def _corrupted(fitted, tmp_path, **arrays):
+    path = tmp_path / "gmr.npz"
+    fitted.save(path)
+    with np.load(path) as data:
+        content = dict(data)
+    content.update(arrays)
+    np.savez(path, **content)
+    return path
+
+
+def _cov_with(fitted, index, value):
+    cov = fitted.covariances_.copy()
+    cov[index] = value
+    return cov
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda f: {"priors_": np.r_[np.nan, f.priors_[1:]]}, "priors_ must be finite"),
+        (lambda f: {"priors_": -f.priors_}, "priors_ must be positive and sum to 1"),
+        (lambda f: {"priors_": 2 * f.priors_}, "priors_ must be positive and sum to 1"),
+        (lambda f: {"means_t_": f.means_t_[:-1]}, r"means_t_ must have shape \(K,\) = \(6,\)"),
+        (lambda f: {"means_X_": -f.means_X_}, "means_X_ must be symmetric positive definite"),
+        (lambda f: {"covariances_": _cov_with(f, (0, 0, 0), np.nan)}, "covariances_ must be fin"),
+        (lambda f: {"covariances_": -f.covariances_}, "covariances_ must be symmetric positive"),
+        (lambda f: {"covariances_": f.covariances_[:, :3, :3]}, r"covariances_ must have shape"),
+        (lambda f: {"n_iter_": np.array("7")}, "n_iter_ must be an integer"),
+        (lambda f: {"loglik_": f.loglik_[:-1]}, r"loglik_ must have shape \(n_iter_ \+ 1,\)"),
+        (lambda f: {"converged_": np.array(3.0)}, "converged_ must be True or False"),
+        (lambda f: {"t_": f.t_[::-1]}, "t_"),
+    ],
+)
+def test_bad_files_are_refused_at_load(fitted, tmp_path, change, match):
+    path = _corrupted(fitted, tmp_path, **change(fitted))
+    with pytest.raises(ValueError, match=match):
+        methods.load(path)
+    edited = copy.deepcopy(fitted)
+    for name, value in change(fitted).items():
+        setattr(edited, name, value.item() if value.ndim == 0 else value)
+    with pytest.raises(ValueError, match=match):
+        edited.reproduce()
+
+
+def test_bad_saved_hyper_parameters_are_refused_at_load(fitted, tmp_path):
+    path = tmp_path / "gmr.npz"
+    bad = copy.deepcopy(fitted)
+    bad.gmr_tol = -1.0
+    bad.save(path)
+    with pytest.raises(ValueError, match="gmr_tol must be a finite number > 0"):
+        methods.load(path)

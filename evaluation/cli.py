@@ -28,7 +28,9 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 =======================  ====================================================
 
 Exit codes: 0 on success, 1 when an experiment fails, 2 on a usage error
-(nothing is written then), 130 when interrupted. The output folder appears
+(nothing is written then; also when another run is writing the same ``--out``,
+or when ``--out`` holds files spd-eval did not write), 130 when interrupted,
+143 on SIGTERM. The output folder appears
 only when the whole run succeeded (see :class:`evaluation.report.OutputFolder`).
 """
 
@@ -303,9 +305,9 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 durations_s=durations,
                 total_s=time.perf_counter() - started,
             )
-    except KeyboardInterrupt:
-        stderr.write("spd-eval: interrupted; no output written\n")
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (report.Terminated)
+        stderr.write(f"spd-eval: {exc or 'interrupted'}; no output written\n")
+        return getattr(exc, "exit_code", 130)
     except Exception as exc:  # noqa: BLE001 - report any failure as exit 1, output removed
         traceback.print_exc(file=stderr)
         stderr.write(f"spd-eval: {type(exc).__name__}: {exc}; no output written\n")

@@ -1,6 +1,8 @@
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -217,3 +219,51 @@ def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):
     for name in ("compare", "compare_per_time", "goal_switch", "goal_switch_per_time"):
         pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "loky" / f"{name}.csv"),
                                       pd.read_csv(tmp_path / "dask" / f"{name}.csv"))
+
+
+def test_a_folder_with_a_foreign_run_json_is_refused_and_kept(tmp_path, capsys):
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    (proj / "run.json").write_text("{}\n")
+    (proj / "important.py").write_text("x\n")
+    assert cli.main(["--quick", "--no-plots", "reproduce", "--out", str(proj)]) == 2
+    assert "does not list the files spd-eval wrote" in capsys.readouterr().err
+    assert (proj / "important.py").read_text() == "x\n"
+
+
+def test_files_added_to_an_earlier_output_are_kept(tmp_path, standins, capsys):
+    out = tmp_path / "results"
+    assert cli.main(["reproduce", "--quick", "--no-plots", "--out", str(out)]) == 0
+    (out / "analysis.ipynb").write_text("mine")
+    assert cli.main(["compare", "--quick", "--no-plots", "--out", str(out)]) == 2
+    assert "analysis.ipynb" in capsys.readouterr().err
+    assert (out / "analysis.ipynb").read_text() == "mine" and (out / "reproduce.csv").exists()
+
+
+_SLOW_RUN = """
+import sys, time
+from evaluation import cli, experiments
+experiments.run_experiment = lambda *args, **kwargs: time.sleep(60)
+sys.exit(cli.main(["reproduce", "--quick", "--no-plots", "--out", sys.argv[1]]))
+"""
+
+
+def test_sigterm_cleans_up_and_a_concurrent_run_fails_fast(tmp_path, capsys):
+    out = tmp_path / "results"
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_RUN, str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not list(tmp_path.glob(".results.partial-*")):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        # a second run into the same folder, while the first one writes it
+        assert cli.main(["reproduce", "--quick", "--no-plots", "--out", str(out)]) == 2
+        assert f"another spd-eval run (process {proc.pid})" in capsys.readouterr().err
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "terminated (SIGTERM); no output written" in err
+    assert list(tmp_path.iterdir()) == []

@@ -33,6 +33,7 @@ __all__ = [
     "MissingExtraError",
     "Trial",
     "check_backend",
+    "check_scheduler",
     "run_trials",
     "trial_seed_sequence",
 ]
@@ -105,6 +106,55 @@ def check_backend(backend: str, scheduler: str | None = None) -> None:
                 "the dask backend needs dask.distributed; install it with "
                 "pip install 'spd-dmp[dask]'"
             ) from None
+        if scheduler is not None:
+            check_scheduler(scheduler)
+
+
+#: Seconds :func:`check_scheduler` waits for a TCP connection to the scheduler.
+SCHEDULER_TIMEOUT = 5.0
+
+
+def check_scheduler(scheduler: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Check that a Dask scheduler address is well formed and, over TCP, reachable.
+
+    ``tcp://`` and ``tls://`` addresses are probed with a plain TCP connection
+    (``timeout`` seconds); ``inproc://`` addresses (a cluster in this process)
+    are only parsed.
+
+    Raises
+    ------
+    ValueError
+        If the address cannot be parsed, names an unknown protocol, or nothing
+        accepts connections there.
+    """
+    import socket
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import get_address_host_port
+    from distributed.comm.registry import backends
+
+    remedy = "give the address the scheduler prints, e.g. --scheduler tcp://10.0.0.5:8786"
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise ValueError(f"--scheduler must be a Dask scheduler address; found {scheduler!r}")
+    try:
+        protocol, _ = parse_address(scheduler)
+        if protocol not in backends:
+            raise ValueError(f"unknown protocol {protocol!r} (known: {sorted(backends)})")
+        if protocol == "inproc":
+            return
+        host, port = get_address_host_port(scheduler)
+    except ValueError as exc:
+        raise ValueError(
+            f"--scheduler {scheduler!r} is not a Dask scheduler address: {exc}; {remedy}"
+        ) from None
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"cannot reach the Dask scheduler at {scheduler!r}: {exc.strerror or exc}; start "
+            "it (dask scheduler) or fix --scheduler"
+        ) from None
 
 
 def _run_one(index: int, fn: Callable[..., Any], ss: np.random.SeedSequence, kwargs: dict) -> Any:

@@ -13,7 +13,7 @@ import json
 import os
 import zipfile
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -66,17 +66,24 @@ def as_demonstrations(
     Raises
     ------
     ValueError
-        On an empty sequence, a demonstration with fewer than ``min_samples``
+        On an argument that is not a demonstration or a sequence of them, an
+        empty sequence, a demonstration with fewer than ``min_samples``
         samples, or demonstrations of different matrix sizes.
-    TypeError
-        On an element that is not a :class:`~spd_envs.Demonstration`.
     """
-    items = [demos] if isinstance(demos, Demonstration) else list(demos)
+    if isinstance(demos, Demonstration):
+        items = [demos]
+    elif isinstance(demos, Iterable) and not isinstance(demos, (str, bytes, np.ndarray)):
+        items = list(demos)
+    else:
+        raise ValueError(
+            "demos must be a spd_envs.Demonstration or a sequence of them; found "
+            f"{type(demos).__name__} (wrap arrays with spd_envs.Demonstration(t=..., X=...))"
+        )
     if not items:
         raise ValueError("demos must hold at least one Demonstration; found none")
     for k, demo in enumerate(items):
         if not isinstance(demo, Demonstration):
-            raise TypeError(
+            raise ValueError(
                 f"demos[{k}] must be a spd_envs.Demonstration; found {type(demo).__name__} "
                 "(wrap arrays with spd_envs.Demonstration(t=..., X=...))"
             )

@@ -203,8 +203,10 @@ class SPDDMP(Policy):
             sizes, non-increasing times or a sample that is not SPD (its index
             is given). Nothing is fitted when it raises.
         """
-        n_basis, alpha_z, beta_z, alpha_x, _, reg = self._gains()
+        gains = self._gains()
+        n_basis, alpha_z, beta_z, alpha_x, _, reg = gains
         items = as_demonstrations(demos, min_samples=3)
+        _check_fit_memory(n_basis, sum(demo.n_samples - 1 for demo in items))
         # Demonstration validated times and samples when it was built
         # (finite, increasing, SPD with the offending index named).
         samples = [(demo.t, demo.X) for demo in items]
@@ -214,7 +216,7 @@ class SPDDMP(Policy):
             base = frechet_mean(np.stack([x[0] for _, x in samples]))
             goal = frechet_mean(np.stack([x[-1] for _, x in samples]))
         root, inv_root = _sqrt_invsqrt(base, "base")
-        centers, widths = nx.rbf_basis(n_basis, alpha_x)
+        centers, widths = _basis(n_basis, alpha_x)
         features, targets = [], []
         for t, x in samples:
             tau = t[-1] - t[0]
@@ -232,7 +234,7 @@ class SPDDMP(Policy):
         if not np.all(np.isfinite(weights)):
             raise ValueError(
                 "the forcing-term regression gave non-finite weights; increase "
-                "regularization or reduce n_basis"
+                "regularization, or reduce n_basis or alpha_x"
             )
         self.weights_ = weights
         self.base_ = np.array(base)
@@ -241,7 +243,7 @@ class SPDDMP(Policy):
         self.t_ = samples[0][0].copy()
         self.tau_ = float(samples[0][0][-1] - samples[0][0][0])
         self._online = None
-        self._cache = self._build_model(self._gains(), (root, inv_root, coords))
+        self._cache = self._build_model(gains, (root, inv_root, coords))
         return self
 
     def _restore(self) -> None:
@@ -311,7 +313,7 @@ class SPDDMP(Policy):
             frame_weights = weights
         else:
             frame_weights = np.linalg.solve(coords, weights.T).T
-        centers, widths = nx.rbf_basis(n_basis, alpha_x)
+        centers, widths = _basis(n_basis, alpha_x)
         return _Model(
             gains=gains,
             whiten=bool(self.whiten),
@@ -442,7 +444,10 @@ class SPDDMP(Policy):
                 goals[: k + 1] = g
                 goals[k + 1 :] = nx.geodesic_at(factors, u)
         y0 = nx.to_frame(start_x, md.inv_root)
-        y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
+        try:
+            y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
+        except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
+            raise nx._diverged() from None
         return nx.from_frame(y, md.root)
 
     def _parse_switch(self, goal_switch: Any, md: _Model) -> tuple[float, NDArray[np.float64]]:
@@ -539,9 +544,12 @@ class SPDDMP(Policy):
         forcing = self._forcing(phases, md)
         y = state["y"]
         out = nx.from_frame(y, md.root)
-        state["y"], state["z"] = nx.single_step(
-            y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z
-        )
+        try:
+            state["y"], state["z"] = nx.single_step(
+                y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z
+            )
+        except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
+            raise nx._diverged() from None
         if state["factors"] is not None:
             state["remaining"] *= 1.0 - alpha_g * s
             state["g"] = nx.geodesic_at(state["factors"], [1.0 - state["remaining"]])[0]
@@ -580,6 +588,43 @@ class SPDDMP(Policy):
 
 
 _STATE = ("weights_", "base_", "start_", "goal_", "t_", "tau_")
+
+#: Largest memory, in bytes, that :meth:`SPDDMP.fit` may allocate for its regression.
+FIT_MEMORY_LIMIT = 4 * 2**30
+
+
+def _check_fit_memory(n_basis: int, rows: int) -> None:
+    """Refuse an ``n_basis`` whose regression would need more than :data:`FIT_MEMORY_LIMIT`.
+
+    The ridge regression holds the design matrix (``rows x n_basis``), its Gram
+    matrix and LAPACK's copy of it (``n_basis x n_basis`` each), in float64:
+    :math:`8 (2 N^2 + K N)` bytes.
+    """
+    need = 8 * (2 * n_basis**2 + rows * n_basis)
+    if need <= FIT_MEMORY_LIMIT:
+        return
+    fits = int((math.sqrt(rows**2 + FIT_MEMORY_LIMIT) - rows) / 4)
+    raise ValueError(
+        f"n_basis = {n_basis} would need {need / 2**30:.1f} GiB for the forcing-term "
+        f"regression (two n_basis x n_basis matrices and the {rows} x n_basis design "
+        f"matrix), more than the {FIT_MEMORY_LIMIT / 2**30:g} GiB limit "
+        f"(methods.dmp.FIT_MEMORY_LIMIT); use n_basis <= {fits} (the default is 50; more "
+        f"basis functions than the {rows} forcing-term targets rarely help)"
+    )
+
+
+def _basis(n_basis: int, alpha_x: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`~methods._dmp_numerics.rbf_basis`, refusing an ``alpha_x`` it cannot represent."""
+    with np.errstate(over="ignore", divide="ignore", under="ignore"):
+        centers, widths = nx.rbf_basis(n_basis, alpha_x)
+    if not (np.all(centers > 0) and np.all(np.isfinite(widths)) and np.all(np.diff(centers))):
+        raise ValueError(
+            f"alpha_x = {alpha_x:g} is too large for n_basis = {n_basis}: the phase "
+            f"exp(-alpha_x t / tau) falls below the float64 range, so the centres of the "
+            "basis functions collapse and their widths overflow; use a smaller alpha_x "
+            "(the default is 4, a phase of 0.018 at the end of the movement)"
+        )
+    return centers, widths
 
 
 def _same(copy: Any, value: Any) -> bool:

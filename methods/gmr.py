@@ -307,13 +307,28 @@ class RiemannianGMR(Policy):
         params = self.params_
         self._check_params()
         times = _as_times(t)
-        mean, cov, _ = gmr(
-            times,
-            params,
-            max_iter=self.gmr_max_iter,
-            tol=self.gmr_tol,
-            return_cov=return_cov,
-        )
+        try:
+            # overflow far outside the training range shows as NaN responsibilities
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                mean, cov, _ = gmr(
+                    times,
+                    params,
+                    max_iter=self.gmr_max_iter,
+                    tol=self.gmr_tol,
+                    return_cov=return_cov,
+                )
+            ok = np.all(np.isfinite(mean)) and (cov is None or np.all(np.isfinite(cov)))
+        except (FloatingPointError, IndexError, np.linalg.LinAlgError):
+            ok = False
+        if not ok:
+            lo, hi = float(self.t_[0]), float(self.t_[-1])
+            far = float(np.max(np.maximum(lo - times, times - hi)))
+            raise ValueError(
+                f"t: the GMR prediction breaks down (overflow or loss of precision) at query "
+                f"times up to {far:.3g} s outside the training range [{lo:g}, {hi:g}] s, "
+                "where the regression line of the boundary component leaves the range of "
+                "float64 SPD matrices; query times nearer the demonstrations"
+            )
         return (mean, cov) if return_cov else mean
 
     def reproduce(

@@ -114,7 +114,7 @@ def test_as_demonstrations_rejects_bad_input(demo):
     other = Demonstration(t=[0.0, 1.0, 2.0], X=np.stack([np.eye(3)] * 3))
     with pytest.raises(ValueError, match="same size"):
         as_demonstrations([demo, other])
-    with pytest.raises(TypeError, match="Demonstration"):
+    with pytest.raises(ValueError, match="Demonstration"):
         as_demonstrations([np.eye(2)])
 
 

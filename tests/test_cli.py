@@ -160,6 +160,20 @@ def test_dask_backend_without_distributed(monkeypatch, tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_an_unreachable_dask_scheduler_is_a_usage_error(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    out = tmp_path / "r"
+    argv = ["--quick", "--backend", "dask", "--scheduler", f"tcp://127.0.0.1:{port}"]
+    assert cli.main([*argv, "--out", str(out)]) == 2
+    assert "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_module_entry_point():
     run = subprocess.run([sys.executable, "-m", "evaluation", "--help"], cwd=ROOT,
                          capture_output=True, text=True)

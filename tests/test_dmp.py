@@ -513,3 +513,45 @@ def test_a_step_too_large_for_the_gains_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error", StepSizeWarning)
         fine.reproduce()
+
+
+# ------------------------------------------------------------------ extreme hyper-parameters
+
+
+def test_an_unstable_step_is_a_clear_error_not_a_zero_division(demo):
+    dmp = SPDDMP(beta_z=1e6).fit(demo)
+    with pytest.warns(StepSizeWarning, match="beta_z=1e\\+06"):
+        with pytest.raises(ValueError, match="overflowed"):
+            dmp.reproduce()
+    with pytest.warns(StepSizeWarning):
+        dmp.reset(dt=0.01)
+    with pytest.raises(ValueError, match="overflowed"):
+        for _ in range(demo.n_samples):
+            dmp.act()
+
+
+def test_a_huge_basis_is_refused_with_the_memory_it_needs(demo):
+    with pytest.raises(ValueError, match=r"n_basis = 100000 would need 149\.3 GiB .*n_basis <= "):
+        SPDDMP(n_basis=10**5).fit(demo)
+
+
+def test_the_memory_bound_is_the_formula(demo, monkeypatch):
+    import methods.dmp as module
+
+    rows = demo.n_samples - 1
+    n = 40
+    monkeypatch.setattr(module, "FIT_MEMORY_LIMIT", 8 * (2 * n**2 + rows * n))
+    SPDDMP(n_basis=n).fit(demo)
+    with pytest.raises(ValueError, match=f"use n_basis <= {n}"):
+        SPDDMP(n_basis=n + 1).fit(demo)
+
+
+def test_a_phase_decay_too_fast_for_float64_names_alpha_x(demo):
+    with pytest.raises(ValueError, match="alpha_x = 1000 is too large .*smaller alpha_x"):
+        SPDDMP(alpha_x=1000).fit(demo)
+
+
+@pytest.mark.parametrize("demos", [None, 3, "demo.npz", np.eye(2)])
+def test_fit_of_something_else_than_demonstrations(demos):
+    with pytest.raises(ValueError, match="demos must be a spd_envs.Demonstration or a sequence"):
+        SPDDMP().fit(demos)

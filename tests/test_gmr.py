@@ -162,7 +162,7 @@ def test_bad_demonstrations():
     x[5] = np.diag([1.0, -1.0])
     with pytest.raises(ValueError, match="positive definite"):
         Demonstration(t=np.arange(10.0), X=x)
-    with pytest.raises(TypeError, match="spd_envs.Demonstration"):
+    with pytest.raises(ValueError, match="spd_envs.Demonstration"):
         RiemannianGMR(2).fit([np.eye(2)])
     with pytest.raises(ValueError, match="at least one"):
         RiemannianGMR(2).fit([])
@@ -267,3 +267,11 @@ def test_bad_saved_hyper_parameters_are_refused_at_load(fitted, tmp_path):
     bad.save(path)
     with pytest.raises(ValueError, match="gmr_tol must be a finite number > 0"):
         methods.load(path)
+
+
+@pytest.mark.parametrize("t", [[1e300], [-1e300], [0.0, 1e8]])
+def test_query_times_beyond_float64_are_a_clear_error(fitted, t):
+    with pytest.raises(ValueError, match=r"t: the GMR prediction breaks down .*\[0, 3\.99\] s"):
+        fitted.reproduce(t=t)
+    with pytest.raises(ValueError, match="breaks down"):
+        fitted.predict(t, return_cov=True)

@@ -65,3 +65,40 @@ def test_dask_backend_matches_loky():
                       dashboard_address="127.0.0.1:0") as cluster:
         on_dask = run_trials(trials, backend="dask", scheduler=cluster.scheduler_address)
     assert on_dask == run_trials(trials, n_jobs=2)
+
+
+def _closed_port():
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]  # closed again when this returns
+
+
+@pytest.mark.parametrize("address, match", [
+    ("not an address", "is not a Dask scheduler address"),
+    ("tcp://127.0.0.1", "is not a Dask scheduler address"),
+    ("gopher://127.0.0.1:70", "unknown protocol"),
+    ("", "must be a Dask scheduler address"),
+])
+def test_malformed_scheduler_addresses_are_refused(address, match):
+    pytest.importorskip("distributed")
+    with pytest.raises(ValueError, match=match):
+        check_backend("dask", address)
+
+
+def test_an_unreachable_scheduler_is_refused_before_any_work():
+    pytest.importorskip("distributed")
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    with pytest.raises(ValueError, match="cannot reach the Dask scheduler"):
+        check_backend("dask", address)
+
+
+def test_a_listening_scheduler_address_is_accepted():
+    pytest.importorskip("distributed")
+    import socket
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        check_backend("dask", f"tcp://127.0.0.1:{server.getsockname()[1]}")

@@ -9,6 +9,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from spd_envs import manifold
+from spd_envs._validation import positive_int
 
 __all__ = ["ENV_ID", "control_period", "make_env", "run_episode", "stiffness_columns"]
 
@@ -126,8 +127,8 @@ def run_episode(
         if not getattr(policy, "supports_goal_switching", False):
             policy.set_goal(new_goal)  # raises the policy's own explanation
         new_goal = np.asarray(new_goal, dtype=np.float64)
-    if n_steps is not None and (int(n_steps) != n_steps or n_steps < 1):
-        raise ValueError(f"n_steps must be a positive integer; found {n_steps!r}")
+    if n_steps is not None:
+        n_steps = positive_int(n_steps, "n_steps")
     dt = control_period(env)
     obs, _ = env.reset(seed=seed)
     policy.reset(dt=dt, goal=goal)

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from spd_envs._validation import positive_int
+
 __all__ = [
     "BACKENDS",
     "MissingExtraError",
@@ -75,9 +77,8 @@ def trial_seed_sequence(name: str, seed: int) -> np.random.SeedSequence:
     ``SeedSequence(entropy=seed, spawn_key=(crc32(name),))``: independent
     streams for different names, reproducible across runs and machines.
     """
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; found {seed!r}")
-    return np.random.SeedSequence(entropy=int(seed), spawn_key=(zlib.crc32(name.encode()),))
+    seed = positive_int(seed, "seed", minimum=0)
+    return np.random.SeedSequence(entropy=seed, spawn_key=(zlib.crc32(name.encode()),))
 
 
 def check_backend(backend: str, scheduler: str | None = None) -> None:

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from spd_envs._validation import positive_int
+
 __all__ = ["Timing", "time_call"]
 
 
@@ -57,9 +59,7 @@ class Timing:
 
 
 def _count(value: int, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or int(value) != value or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; found {value!r}")
-    return int(value)
+    return positive_int(value, name, minimum=minimum)
 
 
 def time_call(

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float, real_array
+from methods._validation import positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs.demonstration import check_times
@@ -160,13 +160,7 @@ class SPDDMP(Policy):
 
     def _gains(self) -> tuple[int, float, float, float, float, float]:
         """Validated ``(n_basis, alpha_z, beta_z, alpha_x, alpha_g, regularization)``."""
-        n_basis = self.n_basis
-        if (
-            isinstance(n_basis, bool)
-            or not isinstance(n_basis, (int, np.integer))
-            or n_basis < 2
-        ):
-            raise ValueError(f"n_basis must be an integer >= 2; found {n_basis!r}")
+        n_basis = positive_int(self.n_basis, "n_basis", minimum=2)
         alpha_z = positive_float(self.alpha_z, "alpha_z")
         beta_z = alpha_z / 4.0 if self.beta_z is None else positive_float(self.beta_z, "beta_z")
         alpha_x = positive_float(self.alpha_x, "alpha_x")
@@ -174,7 +168,7 @@ class SPDDMP(Policy):
         reg = positive_float(self.regularization, "regularization", allow_zero=True)
         if not isinstance(self.whiten, (bool, np.bool_)):
             raise ValueError(f"whiten must be True or False; found {self.whiten!r}")
-        return int(n_basis), alpha_z, beta_z, alpha_x, alpha_g, reg
+        return n_basis, alpha_z, beta_z, alpha_x, alpha_g, reg
 
     # ------------------------------------------------------------------ learning
 

@@ -18,6 +18,8 @@ from typing import Callable, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._validation import positive_float, positive_int
+
 __all__ = [
     "ForceProfile",
     "SmoothRandomForce",
@@ -31,10 +33,7 @@ __all__ = [
 ]
 
 
-def _positive(value: float, name: str) -> float:
-    if isinstance(value, bool) or not np.isscalar(value) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
-    return float(value)
+_positive = positive_float
 
 
 class ForceProfile:
@@ -100,8 +99,7 @@ class SmoothRandomForce(ForceProfile):
 
     def validate(self, dim: int, n_times: int) -> None:
         _positive(self.amplitude, "amplitude")
-        if int(self.n_components) != self.n_components or self.n_components < 1:
-            raise ValueError(f"n_components must be an integer >= 1; found {self.n_components!r}")
+        positive_int(self.n_components, "n_components")
         _positive(self.min_frequency, "min_frequency")
         _positive(self.max_frequency, "max_frequency")
         if self.min_frequency > self.max_frequency:
@@ -168,8 +166,7 @@ class PulseForce(ForceProfile):
         _positive(self.amplitude, "amplitude")
         _positive(self.width, "width")
         if self.times is None:
-            if int(self.n_pulses) != self.n_pulses or self.n_pulses < 1:
-                raise ValueError(f"n_pulses must be an integer >= 1; found {self.n_pulses!r}")
+            positive_int(self.n_pulses, "n_pulses")
             count = int(self.n_pulses)
         else:
             starts = np.atleast_1d(np.asarray(self.times, dtype=np.float64))

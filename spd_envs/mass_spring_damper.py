@@ -7,6 +7,7 @@ impedance control of a point mass, the stiffness ellipsoid being the action.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -14,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._validation import positive_float, real_array
 from spd_envs.demonstration import Demonstration
 from spd_envs.forces import ForceLike, make_force
 from spd_envs.manifold import _apply, check_spd
@@ -39,6 +41,34 @@ DEFAULT_MAX_STIFFNESS = 1000.0
 #: Bound of the unbounded observation entries (float32 max, as CartPole does);
 #: keeps ``observation_space.sample()`` finite.
 _UNBOUNDED = float(np.finfo(np.float32).max)
+
+#: Largest memory, in bytes, of the per-step arrays an episode holds (times, forces).
+MAX_EPISODE_MEMORY = 2 * 2**30
+
+
+def _check_horizon(horizon: Any, m: int) -> int:
+    """``horizon`` as an int, refusing one whose per-step arrays exceed the memory bound.
+
+    Each step holds its time and force (float64) and the force as a list of
+    floats: about :math:`64 + 64 m` bytes with the sampling's temporaries.
+    """
+    integral = isinstance(horizon, (int, np.integer)) or (
+        isinstance(horizon, (float, np.floating)) and math.isfinite(horizon)
+        and float(horizon).is_integer()
+    )
+    if isinstance(horizon, (bool, np.bool_)) or not integral or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1; found {horizon!r}")
+    horizon = int(horizon)
+    per_step = 64 + 64 * m
+    largest = MAX_EPISODE_MEMORY // per_step - 1
+    if horizon > largest:
+        raise ValueError(
+            f"horizon = {horizon} steps would need about {(horizon + 1) * per_step / 2**30:.1f} "
+            f"GiB for the episode's times and forces, more than the "
+            f"{MAX_EPISODE_MEMORY / 2**30:g} GiB limit "
+            f"(spd_envs.mass_spring_damper.MAX_EPISODE_MEMORY); use horizon <= {largest}"
+        )
+    return horizon
 
 
 # ---------------------------------------------------------------------------
@@ -265,9 +295,7 @@ def _from_lists(w: list[float], vecs: list[list[float]]) -> NDArray[np.float64]:
 
 
 def _positive(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not np.isscalar(value) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
-    return float(value)
+    return positive_float(value, name)
 
 
 def _non_negative(value: Any, name: str) -> float:
@@ -488,9 +516,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             self._reference_log = _apply(ref, np.log)
         if horizon is None:
             horizon = DEFAULT_HORIZON if reference is None else self._reference_log.shape[0]
-        if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
-            raise ValueError(f"horizon must be an integer >= 1; found {horizon!r}")
-        self.horizon = int(horizon)
+        self.horizon = _check_horizon(horizon, m)
         if self._reference_log is not None and self._reference_log.shape[0] < self.horizon:
             raise ValueError(
                 f"reference must hold at least horizon = {self.horizon} stiffness matrices, "
@@ -535,6 +561,11 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         """Start at rest at the rest position (or at ``options``) and draw the forces."""
         super().reset(seed=seed)
         m = self.dim
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(
+                "options must be None or a dict with keys 'position' and/or 'velocity' "
+                f"(each a ({m},) array); found {type(options).__name__} {options!r:.60}"
+            )
         options = {} if options is None else dict(options)
         unknown = set(options) - {"position", "velocity"}
         if unknown:
@@ -543,8 +574,8 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             )
         state = {}
         for key, default in (("position", self.rest_position), ("velocity", np.zeros(m))):
-            value = np.array(options.get(key, default), dtype=np.float64)
-            if value.shape != (m,) or not np.all(np.isfinite(value)):
+            value = real_array(options.get(key, default), f"options[{key!r}]")
+            if value.shape != (m,):
                 raise ValueError(f"options[{key!r}] must be a finite ({m},) array; found {value!r}")
             state[key] = value
         self._position = state["position"].tolist()

@@ -47,6 +47,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs import Demonstration
+from spd_envs._validation import positive_float, positive_int
 
 __all__ = [
     "INSTALL_HINT",
@@ -134,13 +135,9 @@ def _raw(name: str) -> tuple[NDArray, NDArray, NDArray]:
 def _check_samples(n_samples: int | None) -> int:
     if n_samples is None:
         return N_NATIVE
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)):
-        raise ValueError(f"n_samples must be an integer >= 3 or None; found {n_samples!r}")
-    if n_samples < 3:
-        raise ValueError(
-            f"n_samples must be >= 3 (the methods need three samples); found {n_samples}"
-        )
-    return int(n_samples)
+    return positive_int(
+        n_samples, "n_samples", minimum=3, remedy="the methods need three samples; or None"
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,9 +315,7 @@ class PlanarArm:
                 raise ValueError(
                     f"{name} must be a finite number {expected}; found {getattr(self, name)!r}"
                 )
-        max_iter = self.max_iter
-        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-            raise ValueError(f"max_iter must be an integer >= 1; found {self.max_iter!r}")
+        positive_int(self.max_iter, "max_iter")
 
     def hand_targets(self, positions: ArrayLike) -> NDArray[np.float64]:
         """:math:`x = o + s p` for LASA positions ``(..., 2)``."""
@@ -553,7 +548,7 @@ def manipulability_demos(
         letter outside the workspace of ``arm``).
     """
     arm = PlanarArm() if arm is None else arm
-    if not np.isfinite(cond_threshold) or cond_threshold <= 1:
+    if positive_float(cond_threshold, "cond_threshold") <= 1:
         raise ValueError(f"cond_threshold must be a finite number > 1; found {cond_threshold!r}")
     shape = load_shape(name, n_samples)
     q_path = _path_configurations(name, arm)
@@ -663,8 +658,7 @@ def stiffness_demos(
         ``n_near_singular`` and the parameters.
     """
     for label, value in (("k_min", k_min), ("k_max", k_max), ("reg", reg)):
-        if not np.isfinite(value) or value <= 0:
-            raise ValueError(f"{label} must be a finite number > 0; found {value!r}")
+        positive_float(value, label)
     if k_min >= k_max:
         raise ValueError(f"k_min must be < k_max; found k_min={k_min!r}, k_max={k_max!r}")
     shape = load_shape(name, n_samples)

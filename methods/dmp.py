@@ -25,6 +25,7 @@ eqs. (3), (12)-(15) and (17) of the paper, with the scaled velocity :math:`z` as
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -102,6 +103,14 @@ class SPDDMP(Policy):
         Times of the first demonstration, the default time grid.
     tau_ : float
         Duration of the first demonstration, the default :math:`\\tau`.
+
+    The fitted attributes are the model's state: what is assigned to them
+    (or changed in place), and the hyper-parameters as they are now, is what
+    :meth:`reproduce` and :meth:`reset` run, after validation (a wrong
+    shape, a non-finite or complex value or a matrix that is not SPD is a
+    :class:`ValueError` naming the attribute). A change after :meth:`reset`
+    makes the next :meth:`act` raise :class:`RuntimeError`: call
+    :meth:`reset` again.
 
     Notes
     -----
@@ -243,6 +252,11 @@ class SPDDMP(Policy):
     def _restore(self) -> None:
         """Validate the attributes read by :meth:`load` (and derive the rest)."""
         self._model()
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the fitted policy (validated first) to ``path``; see :meth:`Policy.save`."""
+        self._model()
+        super().save(path)
 
     def _model(self) -> _Model:
         """The validated model the fitted attributes and hyper-parameters describe.

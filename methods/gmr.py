@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -84,6 +85,11 @@ class RiemannianGMR(Policy):
     converged_ : bool
     t_ : ndarray, shape (T,)
         Times of the first demonstration, the default grid of :meth:`reproduce`.
+
+    The fitted attributes are the model's state: what is assigned to them
+    (or changed in place) is what :meth:`predict`, :meth:`reproduce` and
+    :meth:`act` run, validated whenever it changed (:attr:`params_`); saved
+    files are validated the same way when loaded.
 
     Notes
     -----
@@ -279,6 +285,11 @@ class RiemannianGMR(Policy):
         """Validate the hyper-parameters and attributes read by :meth:`load`."""
         self._check_params()
         _ = self.params_
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the fitted policy (validated first) to ``path``; see :meth:`Policy.save`."""
+        self._restore()
+        super().save(path)
 
     # ------------------------------------------------------------------ regression
 

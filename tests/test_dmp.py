@@ -555,3 +555,11 @@ def test_a_phase_decay_too_fast_for_float64_names_alpha_x(demo):
 def test_fit_of_something_else_than_demonstrations(demos):
     with pytest.raises(ValueError, match="demos must be a spd_envs.Demonstration or a sequence"):
         SPDDMP().fit(demos)
+
+
+def test_an_edited_model_is_validated_before_it_is_saved(dmp, tmp_path):
+    edited = copy.deepcopy(dmp)
+    edited.weights_ = edited.weights_[:, :2]
+    with pytest.raises(ValueError, match="weights_ must have shape"):
+        edited.save(tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 import pytest
 
 import methods
 from methods import GoalSwitchingNotSupported, NotFittedError, RiemannianGMR
+from methods.base import METADATA_KEY
 from methods.benchmark_gmr import REFERENCE_ERRORS
 from spd_envs import Demonstration
 from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
@@ -261,12 +263,19 @@ def test_bad_files_are_refused_at_load(fitted, tmp_path, change, match):
 
 
 def test_bad_saved_hyper_parameters_are_refused_at_load(fitted, tmp_path):
-    path = tmp_path / "gmr.npz"
-    bad = copy.deepcopy(fitted)
-    bad.gmr_tol = -1.0
-    bad.save(path)
+    path = _corrupted(fitted, tmp_path)
+    with np.load(path) as data:
+        content = dict(data)
+    meta = json.loads(str(content[METADATA_KEY][()]))
+    meta["params"]["gmr_tol"] = -1.0
+    content[METADATA_KEY] = np.array(json.dumps(meta))
+    np.savez(path, **content)
     with pytest.raises(ValueError, match="gmr_tol must be a finite number > 0"):
         methods.load(path)
+    bad = copy.deepcopy(fitted)
+    bad.gmr_tol = -1.0
+    with pytest.raises(ValueError, match="gmr_tol"):
+        bad.save(tmp_path / "other.npz")
 
 
 @pytest.mark.parametrize("t", [[1e300], [-1e300], [0.0, 1e8]])
@@ -275,3 +284,11 @@ def test_query_times_beyond_float64_are_a_clear_error(fitted, t):
         fitted.reproduce(t=t)
     with pytest.raises(ValueError, match="breaks down"):
         fitted.predict(t, return_cov=True)
+
+
+def test_an_edited_model_is_validated_before_it_is_saved(fitted, tmp_path):
+    edited = copy.deepcopy(fitted)
+    edited.priors_ = edited.priors_ * 3
+    with pytest.raises(ValueError, match="priors_ must be positive and sum to 1"):
+        edited.save(tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()

@@ -448,7 +448,13 @@ class _Lock:
         if fcntl is None:  # no flock (Windows): runs are not serialized
             return
         for _ in range(10):
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise OutputFolderError(
+                    f"output folder {str(out)!r} cannot be locked ({str(self.path)!r}: "
+                    f"{exc.strerror or exc}); choose a writable --out"
+                ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -480,6 +486,10 @@ class _Lock:
             pass
         os.close(self.fd)
         self.fd = None
+
+    def __del__(self) -> None:
+        # an OutputFolder dropped without being entered must not keep its folder locked
+        self.release()
 
 
 class OutputFolder:

@@ -14,7 +14,7 @@ from methods._riemannian_gmm import (
     fit_gmm,
     gmr,
 )
-from methods._validation import positive_float, positive_int, real_array
+from methods._validation import one_of, positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs.demonstration import check_times
@@ -148,14 +148,10 @@ class RiemannianGMR(Policy):
         positive_int(self.max_iter, "max_iter")
         positive_float(self.tol, "tol")
         positive_float(self.reg, "reg", allow_zero=True)
-        if self.init not in _INITS:
-            raise ValueError(f"init must be one of {_INITS}; found {self.init!r}")
-        if self.random_state is not None and (
-            isinstance(self.random_state, bool)
-            or not isinstance(self.random_state, (int, np.integer))
-        ):
-            raise ValueError(
-                f"random_state must be None or an int seed; found {self.random_state!r}"
+        one_of(self.init, "init", _INITS)
+        if self.random_state is not None:
+            positive_int(
+                self.random_state, "random_state", minimum=0, remedy="or None (no seed)"
             )
         positive_int(self.mean_max_iter, "mean_max_iter")
         positive_float(self.mean_tol, "mean_tol")

@@ -197,3 +197,10 @@ def test_the_sigterm_handler_is_restored_after_the_run(tmp_path):
             os.kill(os.getpid(), signal.SIGTERM)
     assert signal.getsignal(signal.SIGTERM) is before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+def test_a_dropped_output_folder_releases_its_lock(tmp_path):
+    out = tmp_path / "results"
+    report.OutputFolder(out)  # never entered, never closed
+    report.OutputFolder(out).close()
+    assert list(tmp_path.iterdir()) == []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -13,9 +14,11 @@ from methods._riemannian_gmm import (
     fit_gmm,
     gmr,
 )
-from methods._validation import positive_float, positive_int
+from methods._validation import one_of, positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
+from spd_envs.demonstration import check_times
+from spd_envs.manifold import check_spd
 
 __all__ = ["RiemannianGMR"]
 
@@ -83,6 +86,11 @@ class RiemannianGMR(Policy):
     t_ : ndarray, shape (T,)
         Times of the first demonstration, the default grid of :meth:`reproduce`.
 
+    The fitted attributes are the model's state: what is assigned to them
+    (or changed in place) is what :meth:`predict`, :meth:`reproduce` and
+    :meth:`act` run, validated whenever it changed (:attr:`params_`); saved
+    files are validated the same way when loaded.
+
     Notes
     -----
     ``K`` is ``n_states`` unless a component lost all its samples during EM
@@ -140,14 +148,10 @@ class RiemannianGMR(Policy):
         positive_int(self.max_iter, "max_iter")
         positive_float(self.tol, "tol")
         positive_float(self.reg, "reg", allow_zero=True)
-        if self.init not in _INITS:
-            raise ValueError(f"init must be one of {_INITS}; found {self.init!r}")
-        if self.random_state is not None and (
-            isinstance(self.random_state, bool)
-            or not isinstance(self.random_state, (int, np.integer))
-        ):
-            raise ValueError(
-                f"random_state must be None or an int seed; found {self.random_state!r}"
+        one_of(self.init, "init", _INITS)
+        if self.random_state is not None:
+            positive_int(
+                self.random_state, "random_state", minimum=0, remedy="or None (no seed)"
             )
         positive_int(self.mean_max_iter, "mean_max_iter")
         positive_float(self.mean_tol, "mean_tol")
@@ -207,9 +211,81 @@ class RiemannianGMR(Policy):
 
     @property
     def params_(self) -> GMMParams:
-        """The fitted parameters as one :class:`~methods._riemannian_gmm.GMMParams`."""
+        """The fitted parameters as one :class:`~methods._riemannian_gmm.GMMParams`.
+
+        Built from the fitted attributes as they are now (assigned or edited
+        in place), validated whenever they changed since the last call.
+
+        Raises
+        ------
+        ValueError
+            If an attribute has the wrong shape, is not finite, or a prior or
+            covariance is not positive (definite).
+        """
         self._check_fitted()
-        return GMMParams(self.priors_, self.means_t_, self.means_X_, self.covariances_)
+        current = tuple(getattr(self, name) for name in self._fitted_attributes)
+        cached = self.__dict__.get("_validated")
+        if cached is not None and all(_same(a, b) for a, b in zip(cached[0], current)):
+            return cached[1]
+        params, copies = self._validate_fitted()
+        self._validated = (copies, params)
+        return params
+
+    def _validate_fitted(self) -> tuple[GMMParams, tuple]:
+        """Check every fitted attribute; return the parameters and copies of all."""
+        priors = real_array(self.priors_, "priors_")
+        if priors.ndim != 1 or priors.size == 0:
+            raise ValueError(f"priors_ must have shape (K,) with K >= 1; found {priors.shape}")
+        k = priors.size
+        if np.any(priors <= 0) or abs(priors.sum() - 1.0) > 1e-9 * k:
+            raise ValueError(
+                f"priors_ must be positive and sum to 1; found min {priors.min():.3g}, sum "
+                f"{priors.sum():.12g} (normalize them, or drop empty components)"
+            )
+        means_t = real_array(self.means_t_, "means_t_")
+        if means_t.shape != (k,):
+            raise ValueError(
+                f"means_t_ must have shape (K,) = ({k},), one per prior; found {means_t.shape}"
+            )
+        means_x = check_spd(real_array(self.means_X_, "means_X_"), "means_X_")
+        if means_x.ndim != 3 or means_x.shape[0] != k:
+            raise ValueError(
+                f"means_X_ must have shape (K, m, m) with K = {k}; found {means_x.shape}"
+            )
+        m = means_x.shape[-1]
+        d = 1 + m * (m + 1) // 2
+        cov = real_array(self.covariances_, "covariances_")
+        if cov.shape != (k, d, d):
+            raise ValueError(
+                f"covariances_ must have shape (K, d, d) = ({k}, {d}, {d}), d = 1 + m (m + 1) / 2 "
+                f"for {m}x{m} means; found {cov.shape}"
+            )
+        cov = check_spd(cov, "covariances_")
+        loglik = real_array(self.loglik_, "loglik_")
+        n_iter = self.n_iter_
+        if isinstance(n_iter, (bool, np.bool_)) or not isinstance(n_iter, (int, np.integer)):
+            raise ValueError(f"n_iter_ must be an integer >= 0; found {n_iter!r}")
+        if n_iter < 0 or loglik.shape != (n_iter + 1,):
+            raise ValueError(
+                f"loglik_ must have shape (n_iter_ + 1,) with n_iter_ >= 0; found n_iter_ = "
+                f"{n_iter} and loglik_ of shape {loglik.shape}"
+            )
+        if not isinstance(self.converged_, (bool, np.bool_)):
+            raise ValueError(f"converged_ must be True or False; found {self.converged_!r}")
+        t = check_times(real_array(self.t_, "t_"), "t_")
+        params = GMMParams(priors, means_t, means_x, cov)
+        copies = (priors, means_t, means_x, cov, loglik, int(n_iter), bool(self.converged_), t)
+        return params, copies
+
+    def _restore(self) -> None:
+        """Validate the hyper-parameters and attributes read by :meth:`load`."""
+        self._check_params()
+        _ = self.params_
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the fitted policy (validated first) to ``path``; see :meth:`Policy.save`."""
+        self._restore()
+        super().save(path)
 
     # ------------------------------------------------------------------ regression
 
@@ -235,15 +311,31 @@ class RiemannianGMR(Policy):
         cov : ndarray, shape (T, n, n)
             Only with ``return_cov``.
         """
-        self._check_fitted()
+        params = self.params_
+        self._check_params()
         times = _as_times(t)
-        mean, cov, _ = gmr(
-            times,
-            self.params_,
-            max_iter=self.gmr_max_iter,
-            tol=self.gmr_tol,
-            return_cov=return_cov,
-        )
+        try:
+            # overflow far outside the training range shows as NaN responsibilities
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                mean, cov, _ = gmr(
+                    times,
+                    params,
+                    max_iter=self.gmr_max_iter,
+                    tol=self.gmr_tol,
+                    return_cov=return_cov,
+                )
+            ok = np.all(np.isfinite(mean)) and (cov is None or np.all(np.isfinite(cov)))
+        except (FloatingPointError, IndexError, np.linalg.LinAlgError):
+            ok = False
+        if not ok:
+            lo, hi = float(self.t_[0]), float(self.t_[-1])
+            far = float(np.max(np.maximum(lo - times, times - hi)))
+            raise ValueError(
+                f"t: the GMR prediction breaks down (overflow or loss of precision) at query "
+                f"times up to {far:.3g} s outside the training range [{lo:g}, {hi:g}] s, "
+                "where the regression line of the boundary component leaves the range of "
+                "float64 SPD matrices; query times nearer the demonstrations"
+            )
         return (mean, cov) if return_cov else mean
 
     def reproduce(
@@ -279,7 +371,7 @@ class RiemannianGMR(Policy):
         """
         if goal is not None:
             self._refuse_goal_switching("reset(goal=...)")
-        self._check_fitted()
+        _ = self.params_
         self._dt = positive_float(dt, "dt")
         self._step = 0
 
@@ -308,3 +400,16 @@ def _as_times(t: ArrayLike) -> NDArray[np.float64]:
     if not np.all(np.isfinite(times)):
         raise ValueError("t must be finite; found NaN or inf (query finite times)")
     return times
+
+
+def _same(copy: object, value: object) -> bool:
+    """Whether ``value`` still equals the validated ``copy`` (NaN never does)."""
+    if type(value) is np.ndarray and value.shape == np.shape(copy):
+        return value.dtype == np.asarray(copy).dtype and value.tobytes() == copy.tobytes()
+    flags = (bool, np.bool_)
+    if isinstance(value, flags) or isinstance(copy, flags):
+        return isinstance(value, flags) and isinstance(copy, flags) and bool(value) == copy
+    try:
+        return bool(np.array_equal(copy, value))
+    except (TypeError, ValueError):
+        return False

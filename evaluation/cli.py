@@ -41,18 +41,10 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-from evaluation import lasa_cli
+import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
+import evaluation.lasa_experiment  # noqa: F401 - registers lasa
+from evaluation import registry
 from spd_envs import __version__
-
-#: Experiments the command can run, in the order ``all`` runs them.
-EXPERIMENTS: dict[str, str] = {
-    "reproduce": "learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
-    "goal-switch": "switch the goal by 90 degrees at the middle of the movement (Figs. 3, 4)",
-    "compare": "SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
-    "lasa": lasa_cli.DESCRIPTION,
-}
-#: Experiments that ``all`` leaves out (optional extras, long runs).
-NOT_IN_ALL: tuple[str, ...] = ("lasa",)
 
 DEFAULT_OUT = "spd-eval-results"
 DEFAULT_FORMATS = ("csv", "markdown")
@@ -84,14 +76,16 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``spd-eval``."""
-    experiments = "\n".join(f"  {k:<12} {v}" for k, v in EXPERIMENTS.items())
+    known = registry.experiments()
+    experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
+    in_all = [k for k, e in known.items() if e.in_all]
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
             "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
-            f"experiments:\n{experiments}\n  {'all':<12} the three above (the default)\n"
+            f"experiments:\n{experiments}\n  {'all':<12} {', '.join(in_all)} (the default)\n"
             f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)"
         ),
         epilog=(
@@ -105,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument(
         "experiments", nargs="*", metavar="EXPERIMENT",
-        help=f"experiments to run: {', '.join(EXPERIMENTS)} or all (default: all)",
+        help=f"experiments to run: {', '.join(known)} or all (default: all)",
     )
     parser.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR",
@@ -142,7 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not draw the PNG figures (which need spd-dmp[plot])")
     parser.add_argument("--quick", action="store_true",
                         help="few timing repeats and one seed: a few seconds, for tests")
-    lasa_cli.add_arguments(parser)
+    for name, exp in known.items():
+        if exp.add_arguments is not None:
+            exp.add_arguments(parser.add_argument_group(f"{name} experiment"))
     return parser
 
 
@@ -168,16 +164,17 @@ class Progress:
 
 
 def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[str]:
-    unknown = [n for n in names if n not in EXPERIMENTS and n != "all"]
+    known = registry.experiments()
+    unknown = [n for n in names if n not in known and n != "all"]
     if unknown:
         parser.error(
             f"unknown experiment(s) {', '.join(map(repr, unknown))}; "
-            f"choose from {', '.join(EXPERIMENTS)} or all"
+            f"choose from {', '.join(known)} or all"
         )
     chosen = [n for n in names if n != "all"]
     if not names or "all" in names:
-        chosen = [n for n in EXPERIMENTS if n not in NOT_IN_ALL] + chosen
-    return [n for n in EXPERIMENTS if n in chosen]
+        chosen = [n for n, e in known.items() if e.in_all] + chosen
+    return [n for n in known if n in chosen]
 
 
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
@@ -211,10 +208,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_backend(args.backend, args.scheduler)
         except (ValueError, MissingExtraError) as exc:
             parser.error(str(exc))
-        args.lasa_options = {}
-        if "lasa" in experiments:
+        args.options = {}
+        for name in experiments:
+            hook = registry.experiment(name).options
             try:
-                args.lasa_options = lasa_cli.options(args)
+                args.options[name] = hook(args) if hook is not None else {}
             except (ValueError, ImportError) as exc:
                 parser.error(str(exc))
         seeds = args.seeds
@@ -250,10 +248,9 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
             for name in experiments:
                 progress.label = name
                 tic = time.perf_counter()
-                result = exp.run_experiment(
+                result = registry.run_experiment(
                     name, settings, seeds=seeds, n_jobs=args.n_jobs, backend=args.backend,
-                    scheduler=args.scheduler, progress=progress,
-                    **(args.lasa_options if name == "lasa" else {}),
+                    scheduler=args.scheduler, progress=progress, **args.options[name],
                 )
                 written, missing = write_tables(result.tables, folder, ["csv"])
                 more, missing2 = write_tables(result.summary, folder, args.formats, result.notes)

@@ -19,58 +19,33 @@ call at a time. The settings live in :mod:`evaluation.settings`.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+import methods
 from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
 from evaluation.timing import time_call
-from spd_envs import manifold
+from methods import registry
+from spd_envs import demos, manifold
 
 __all__ = [
-    "EXPERIMENTS",
-    "ExperimentResult",
     "compare",
     "demonstration",
     "demonstration_seed",
     "goal_switch",
     "make_policy",
     "method_names",
+    "policy_params",
     "reproduce",
     "rotate_goal",
-    "run_experiment",
 ]
-
-
-@dataclass
-class ExperimentResult:
-    """What one experiment returns.
-
-    Attributes
-    ----------
-    name : str
-        ``"reproduce"``, ``"goal-switch"`` or ``"compare"``.
-    tables : dict of str to pandas.DataFrame
-        Tidy tables, written as ``<name>.csv`` (one row per method x setting x
-        seed for the summaries, per sample for ``*_per_time`` and ``*_profiles``).
-    summary : dict of str to pandas.DataFrame
-        The tables printed by ``spd-eval`` (means over seeds), also written as
-        Markdown and LaTeX.
-    notes : dict of str to str
-        One line per summary table saying how it was measured.
-    """
-
-    name: str
-    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    summary: dict[str, pd.DataFrame] = field(default_factory=dict)
-    notes: dict[str, str] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- building blocks
@@ -100,12 +75,7 @@ def demonstration(settings: Settings, seed: int) -> Any:
     ``settings.demo_params`` sets its own ``seed``), with the other arguments
     from ``settings.demo_params``.
     """
-    from spd_envs import demos
-
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
-
-
-_GMR = re.compile(r"gmr-(\d+)$")
 
 
 def method_names(settings: Settings) -> list[str]:
@@ -113,29 +83,38 @@ def method_names(settings: Settings) -> list[str]:
     return [f"gmr-{k}" for k in settings.gmr_states] + ["spd-dmp"]
 
 
-def make_policy(method: str, settings: Settings, random_state: int | None = None) -> Any:
-    """An unfitted policy: ``"spd-dmp"`` or ``"gmr-<n_states>"``.
+def policy_params(
+    spec: str, settings: Settings, random_state: int | None = None
+) -> dict[str, Any]:
+    """Keyword arguments of :func:`methods.make` for ``spec`` under ``settings``.
+
+    ``random_state`` (where the method takes one), then the method's
+    hyper-parameters in ``settings`` (``dmp_params``, ``gmr_params`` or
+    ``method_params[name]``), then the spec's own (``n_states=4`` of ``"gmr-4"``).
+    """
+    name, spec_params = methods.parse_spec(spec)
+    params: dict[str, Any] = {}
+    if random_state is not None and registry.accepts(name, "random_state"):
+        params["random_state"] = random_state
+    params.update(settings.params_of(name))
+    params.update(spec_params)
+    return params
+
+
+def make_policy(spec: str, settings: Settings, random_state: int | None = None) -> Any:
+    """An unfitted policy of the method ``spec`` (``"spd-dmp"``, ``"gmr-4"``, ...).
 
     Parameters
     ----------
-    method : str
+    spec : str
+        A method spec of :func:`methods.parse_spec`.
     settings : Settings
-        ``dmp_params`` / ``gmr_params`` hold the hyper-parameters.
+        Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
     random_state : int, optional
-        Seed of the GMM's initialization (from the trial's stream).
+        Seed from the trial's stream, for methods that draw random numbers.
     """
-    if method == "spd-dmp":
-        from methods import SPDDMP
-
-        return SPDDMP(**settings.dmp_params)
-    match = _GMR.match(method)
-    if match is None:
-        raise ValueError(f"method must be 'spd-dmp' or 'gmr-<n_states>'; found {method!r}")
-    from methods import RiemannianGMR
-
-    params = {"n_states": int(match.group(1)), "random_state": random_state,
-              **settings.gmr_params}
-    return RiemannianGMR(**params)
+    name, _ = methods.parse_spec(spec)
+    return methods.make(name, **policy_params(spec, settings, random_state))
 
 
 def rotate_goal(goal: np.ndarray, angle: float) -> np.ndarray:
@@ -175,8 +154,6 @@ def _episode(
     reward is minus the Log-Euclidean distance to it; ``settings.env_params``
     override.
     """
-    from spd_envs import demos
-
     recording = _demo_kwargs(settings, seed)
     params = {
         "force": recording.get("force", demos.DEFAULT_FORCE),
@@ -403,11 +380,11 @@ def _compare_trial(
     demo = demonstration(settings, seed)
     policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     err = error_table(demo.X, policy.reproduce(), t=demo.t)
-    match = _GMR.match(method)
+    name, spec_params = methods.parse_spec(method)
     row = {
         "method": method,
-        "model": "SPD-DMP" if match is None else "GMM/GMR",
-        "n_states": int(match.group(1)) if match else None,
+        "model": methods.label(name),
+        "n_states": spec_params.get("n_states"),
         "seed": seed,
         **err.summary.iloc[0],
         "goal_switching": bool(policy.supports_goal_switching),
@@ -513,26 +490,15 @@ def compare(
     return out
 
 
-def lasa(settings: Settings | None = None, **kwargs: Any) -> ExperimentResult:
-    """LASA handwriting skills: :func:`evaluation.lasa_experiment.lasa` (spd-dmp[lasa])."""
-    from evaluation.lasa_experiment import lasa as run
-
-    return run(settings, **kwargs)
-
-
-#: Experiments by their command-line name, in the order ``all`` runs them.
-EXPERIMENTS: dict[str, Callable[..., ExperimentResult]] = {
-    "reproduce": reproduce,
-    "goal-switch": goal_switch,
-    "compare": compare,
-    "lasa": lasa,
-}
-
-
-def run_experiment(name: str, settings: Settings | None = None, **kwargs: Any) -> ExperimentResult:
-    """Run one experiment by its command-line name (see :data:`EXPERIMENTS`)."""
-    try:
-        fn = EXPERIMENTS[name]
-    except KeyError:
-        raise ValueError(f"experiment must be one of {list(EXPERIMENTS)}; found {name!r}") from None
-    return fn(settings, **kwargs)
+register_experiment(
+    "reproduce", reproduce, in_all=True,
+    help="learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
+)
+register_experiment(
+    "goal-switch", goal_switch, in_all=True,
+    help="switch the goal by 90 degrees at the middle of the movement (Figs. 3, 4)",
+)
+register_experiment(
+    "compare", compare, in_all=True,
+    help="SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
+)

@@ -37,6 +37,7 @@ time, on the first ``timing_shapes`` shapes.
 
 from __future__ import annotations
 
+import argparse
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -46,9 +47,9 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import lasa as lasa_data
-from evaluation.experiments import ExperimentResult
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
@@ -497,12 +498,84 @@ def lasa(
     demos: Sequence[int] | None = None,
     **kwargs: Any,
 ) -> ExperimentResult:
-    """:func:`run_lasa` called as :func:`evaluation.experiments.run_experiment` calls.
+    """:func:`run_lasa` called as :func:`evaluation.registry.run_experiment` calls.
 
     The data and the default methods are deterministic, so only the first
     seed is used.
     """
     return run_lasa(shapes, kinds, demos, seed=int(list(seeds)[0]), settings=settings, **kwargs)
+
+
+# --------------------------------------------------------------------------- spd-eval lasa
+
+KIND_CHOICES = ("manipulability", "stiffness")
+
+
+def _demo_index(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a demonstration index 0-6, found {text!r}"
+        ) from None
+    if not 0 <= value <= 6:
+        raise argparse.ArgumentTypeError(f"demonstration indices are 0-6, found {value}")
+    return value
+
+
+def add_arguments(group: Any) -> None:
+    """Add ``--shapes``, ``--kind``, ``--demos`` and ``--samples`` to ``group``."""
+    group.add_argument("--shapes", nargs="+", metavar="SHAPE",
+                       help="LASA shapes (default: all 30; with --quick: Sshape Zshape heee)")
+    group.add_argument("--kind", nargs="+", choices=KIND_CHOICES, metavar="KIND",
+                       help="manipulability and/or stiffness (default: both)")
+    group.add_argument("--demos", nargs="+", type=_demo_index, metavar="K",
+                       help="demonstrations used, 0-6 (default: all 7)")
+    group.add_argument("--samples", type=int, metavar="T",
+                       help="samples per demonstration after resampling (default: 100, "
+                       "with --quick: 60; SPD-DMP's default gains need about 60 or more)")
+
+
+def options(args: argparse.Namespace) -> dict[str, Any]:
+    """Validated keyword arguments of :func:`lasa` from the parsed command line.
+
+    Raises
+    ------
+    ImportError
+        Without the optional extra ``lasa`` (the message gives the install command).
+    ValueError
+        On an unknown shape, repeated values or too few samples.
+    """
+    names = lasa_data.shape_names()
+    shapes = args.shapes
+    if shapes is not None:
+        unknown = [s for s in shapes if s not in names]
+        if unknown or len(set(shapes)) != len(shapes):
+            raise ValueError(
+                f"--shapes must be distinct LASA shapes from {names}; found {shapes}"
+            )
+    elif args.quick:
+        shapes = list(DEFAULT_FIGURE_SHAPES)
+    for flag, values in (("--kind", args.kind), ("--demos", args.demos)):
+        if values is not None and len(set(values)) != len(values):
+            raise ValueError(f"{flag} values must be distinct; found {values}")
+    samples = args.samples if args.samples is not None else (60 if args.quick else 100)
+    if samples < 3:
+        raise ValueError(f"--samples must be >= 3; found {samples}")
+    return {
+        "shapes": shapes,
+        "kinds": args.kind,
+        "demos": args.demos,
+        "n_samples": samples,
+        "timing_repeat": 1 if args.quick else 3,
+    }
+
+
+register_experiment(
+    "lasa", lasa, add_arguments=add_arguments, options=options,
+    help="LASA handwriting skills (manipulability, stiffness): SPD-DMP vs GMR 4/7/10, "
+    "leave-one-out (needs spd-dmp[lasa]; not run by all)",
+)
 
 
 # --------------------------------------------------------------------------- figures

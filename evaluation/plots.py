@@ -28,6 +28,7 @@ __all__ = [
     "figure_goal_switch_ellipses",
     "figure_reproduce_distances",
     "figure_reproduce_ellipses",
+    "register_figures",
     "require_matplotlib",
     "write_figures",
 ]
@@ -244,6 +245,45 @@ def _lasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
     return getattr(lasa_experiment, name)(tables)
 
 
+def register_figures(
+    experiment: str,
+    figures: list[tuple[str, Callable[..., Any], bool]],
+    *,
+    overwrite: bool = False,
+) -> None:
+    """Register the figures ``spd-eval`` draws for ``experiment``.
+
+    Parameters
+    ----------
+    experiment : str
+        The experiment's registered name.
+    figures : list of (str, callable, bool)
+        ``(file stem, fn, takes_every)``: ``fn(tables)`` or, when
+        ``takes_every``, ``fn(tables, every)`` returns a matplotlib Figure,
+        saved as ``<stem>.png``.
+    overwrite : bool
+        Replace figures registered earlier for ``experiment``.
+
+    Raises
+    ------
+    ValueError
+        On figures already registered for ``experiment``, or malformed entries.
+    """
+    if experiment in FIGURES and not overwrite:
+        raise ValueError(
+            f"figures of experiment {experiment!r} are already registered; pass "
+            "overwrite=True to replace them"
+        )
+    for item in figures:
+        if not (isinstance(item, tuple) and len(item) == 3 and isinstance(item[0], str)
+                and callable(item[1])):
+            raise ValueError(
+                "figures must be (file stem, function, takes_every) tuples; "
+                f"found {item!r}"
+            )
+    FIGURES[experiment] = list(figures)
+
+
 def write_figures(
     experiment: str, tables: dict[str, pd.DataFrame], folder: str | os.PathLike, every: int = 20
 ) -> list[Path]:
@@ -256,7 +296,7 @@ def write_figures(
     """
     require_matplotlib()
     written = []
-    for stem, fn, takes_every in FIGURES[experiment]:
+    for stem, fn, takes_every in FIGURES.get(experiment, []):
         fig = fn(tables, every) if takes_every else fn(tables)
         path = Path(folder) / f"{stem}.png"
         fig.savefig(path, dpi=120)

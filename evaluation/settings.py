@@ -1,7 +1,7 @@
 """Every setting of the paper's experiments, in one place.
 
 The paper gives no sample count, stiffness values, force profile, gains or
-repeat counts (PAPER_NOTES.md); the values chosen here are the package's, and
+repeat counts; the values chosen here are the package's, and
 :func:`dataclasses.asdict` of the :class:`Settings` in use is written to the
 JSON record of every ``spd-eval`` run.
 
@@ -55,6 +55,9 @@ class Settings:
     gmr_params : dict
         Other hyper-parameters of :class:`methods.RiemannianGMR`; ``random_state``
         is drawn per trial from the trial's seed.
+    method_params : dict of str to dict
+        Hyper-parameters of other registered methods, by registered name
+        (:func:`methods.available`); their defaults when absent.
     switch_fraction : float
         Goal switch at this fraction of the movement's duration (paper: the middle).
     switch_angle : float
@@ -62,7 +65,7 @@ class Settings:
         (paper: 90 degrees, so the vertically aligned goal becomes horizontal).
     goal_tolerance : float
         Log-Euclidean distance to the new goal within which the goal counts as
-        reached at the end (the SPD-DMP issue's target, 1e-3).
+        reached at the end (1e-3, the accuracy SPD-DMP is held to).
     timing_repeat, timing_warmup : int
         Timed repeats and untimed warm-up calls for learning and reproduction
         times (:func:`evaluation.timing.time_call`), measured one job at a time.
@@ -75,6 +78,7 @@ class Settings:
     dmp_params: dict[str, Any] = field(default_factory=dict)
     gmr_states: tuple[int, ...] = (1, 4, 7, 10)
     gmr_params: dict[str, Any] = field(default_factory=dict)
+    method_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     switch_fraction: float = 0.5
     switch_angle: float = math.pi / 2
     goal_tolerance: float = 1e-3
@@ -91,6 +95,11 @@ class Settings:
     def quick(cls) -> Settings:
         """``--quick``: the same experiments with few timing repeats (a few seconds)."""
         return replace(cls(), timing_repeat=2, timing_warmup=1)
+
+    def params_of(self, name: str) -> dict[str, Any]:
+        """Hyper-parameters of the registered method ``name`` (a name, not a spec)."""
+        builtin = {"spd-dmp": self.dmp_params, "gmr": self.gmr_params}.get(name, {})
+        return {**self.method_params.get(name, {}), **builtin}
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""

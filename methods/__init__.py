@@ -1,4 +1,10 @@
-"""Methods that learn SPD-valued skills, behind one :class:`Policy` interface."""
+"""Methods that learn SPD-valued skills, behind one :class:`Policy` interface.
+
+Every method is registered in :mod:`methods.registry` under a name
+(:func:`available` lists them) and built with :func:`make`; the built-in ones
+are registered here, others by their own module or through the entry-point
+group ``spd_dmp.methods``.
+"""
 
 from methods._dmp_numerics import StepSizeWarning
 from methods.base import (
@@ -10,6 +16,16 @@ from methods.base import (
 )
 from methods.dmp import SPDDMP
 from methods.gmr import RiemannianGMR
+from methods.registry import available, label, make, parse_spec, register
+
+
+def _gmr_label(params: dict) -> str:
+    states = params.get("n_states")
+    return "GMM/GMR" if states is None else f"GMM/GMR, {states} state{'s' * (states != 1)}"
+
+
+register("spd-dmp", SPDDMP, label="SPD-DMP")
+register("gmr", RiemannianGMR, label=_gmr_label, spec_param="n_states")
 
 __all__ = [
     "GoalSwitchingNotSupported",
@@ -19,5 +35,10 @@ __all__ = [
     "SPDDMP",
     "StepSizeWarning",
     "as_demonstrations",
+    "available",
+    "label",
     "load",
+    "make",
+    "parse_spec",
+    "register",
 ]

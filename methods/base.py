@@ -35,8 +35,6 @@ P = TypeVar("P", bound="Policy")
 METADATA_KEY = "__metadata__"
 FILE_FORMAT = "spd-dmp-policy"
 
-_REGISTRY: dict[str, type[Policy]] = {}
-
 
 class NotFittedError(RuntimeError):
     """A policy was used before :meth:`Policy.fit`."""
@@ -106,15 +104,11 @@ class Policy(ABC):
     """
 
     supports_goal_switching: ClassVar[bool] = False
-    #: Key of the method in saved files and in :func:`load`.
+    #: Key of the method in saved files: its name in :mod:`methods.registry`
+    #: (the registered name when left empty).
     method: ClassVar[str] = ""
     #: Learned attributes written by :meth:`save` (arrays or scalars).
     _fitted_attributes: ClassVar[tuple[str, ...]] = ()
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if cls.method and not inspect.isabstract(cls):
-            _REGISTRY[cls.method] = cls
 
     # ------------------------------------------------------------------ learning
 
@@ -216,7 +210,7 @@ class Policy(ABC):
             ) from None
         meta = {
             "format": FILE_FORMAT,
-            "method": self.method,
+            "method": _saved_key(type(self)),
             "version": __version__,
             "params": params,
             "attributes": list(self._fitted_attributes),
@@ -243,7 +237,41 @@ class Policy(ABC):
                 f"{os.fspath(path)!r} holds a {meta['method']!r} policy, not "
                 f"{cls.method!r}; use methods.load(path) to load any method"
             )
-        return _build(_REGISTRY[meta["method"]] if not cls.method else cls, meta, arrays)
+        return _build(_class_for(meta["method"]) if not cls.method else cls, meta, arrays)
+
+
+def _class_for(key: str) -> type[Policy]:
+    # methods.registry imports this module for Policy, so it is imported here
+    from methods import registry
+
+    return registry.policy_class(key)
+
+
+def _saved_key(cls: type[Policy]) -> str:
+    """The key :meth:`Policy.save` writes: ``cls.method``, else the registered name."""
+    from methods import registry
+
+    if cls.method:
+        key = cls.method
+    else:
+        names = [n for n in registry.available() if registry.entry(n).policy_class is cls]
+        if not names:
+            raise ValueError(
+                f"{cls.__name__} is not a registered method, so a saved file could not be "
+                f"loaded; register it with methods.register('name', {cls.__name__}) first"
+            )
+        key = names[0]
+    try:
+        found = _class_for(key)
+    except ValueError:
+        found = None
+    if found is not cls:
+        raise ValueError(
+            f"{cls.__name__} would be saved as method {key!r}, which loads as "
+            f"{getattr(found, '__name__', 'no registered class')}; register {cls.__name__} "
+            "with methods.register and give it its own `method` key"
+        )
+    return key
 
 
 def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
@@ -264,14 +292,14 @@ def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
     if not isinstance(meta, dict) or meta.get("format") != FILE_FORMAT:
         raise ValueError(f"{where} is not a saved spd-dmp policy (unknown format)")
     method = meta.get("method")
-    if method not in _REGISTRY:
-        raise ValueError(
-            f"{where} holds an unknown method {method!r}; known: {sorted(_REGISTRY)}"
-        )
+    try:
+        cls = _class_for(method)
+    except ValueError as exc:
+        raise ValueError(f"{where} holds an unknown method {method!r}: {exc}") from None
     listed = meta.get("attributes", [])
     if not isinstance(listed, list) or not all(isinstance(name, str) for name in listed):
         raise ValueError(f"{where} is not a valid spd-dmp policy file: bad attribute list")
-    expected = _REGISTRY[method]._fitted_attributes
+    expected = cls._fitted_attributes
     missing = [name for name in (*listed, *expected) if name not in arrays]
     if missing or not isinstance(meta.get("params"), dict):
         raise ValueError(f"{where} is incomplete: missing {missing or 'params'}")
@@ -297,4 +325,4 @@ def _build(cls: type[P], meta: dict[str, Any], arrays: dict[str, NDArray]) -> P:
 def load(path: str | os.PathLike) -> Policy:
     """Load any saved policy, dispatching on the method named in its metadata."""
     meta, arrays = _read(path)
-    return _build(_REGISTRY[meta["method"]], meta, arrays)
+    return _build(_class_for(meta["method"]), meta, arrays)

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import settings
 from standins import NoSwitchPolicy, ReplayPolicy
 
-from evaluation import experiments
+from methods import registry
 
 # Derandomized examples and no deadline: the suite gives the same result on
 # every run and every machine, so CI never flakes.
@@ -12,13 +12,17 @@ settings.register_profile("deterministic", derandomize=True, deadline=None, max_
 settings.load_profile("deterministic")
 
 
-def _standin(method, settings, random_state=None):
-    if method == "spd-dmp":
-        return ReplayPolicy()
-    return NoSwitchPolicy(scale=1.0 + 1.0 / int(method.split("-")[1]))
+def _gmr_standin(n_states=10, **ignored):
+    return NoSwitchPolicy(scale=1.0 + 1.0 / n_states)
 
 
 @pytest.fixture
 def standins(monkeypatch):
-    """Replace the experiments' policies by the closed-form stand-ins of standins.py."""
-    monkeypatch.setattr(experiments, "make_policy", _standin)
+    """Register the closed-form stand-ins of standins.py as ``spd-dmp`` and ``gmr``.
+
+    The registry is restored afterwards, so other tests see the real methods.
+    """
+    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
+    registry.register("spd-dmp", ReplayPolicy, label="SPD-DMP", overwrite=True)
+    registry.register("gmr", _gmr_standin, label=registry.entry("gmr").label,
+                      spec_param="n_states", overwrite=True)

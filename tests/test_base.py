@@ -53,6 +53,9 @@ class MeanPolicy(Policy):
         return self.mean_.copy()
 
 
+methods.register("test-mean", MeanPolicy, overwrite=True)
+
+
 @pytest.fixture
 def demo():
     t = 0.1 * np.arange(5)
@@ -83,11 +86,25 @@ def test_is_fitted_and_not_fitted_error(demo):
     assert policy.is_fitted
 
 
-def test_subclasses_with_a_method_are_registered():
-    from methods.base import _REGISTRY
+def test_saved_classes_are_found_through_the_registry():
+    from methods import registry
 
-    assert _REGISTRY["_test_mean"] is MeanPolicy
-    assert _REGISTRY["spd_dmp"] is methods.SPDDMP
+    assert registry.policy_class("_test_mean") is MeanPolicy
+    assert registry.policy_class("spd_dmp") is methods.SPDDMP
+    assert registry.policy_class("gmr") is methods.RiemannianGMR
+
+
+def test_an_unregistered_class_is_not_saved(tmp_path, demo):
+    class Unregistered(MeanPolicy):
+        method = ""
+
+    class Inheriting(MeanPolicy):
+        pass  # inherits the key "_test_mean", which loads as MeanPolicy
+
+    for cls in (Unregistered, Inheriting):
+        with pytest.raises(ValueError, match="register"):
+            cls().fit(demo).save(tmp_path / "p.npz")
+    assert not (tmp_path / "p.npz").exists()
 
 
 def test_goal_switching_is_refused_by_default(fitted):

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -6,17 +7,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import methods
-from evaluation import cli, plots, report
-from evaluation import experiments as E
+from evaluation import cli, plots, registry, report
 from evaluation.metrics import summary_columns
 from evaluation.parallel import MissingExtraError
 
 ROOT = Path(__file__).resolve().parents[1]
-needs_methods = pytest.mark.skipif(
-    not (hasattr(methods, "SPDDMP") and hasattr(methods, "RiemannianGMR")),
-    reason="needs methods.SPDDMP (issue 4) and methods.RiemannianGMR (issue 5)",
-)
 
 TABLES = {
     "reproduce": ["reproduce", "reproduce_per_time", "reproduce_profiles", "reproduce_episode",
@@ -122,8 +117,8 @@ def test_failing_experiment_leaves_nothing(tmp_path, monkeypatch, capsys, standi
     def boom(*args, **kwargs):
         raise RuntimeError("the cluster went away")
 
-    monkeypatch.setattr(E, "compare", boom)
-    monkeypatch.setitem(E.EXPERIMENTS, "compare", boom)
+    failing = dataclasses.replace(registry.experiment("compare"), func=boom)
+    monkeypatch.setitem(registry._EXPERIMENTS, "compare", failing)
     assert cli.main(["--quick", "--no-plots", "--out", str(tmp_path / "results")]) == 1
     assert list(tmp_path.iterdir()) == []
     assert "no output written" in capsys.readouterr().err
@@ -170,7 +165,6 @@ def test_module_entry_point():
     assert bad.returncode == 2 and "unknown experiment" in bad.stderr
 
 
-@needs_methods
 def test_quick_run_meets_the_spd_dmp_targets(tmp_path, capsys):
     out = tmp_path / "results"
     assert cli.main(["--quick", "--no-plots", "--out", str(out)]) == 0

@@ -2,16 +2,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import methods
 from evaluation import experiments as E
 from evaluation.metrics import summary_columns
+from evaluation.registry import run_experiment
 from evaluation.settings import PAPER_TABLE_I, Settings
 from spd_envs import manifold
 
-needs_methods = pytest.mark.skipif(
-    not (hasattr(methods, "SPDDMP") and hasattr(methods, "RiemannianGMR")),
-    reason="needs methods.SPDDMP (issue 4) and methods.RiemannianGMR (issue 5)",
-)
 #: Columns that hold wall-clock times (excluded from reproducibility checks).
 TIMING = ("_s_", "speedup", "_vs_spd_dmp")
 
@@ -90,12 +86,12 @@ def test_same_seed_same_tables(standins):
 
 def test_unknown_experiment_and_method():
     with pytest.raises(ValueError, match="experiment must be one of"):
-        E.run_experiment("fig6")
-    with pytest.raises(ValueError, match="method must be"):
-        E.make_policy("kmp", Settings())
+        run_experiment("fig6")
+    for spec in ("kmp", "dmp", "gmr-x", "spd-dmp-3"):
+        with pytest.raises(ValueError, match="method spec must be a registered name"):
+            E.make_policy(spec, Settings())
 
 
-@needs_methods
 def test_real_methods_meet_their_targets():
     settings = Settings.quick()
     rep = E.reproduce(settings, seeds=[0]).tables["reproduce"]
@@ -112,7 +108,6 @@ def test_real_methods_meet_their_targets():
     assert errors["spd-dmp"] < gmr.min()
 
 
-@needs_methods
 def test_backends_and_jobs_give_the_same_tables():
     settings = Settings.quick()
     one = E.compare(settings, seeds=[0, 1], timing=False)

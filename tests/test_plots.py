@@ -33,3 +33,16 @@ def test_missing_matplotlib_says_what_to_install(monkeypatch, tmp_path):
     with pytest.raises(MissingExtraError, match=r"spd-dmp\[plot\]"):
         plots.write_figures("compare", {}, tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_registered_figures_are_written(monkeypatch, tmp_path):
+    from matplotlib.figure import Figure
+
+    monkeypatch.setattr(plots, "FIGURES", dict(plots.FIGURES))
+    plots.register_figures("study", [("study_fig", lambda tables: Figure(), False)])
+    with pytest.raises(ValueError, match="already registered"):
+        plots.register_figures("study", [])
+    with pytest.raises(ValueError, match="tuples"):
+        plots.register_figures("other", [("stem", "not callable", False)])
+    assert [p.name for p in plots.write_figures("study", {}, tmp_path)] == ["study_fig.png"]
+    assert plots.write_figures("no-figures", {}, tmp_path) == []

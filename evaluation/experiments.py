@@ -15,6 +15,12 @@ call at a time. The settings live in :mod:`evaluation.settings`.
 3. :func:`compare`: SPD-DMP against the Riemannian GMM/GMR with 1, 4, 7 and 10
    states: errors, learning and reproduction times beside the paper's Table I
    (Fig. 5).
+
+Each takes ``methods=``, a list of method specs of the registry
+(:func:`methods.parse_spec`: ``"spd-dmp"``, ``"gmr-4"``, any registered
+name); the defaults are the paper's. A method that cannot run an experiment
+(goal switching without ``supports_goal_switching``) gets rows whose
+``status`` says so, with no errors.
 """
 
 from __future__ import annotations
@@ -25,7 +31,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-import methods
 from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
@@ -37,6 +42,8 @@ from spd_envs import demos, manifold
 
 __all__ = [
     "compare",
+    "DEFAULT_METHODS",
+    "check_methods",
     "demonstration",
     "demonstration_seed",
     "goal_switch",
@@ -45,6 +52,7 @@ __all__ = [
     "policy_params",
     "reproduce",
     "rotate_goal",
+    "table_one",
 ]
 
 
@@ -78,6 +86,10 @@ def demonstration(settings: Settings, seed: int) -> Any:
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
 
 
+#: Methods of :func:`reproduce` and :func:`goal_switch` by default.
+DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp",)
+
+
 def method_names(settings: Settings) -> list[str]:
     """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then ``spd-dmp``."""
     return [f"gmr-{k}" for k in settings.gmr_states] + ["spd-dmp"]
@@ -92,7 +104,7 @@ def policy_params(
     hyper-parameters in ``settings`` (``dmp_params``, ``gmr_params`` or
     ``method_params[name]``), then the spec's own (``n_states=4`` of ``"gmr-4"``).
     """
-    name, spec_params = methods.parse_spec(spec)
+    name, spec_params = registry.parse_spec(spec)
     params: dict[str, Any] = {}
     if random_state is not None and registry.accepts(name, "random_state"):
         params["random_state"] = random_state
@@ -113,8 +125,28 @@ def make_policy(spec: str, settings: Settings, random_state: int | None = None) 
     random_state : int, optional
         Seed from the trial's stream, for methods that draw random numbers.
     """
-    name, _ = methods.parse_spec(spec)
-    return methods.make(name, **policy_params(spec, settings, random_state))
+    name, _ = registry.parse_spec(spec)
+    return registry.make(name, **policy_params(spec, settings, random_state))
+
+
+def check_methods(specs: Sequence[str] | str | None, default: Sequence[str]) -> list[str]:
+    """Validated method specs: ``default`` when None, else distinct registered specs.
+
+    Raises
+    ------
+    ValueError
+        On an empty list, a repeated spec or one no registered method matches.
+    """
+    if specs is None:
+        return list(default)
+    values = [specs] if isinstance(specs, str) else list(specs)
+    if not values or len(set(values)) != len(values):
+        raise ValueError(
+            f"methods must be a non-empty list of distinct method specs; found {values!r}"
+        )
+    for spec in values:
+        registry.parse_spec(spec)
+    return values
 
 
 def rotate_goal(goal: np.ndarray, angle: float) -> np.ndarray:
@@ -182,24 +214,31 @@ def _mean_over_seeds(df: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
     grouped = df.groupby(list(keys), sort=False, dropna=False)
     out = grouped[numeric].mean()
     for c in flags:
-        out[c] = grouped[c].all()
+        out[c] = grouped[c].agg(lambda v: bool(v.all()) if v.notna().any() else pd.NA)
+        out[c] = out[c].astype("boolean")
     out.insert(0, "seeds", grouped["seed"].count())
     return out.reset_index()
+
+
+def _labels(specs: Sequence[str]) -> str:
+    return ", ".join(registry.label(spec) for spec in specs)
 
 
 # --------------------------------------------------------------------------- 1. reproduce
 
 
-def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: int) -> dict:
+def _reproduce_trial(
+    ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
+) -> dict:
     demo = demonstration(settings, seed)
-    policy = make_policy("spd-dmp", settings).fit(demo)
+    policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     X_hat = policy.reproduce()
     episode = _episode(policy, demo, settings, seed)
     X_ep = _stiffness(episode, demo.dim)
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
         err = error_table(demo.X, X, t=demo.t)
-        row = {"method": "spd-dmp", "setting": setting, "seed": seed, **err.summary.iloc[0]}
+        row = {"method": method, "setting": setting, "seed": seed, **err.summary.iloc[0]}
         if setting == "episode":
             row["act_vs_reproduce_log_euclidean_max"] = float(
                 manifold.log_euclidean(X_ep, X_hat).max()
@@ -211,7 +250,7 @@ def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: in
                 )
             row["energy_injected_total"] = float(episode["energy_injected"].sum())
         summaries.append(row)
-        per_time.append(_tag(err.per_time, method="spd-dmp", setting=setting, seed=seed))
+        per_time.append(_tag(err.per_time, method=method, setting=setting, seed=seed))
     positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
     profiles = pd.concat([
         _profile_frame("demonstration", demo.t, demo.X, demo.positions),
@@ -221,18 +260,24 @@ def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: in
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, seed=seed),
-        "episode": _tag(episode, method="spd-dmp", seed=seed),
+        "profiles": _tag(profiles, method=method, seed=seed),
+        "episode": _tag(episode, method=method, seed=seed),
     }
 
 
-def _collect(name: str, results: list[dict], keys: Sequence[str]) -> ExperimentResult:
+def _collect(
+    name: str, results: list[dict], keys: Sequence[str], flags: Sequence[str] = ()
+) -> ExperimentResult:
     out = ExperimentResult(name)
     stem = name.replace("-", "_")
     for part in results[0]:
-        out.tables[stem if part == "summary" else f"{stem}_{part}"] = pd.concat(
-            [r[part] for r in results], ignore_index=True
+        frames = [r[part] for r in results if not r[part].empty]
+        out.tables[stem if part == "summary" else f"{stem}_{part}"] = (
+            pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
         )
+    for flag in flags:  # missing where a method was not run: True, False or <NA>
+        if flag in out.tables[stem]:
+            out.tables[stem][flag] = out.tables[stem][flag].astype("boolean")
     out.summary[f"{stem}_summary"] = _mean_over_seeds(out.tables[stem], keys)
     return out
 
@@ -240,6 +285,7 @@ def _collect(name: str, results: list[dict], keys: Sequence[str]) -> ExperimentR
 def reproduce(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -248,10 +294,11 @@ def reproduce(
 ) -> ExperimentResult:
     """Experiment 1: learn and reproduce the demonstration; distances over time.
 
-    Per seed, SPD-DMP (default hyper-parameters) is fitted on the
-    demonstration, reproduced on its time grid (``setting="reproduce"``) and
-    run in the environment through :func:`evaluation.episode.run_episode`
-    under the demonstration's force profile (``setting="episode"``).
+    Per method and seed, the method (SPD-DMP by default, with the
+    hyper-parameters of ``settings``) is fitted on the demonstration,
+    reproduced on its time grid (``setting="reproduce"``) and run in the
+    environment through :func:`evaluation.episode.run_episode` under the
+    demonstration's force profile (``setting="episode"``).
 
     Returns
     -------
@@ -263,13 +310,15 @@ def reproduce(
         ``summary``: ``reproduce_summary``.
     """
     settings = settings or Settings.default()
-    trials = [Trial("reproduce/spd-dmp", s, _reproduce_trial, {"settings": settings, "seed": s})
-              for s in seeds]
+    specs = check_methods(methods, DEFAULT_METHODS)
+    trials = [Trial(f"reproduce/{m}", s, _reproduce_trial,
+                    {"settings": settings, "seed": s, "method": m})
+              for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
     out = _collect("reproduce", results, ("method", "setting"))
     out.notes["reproduce_summary"] = (
-        "SPD-DMP vs the demonstration; errors are means over samples, then over "
+        f"{_labels(specs)} vs the demonstration; errors are means over samples, then over "
         f"{len(seeds)} seed(s); 'episode' = the policy run in the environment"
     )
     return out
@@ -288,10 +337,17 @@ def _switch(demo: Any, settings: Settings) -> tuple[int, float, np.ndarray]:
     return index, float(demo.t[index]), rotate_goal(demo.X[-1], settings.switch_angle)
 
 
-def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: int) -> dict:
+def _goal_switch_trial(
+    ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
+) -> dict:
     demo = demonstration(settings, seed)
     index, t_switch, new_goal = _switch(demo, settings)
-    policy = make_policy("spd-dmp", settings).fit(demo)
+    policy = make_policy(method, settings, random_state=_seed_int(ss))
+    if not policy.supports_goal_switching:
+        return _not_supported(method, seed, t_switch, demo, new_goal,
+                              f"not run: {type(policy).__name__} has no goal to switch "
+                              "(supports_goal_switching is False)")
+    policy.fit(demo)
     X_hat = policy.reproduce(goal_switch=(t_switch, new_goal))
     episode = _episode(policy, demo, settings, seed, goal_switch=(t_switch, new_goal))
     X_ep = _stiffness(episode, demo.dim)
@@ -300,7 +356,8 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
         d1 = error_table(demo.X[:index], X[:index], t=demo.t[:index])
         d2 = error_table(new_goal, X[index:], t=demo.t[index:])
-        row = {"method": "spd-dmp", "setting": setting, "seed": seed, "t_switch": t_switch}
+        row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
+               "t_switch": t_switch}
         row.update({f"d1_{k}": v for k, v in d1.summary.iloc[0].items() if not k.endswith("final")})
         row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items() if k.endswith("final")})
         row["max_step_ratio"] = float(manifold.log_euclidean(X[1:], X[:-1]).max()) / demo_step
@@ -315,7 +372,7 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
         for phase, err in (("d1", d1), ("d2", d2)):
             frame = err.per_time.copy()
             frame["step"] += 0 if phase == "d1" else index
-            per_time.append(_tag(frame, method="spd-dmp", setting=setting, seed=seed,
+            per_time.append(_tag(frame, method=method, setting=setting, seed=seed,
                                  distance=phase))
     positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
     profiles = pd.concat([
@@ -327,13 +384,31 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, seed=seed, t_switch=t_switch),
+        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
+    }
+
+
+def _not_supported(
+    method: str, seed: int, t_switch: float, demo: Any, new_goal: np.ndarray, status: str
+) -> dict:
+    """The goal-switch rows of a method that cannot switch goals: ``status`` says why."""
+    rows = [{"method": method, "setting": setting, "seed": seed, "status": status,
+             "t_switch": t_switch} for setting in ("reproduce", "episode")]
+    profiles = pd.concat([
+        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
+        _profile_frame("new_goal", demo.t[-1:], new_goal[None], None),
+    ], ignore_index=True)
+    return {
+        "summary": pd.DataFrame(rows),
+        "per_time": pd.DataFrame(),
+        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
     }
 
 
 def goal_switch(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -348,7 +423,8 @@ def goal_switch(
     switch, d2 the distance to the new goal from the switch on.
     ``max_step_ratio`` is the largest Log-Euclidean step of the profile over
     the demonstration's largest step (smoothness); ``goal_reached`` says
-    whether the final d2 is within ``settings.goal_tolerance``.
+    whether the final d2 is within ``settings.goal_tolerance``. A method
+    without goal switching gets rows with only ``status`` (why it was not run).
 
     Returns
     -------
@@ -358,11 +434,14 @@ def goal_switch(
         ``summary``: ``goal_switch_summary``.
     """
     settings = settings or Settings.default()
-    trials = [Trial("goal-switch/spd-dmp", s, _goal_switch_trial,
-                    {"settings": settings, "seed": s}) for s in seeds]
+    specs = check_methods(methods, DEFAULT_METHODS)
+    trials = [Trial(f"goal-switch/{m}", s, _goal_switch_trial,
+                    {"settings": settings, "seed": s, "method": m})
+              for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
-    out = _collect("goal-switch", results, ("method", "setting"))
+    out = _collect("goal-switch", results, ("method", "setting", "status"),
+                   flags=("goal_reached",))
     out.notes["goal_switch_summary"] = (
         f"goal rotated by {np.degrees(settings.switch_angle):g} degrees at "
         f"{settings.switch_fraction:g} of the movement; d1 to the demonstration before the "
@@ -380,27 +459,27 @@ def _compare_trial(
     demo = demonstration(settings, seed)
     policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     err = error_table(demo.X, policy.reproduce(), t=demo.t)
-    name, spec_params = methods.parse_spec(method)
+    name, spec_params = registry.parse_spec(method)
     row = {
         "method": method,
-        "model": methods.label(name),
+        "model": registry.label(name),
         "n_states": spec_params.get("n_states"),
         "seed": seed,
         **err.summary.iloc[0],
         "goal_switching": bool(policy.supports_goal_switching),
     }
     summary = pd.DataFrame([row])
-    summary["n_states"] = summary["n_states"].astype("Int64")  # blank for SPD-DMP
+    summary["n_states"] = summary["n_states"].astype("Int64")  # blank but for GMR
     return {
         "summary": summary,
         "per_time": _tag(err.per_time, method=method, seed=seed),
     }
 
 
-def _timings(settings: Settings, seed: int) -> pd.DataFrame:
+def _timings(settings: Settings, seed: int, specs: Sequence[str]) -> pd.DataFrame:
     demo = demonstration(settings, seed)
     rows = []
-    for method in method_names(settings):
+    for method in specs:
         random_state = _seed_int(trial_seed_sequence(f"compare/{method}", seed))
         learn = time_call(lambda: make_policy(method, settings, random_state).fit(demo),
                           repeat=settings.timing_repeat, warmup=settings.timing_warmup)
@@ -412,8 +491,23 @@ def _timings(settings: Settings, seed: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
-    """Our medians beside the paper's Table I, with speed-ups and ratios to SPD-DMP."""
+def table_one(timing: pd.DataFrame) -> pd.DataFrame:
+    """Our median times beside the paper's Table I, with speed-ups and ratios to SPD-DMP.
+
+    Parameters
+    ----------
+    timing : pandas.DataFrame
+        One row per method spec: ``method``, ``learning_s_median`` and
+        ``reproduction_s_median`` (seconds per call).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``learning_s`` and ``reproduction_s`` (ours), ``paper_*_s`` (the paper's,
+        NaN for a method it does not report), ``*_speedup_vs_paper`` = paper /
+        ours, and ``*_vs_spd_dmp`` = time / SPD-DMP's time, ours and the
+        paper's (NaN without ``"spd-dmp"`` among the methods).
+    """
     table = pd.DataFrame({
         "method": timing["method"],
         "learning_s": timing["learning_s_median"],
@@ -428,9 +522,8 @@ def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
     dmp = table["method"] == "spd-dmp"
     for what in ("learning", "reproduction"):
         for col in (f"{what}_s", f"paper_{what}_s"):
-            table[col.replace("_s", "") + "_vs_spd_dmp"] = (
-                table[col] / table.loc[dmp, col].iloc[0]
-            )
+            reference = table.loc[dmp, col].iloc[0] if dmp.any() else np.nan
+            table[col.replace("_s", "") + "_vs_spd_dmp"] = table[col] / reference
     order = ["method", "learning_s", "paper_learning_s", "learning_speedup_vs_paper",
              "reproduction_s", "paper_reproduction_s", "reproduction_speedup_vs_paper",
              "learning_vs_spd_dmp", "paper_learning_vs_spd_dmp",
@@ -441,6 +534,7 @@ def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
 def compare(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -450,7 +544,11 @@ def compare(
 ) -> ExperimentResult:
     """Experiment 3: SPD-DMP against the Riemannian GMM/GMR on one demonstration.
 
-    Errors per method and seed run as parallel trials. Learning (``fit``) and
+    ``methods`` defaults to :func:`method_names` (GMR with each number of
+    states of ``settings.gmr_states``, then SPD-DMP); the paper's Table I
+    has no times for other methods (NaN), and the ``*_vs_spd_dmp`` ratios
+    need ``"spd-dmp"`` among them. Errors per method and seed run as parallel
+    trials. Learning (``fit``) and
     reproduction (``reproduce`` on the demonstration's 400-sample grid) times
     are then measured in this process, one call at a time, with
     :func:`evaluation.timing.time_call` (``settings.timing_repeat`` repeats after
@@ -466,10 +564,11 @@ def compare(
         MATLAB times and the times relative to SPD-DMP in both).
     """
     settings = settings or Settings.default()
+    specs = check_methods(methods, method_names(settings))
     trials = [
         Trial(f"compare/{method}", s, _compare_trial,
               {"settings": settings, "seed": s, "method": method})
-        for method in method_names(settings) for s in seeds
+        for method in specs for s in seeds
     ]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
@@ -478,9 +577,9 @@ def compare(
         f"errors against the demonstration, means over samples then {len(seeds)} seed(s)"
     )
     if timing:
-        times = _timings(settings, seeds[0])
+        times = _timings(settings, seeds[0], specs)
         out.tables["compare_timing"] = times
-        out.summary["compare_table_i"] = _table_one(times)
+        out.summary["compare_table_i"] = table_one(times)
         out.notes["compare_table_i"] = (
             f"times in seconds, medians of {settings.timing_repeat} repeats after "
             f"{settings.timing_warmup} warm-up call(s), measured one job at a time "

@@ -7,18 +7,25 @@ replicates), the methods below are fitted and their reproductions compared
 with the demonstrations sample by sample (Log-Euclidean distance, JBLD
 divergence):
 
-``spd-dmp-single``
-    :class:`methods.SPDDMP` fitted on one demonstration, reproducing it
-    (split ``fit`` only: one fit per demonstration).
-``spd-dmp-all``
-    SPD-DMP fitted on all demonstrations, reproduced from its own start and
-    goal (Fréchet means of the demonstrations' first and last samples).
-``spd-dmp-all-adapt``
-    the same fit, reproduced from the start and goal of the demonstration it
-    is compared with: the DMP's task parameters, known at run time.
-``gmr-<K>``
-    :class:`methods.RiemannianGMR` with K states fitted on all
-    demonstrations (K = 4, 7, 10 by default); GMR has no start or goal input.
+The compared methods are method specs of the registry (``methods=``,
+default ``spd-dmp``, ``gmr-4``, ``gmr-7``, ``gmr-10``). A method with a goal
+(``supports_goal_switching``, such as SPD-DMP) gives three rows:
+
+``<spec>-single``
+    fitted on one demonstration, reproducing it (split ``fit`` only: one
+    fit per demonstration).
+``<spec>-all``
+    fitted on all demonstrations, reproduced from its own start and goal
+    (for SPD-DMP the Fréchet means of the demonstrations' first and last
+    samples).
+``<spec>-all-adapt``
+    the same fit, reproduced with the goal (and, where ``reproduce`` takes
+    ``start``, the start) of the demonstration it is compared with: the
+    task parameters, known at run time.
+
+A method without a goal (such as GMR, which has no start or goal input)
+gives one row, ``<spec>``: fitted on all demonstrations. Last comes
+
 ``pointwise-mean``
     a reference, not a policy: at each sample the Log-Euclidean mean
     :math:`\\exp(\\frac1N \\sum_k \\log X_{k,l})` of the training
@@ -38,6 +45,7 @@ time, on the first ``timing_shapes`` shapes.
 from __future__ import annotations
 
 import argparse
+import inspect
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -47,6 +55,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import lasa as lasa_data
+from evaluation.experiments import check_methods, make_policy
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
@@ -56,64 +65,83 @@ from spd_envs import Demonstration, manifold
 
 __all__ = [
     "DEFAULT_FIGURE_SHAPES",
-    "DEFAULT_GMR_STATES",
-    "figure_lasa_ellipses",
-    "figure_lasa_errors",
+    "DEFAULT_METHODS",
+    "METRICS",
+    "REFERENCE",
     "lasa",
     "method_names",
+    "row_method",
     "run_lasa",
-    "write_lasa_figures",
 ]
 
 #: Shapes drawn by :func:`figure_lasa_ellipses` when selected (a smooth S, sharp
 #: corners, loops).
 DEFAULT_FIGURE_SHAPES: tuple[str, ...] = ("Sshape", "Zshape", "heee")
-DEFAULT_GMR_STATES: tuple[int, ...] = (4, 7, 10)
+#: Methods compared by default.
+DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp", "gmr-4", "gmr-7", "gmr-10")
 DEFAULT_SAMPLES = 100
 STATISTICS = ("mean", "median", "max")
 METRICS = {"log_euclidean": "log_euclidean_distance", "jbld": "jbld_divergence"}
 
 
-def method_names(gmr_states: Sequence[int] = DEFAULT_GMR_STATES) -> list[str]:
-    """Names of the compared methods, in table order."""
-    return ["spd-dmp-single", "spd-dmp-all", "spd-dmp-all-adapt"] + [
-        f"gmr-{k}" for k in gmr_states
-    ] + [REFERENCE]
-
-
 #: The reference of the tables: the pointwise Log-Euclidean mean of the training demos.
 REFERENCE = "pointwise-mean"
+_SUFFIXES = {"single": "-single", "all": "-all", "adapt": "-all-adapt"}
+
+
+def _has_goal(spec: str) -> bool:
+    return bool(make_policy(spec, Settings()).supports_goal_switching)
+
+
+def _plan(specs: Sequence[str]) -> list[tuple[str, str, str]]:
+    """``(row name, spec, variant)`` in table order; variant: single, all, adapt or own."""
+    plan = []
+    for spec in specs:
+        if _has_goal(spec):
+            plan += [(spec + suffix, spec, variant) for variant, suffix in _SUFFIXES.items()]
+        else:
+            plan.append((spec, spec, "own"))
+    return plan
+
+
+def method_names(methods: Sequence[str] = DEFAULT_METHODS) -> list[str]:
+    """Row names of the compared methods, in table order, the reference last."""
+    return [row for row, _, _ in _plan(methods)] + [REFERENCE]
+
+
+def row_method(row: str) -> tuple[str, str]:
+    """``(spec, variant)`` of a row name of the tables (variant ``""`` for the reference).
+
+    ``"spd-dmp-all-adapt"`` gives ``("spd-dmp", "adapt")``, ``"gmr-4"``
+    ``("gmr-4", "own")``.
+    """
+    if row == REFERENCE:
+        return row, ""
+    for variant, suffix in sorted(_SUFFIXES.items(), key=lambda kv: -len(kv[1])):
+        if row.endswith(suffix):
+            return row[: -len(suffix)], variant
+    return row, "own"
 
 
 class _PointwiseMean:
     """The Log-Euclidean mean of the training demonstrations at each sample."""
 
+    supports_goal_switching = False
+
     def fit(self, demos: Sequence[Demonstration]) -> _PointwiseMean:
         self.mean_ = manifold.expm(np.mean([manifold.logm(d.X) for d in demos], axis=0))
         return self
 
-    def reproduce(self, t: np.ndarray) -> np.ndarray:
+    def reproduce(self, t: np.ndarray, *, goal: Any = None) -> np.ndarray:
         return self.mean_
 
 
-def _make(method: str, settings: Settings, random_state: int | None) -> Any:
-    if method == REFERENCE:
-        return _PointwiseMean()
-    if method.startswith("spd-dmp"):
-        from methods import SPDDMP
-
-        return SPDDMP(**settings.dmp_params)
-    from methods import RiemannianGMR
-
-    params = {"n_states": int(method.split("-")[1]), **settings.gmr_params}
-    params.setdefault("random_state", random_state)
-    return RiemannianGMR(**params)
-
-
-def _reproduce(method: str, policy: Any, target: Demonstration) -> np.ndarray:
-    if method == "spd-dmp-all-adapt":
+def _reproduce(variant: str, policy: Any, target: Demonstration) -> np.ndarray:
+    if variant != "adapt":
+        return policy.reproduce(target.t)
+    if "start" in inspect.signature(policy.reproduce).parameters:
         return policy.reproduce(target.t, start=target.X[0], goal=target.X[-1])
-    return policy.reproduce(target.t)
+    return policy.reproduce(target.t, goal=target.X[-1])
 
 
 def _errors(target: Demonstration, estimate: np.ndarray) -> dict[str, np.ndarray]:
@@ -155,7 +183,7 @@ def _lasa_trial(
     kind: str,
     demos: Sequence[int],
     n_samples: int,
-    gmr_states: Sequence[int],
+    methods: Sequence[str],
     settings: Settings,
     arm: lasa_data.PlanarArm | None = None,
 ) -> dict[str, Any]:
@@ -170,10 +198,17 @@ def _lasa_trial(
     profiles: list[pd.DataFrame] = []
     convergence: list[dict] = []
 
+    plan = _plan(methods)
+    singles = {row for row, _, variant in plan if variant == "single"}
+
     def fit(method: str, train: list[Demonstration], split: str, left_out: int | None) -> Any:
+        spec, _ = row_method(method)
         with warnings.catch_warnings(record=True) as em_warnings:
             warnings.simplefilter("always")
-            policy = _make(method, settings, random_state).fit(train)
+            if method == REFERENCE:
+                policy = _PointwiseMean().fit(train)
+            else:
+                policy = make_policy(spec, settings, random_state).fit(train)
         for w in em_warnings:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if hasattr(policy, "converged_"):
@@ -191,29 +226,31 @@ def _lasa_trial(
             for stat in STATISTICS:
                 row[f"{METRICS[m]}_{stat}"] = float(getattr(np, stat)(values))
         rows.append(row)
-        if target_index == 0 and (split == "loo" or method == "spd-dmp-single"):
+        if target_index == 0 and (split == "loo" or method in singles):
             profiles.append(_profile(shape, kind, f"{method}/{split}", chosen[0], estimate))
 
     profiles.append(_profile(shape, kind, "demonstration", chosen[0], chosen[0].X))
-    for i, demo in enumerate(chosen):
-        policy = _make("spd-dmp-single", settings, None).fit(demo)
-        record("spd-dmp-single", "fit", i, _reproduce("spd-dmp-single", policy, demo))
-    fitted: dict[str, Any] = {}
-    for method in method_names(gmr_states)[1:]:
-        key = "spd-dmp-all" if method.startswith("spd-dmp") else method
-        if key not in fitted:
-            fitted[key] = fit(method, chosen, "fit", None)
+    for row, spec, _ in plan:
+        if row in singles:
+            for i, demo in enumerate(chosen):
+                policy = make_policy(spec, settings, random_state).fit(demo)
+                record(row, "fit", i, _reproduce("single", policy, demo))
+    together = [(row, spec, variant) for row, spec, variant in plan if row not in singles]
+    together.append((REFERENCE, REFERENCE, "own"))
+    fitted: dict[str, Any] = {}  # one fit per spec, shared by its -all and -all-adapt rows
+    for row, spec, variant in together:
+        if spec not in fitted:
+            fitted[spec] = fit(row, chosen, "fit", None)
         for i, demo in enumerate(chosen):
-            record(method, "fit", i, _reproduce(method, fitted[key], demo))
+            record(row, "fit", i, _reproduce(variant, fitted[spec], demo))
     if len(chosen) > 1:
         for i, demo in enumerate(chosen):
             others = [d for j, d in enumerate(chosen) if j != i]
             loo: dict[str, Any] = {}
-            for method in method_names(gmr_states)[1:]:
-                key = "spd-dmp-all" if method.startswith("spd-dmp") else method
-                if key not in loo:
-                    loo[key] = fit(method, others, "loo", demos[i])
-                record(method, "loo", i, _reproduce(method, loo[key], demo))
+            for row, spec, variant in together:
+                if spec not in loo:
+                    loo[spec] = fit(row, others, "loo", demos[i])
+                record(row, "loo", i, _reproduce(variant, loo[spec], demo))
 
     t = chosen[0].t
     phase = (t - t[0]) / (t[-1] - t[0])
@@ -314,7 +351,7 @@ def _worst(per_shape: pd.DataFrame, per_time: pd.DataFrame) -> pd.DataFrame:
             median = float(one[feature].median())
             row[f"peak_{feature}_vs_median"] = peak[feature] / median if median > 0 else np.nan
             row[f"spearman_{feature}"] = float(curve[col].rank().corr(curve[feature].rank()))
-        if method != "spd-dmp-single" and len(reference):
+        if row_method(method)[1] != "single" and len(reference):
             ref = reference.reindex(pd.MultiIndex.from_frame(curve[keys])).to_numpy()
             curve["excess"] = curve[col].to_numpy() - ref
             by_shape = curve.groupby("shape")["excess"].mean()
@@ -333,7 +370,7 @@ def _worst(per_shape: pd.DataFrame, per_time: pd.DataFrame) -> pd.DataFrame:
 
 def _timings(
     shapes: Sequence[str], kinds: Sequence[str], demos: Sequence[int], n_samples: int,
-    gmr_states: Sequence[int], settings: Settings, seed: int, repeat: int,
+    methods: Sequence[str], settings: Settings, seed: int, repeat: int,
     arm: lasa_data.PlanarArm | None,
 ) -> pd.DataFrame:
     rows = []
@@ -344,15 +381,15 @@ def _timings(
                 chosen = [_skill_demos(shape, kind, n_samples, arm)[k] for k in demos]
             ss = trial_seed_sequence(f"lasa/{shape}/{kind}", seed)
             random_state = int(ss.generate_state(1, dtype=np.uint32)[0])
-            for method in method_names(gmr_states)[:-1]:
-                train = chosen[0] if method == "spd-dmp-single" else chosen
-                learn = time_call(lambda: _make(method, settings, random_state).fit(train),
+            for row, spec, variant in _plan(methods):
+                train = chosen[0] if variant == "single" else chosen
+                learn = time_call(lambda: make_policy(spec, settings, random_state).fit(train),
                                   repeat=repeat, warmup=1)
-                policy = _make(method, settings, random_state).fit(train)
-                repro = time_call(lambda: _reproduce(method, policy, chosen[0]),
+                policy = make_policy(spec, settings, random_state).fit(train)
+                repro = time_call(lambda: _reproduce(variant, policy, chosen[0]),
                                   repeat=repeat, warmup=1)
-                rows.append({"shape": shape, "kind": kind, "method": method,
-                             "n_demos": 1 if method == "spd-dmp-single" else len(chosen),
+                rows.append({"shape": shape, "kind": kind, "method": row,
+                             "n_demos": 1 if variant == "single" else len(chosen),
                              "T": n_samples, **learn.as_dict("learning_s_"),
                              **repro.as_dict("reproduction_s_")})
     return pd.DataFrame(rows)
@@ -378,7 +415,7 @@ def run_lasa(
     seed: int = 0,
     *,
     n_samples: int = DEFAULT_SAMPLES,
-    gmr_states: Sequence[int] = DEFAULT_GMR_STATES,
+    methods: Sequence[str] | None = None,
     settings: Settings | None = None,
     arm: lasa_data.PlanarArm | None = None,
     timing: bool = True,
@@ -389,7 +426,7 @@ def run_lasa(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> ExperimentResult:
-    """Fit SPD-DMP and Riemannian GMR on LASA skills; errors and timings.
+    """Fit the methods on LASA skills; errors and timings.
 
     Parameters
     ----------
@@ -405,10 +442,10 @@ def run_lasa(
         ``init="kmeans"`` draws from it; the default time-bin init does not).
     n_samples : int
         Samples T of each demonstration after resampling.
-    gmr_states : sequence of int
-        Numbers of GMM states.
+    methods : sequence of str, optional
+        Method specs (:func:`methods.parse_spec`); :data:`DEFAULT_METHODS` if not given.
     settings : Settings, optional
-        ``dmp_params`` and ``gmr_params`` hold the methods' hyper-parameters.
+        Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
     arm : evaluation.datasets.lasa.PlanarArm, optional
         The arm of the manipulability skills (the default arm if not given);
         e.g. ``PlanarArm(letter_origin=(0.0, 1.22))`` draws the letters near
@@ -437,11 +474,11 @@ def run_lasa(
     kinds = _check_choice(kinds, lasa_data.KINDS, "kinds")
     demos = _check_choice(demos, list(range(lasa_data.N_DEMOS)), "demos")
     settings = settings or Settings.default()
-    gmr_states = [int(k) for k in gmr_states]
+    specs = check_methods(methods, DEFAULT_METHODS)
     trials = [
         Trial(f"lasa/{shape}/{kind}", seed, _lasa_trial,
               {"shape": shape, "kind": kind, "demos": demos, "n_samples": n_samples,
-               "gmr_states": gmr_states, "settings": settings, "arm": arm})
+               "methods": specs, "settings": settings, "arm": arm})
         for kind in kinds for shape in shapes
     ]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
@@ -459,8 +496,7 @@ def run_lasa(
                 for key, values in r["raw"].items():
                     merged.setdefault(key, []).append(values)
         raw_by_kind.append({k: np.concatenate(v) for k, v in merged.items()})
-    methods = method_names(gmr_states)
-    out.summary["lasa_summary"] = _aggregate(raw_by_kind, methods, kinds)
+    out.summary["lasa_summary"] = _aggregate(raw_by_kind, method_names(specs), kinds)
     out.summary["lasa_worst"] = _worst(out.tables["lasa_per_shape"], out.tables["lasa_per_time"])
     out.notes["lasa_summary"] = (
         f"{len(shapes)} shape(s), demonstrations {demos}, T = {n_samples}; statistics over "
@@ -475,7 +511,7 @@ def run_lasa(
     )
     if timing:
         tic = time.perf_counter()
-        times = _timings(shapes[:timing_shapes], kinds, demos, n_samples, gmr_states,
+        times = _timings(shapes[:timing_shapes], kinds, demos, n_samples, specs,
                          settings, seed, timing_repeat, arm)
         out.tables["lasa_timing"] = times
         summary = times.groupby(["kind", "method"], sort=False)[
@@ -492,6 +528,7 @@ def run_lasa(
 def lasa(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = (0,),
     shapes: Sequence[str] | None = None,
     kinds: Sequence[str] | None = None,
@@ -503,7 +540,8 @@ def lasa(
     The data and the default methods are deterministic, so only the first
     seed is used.
     """
-    return run_lasa(shapes, kinds, demos, seed=int(list(seeds)[0]), settings=settings, **kwargs)
+    return run_lasa(shapes, kinds, demos, seed=int(list(seeds)[0]), methods=methods,
+                    settings=settings, **kwargs)
 
 
 # --------------------------------------------------------------------------- spd-eval lasa
@@ -576,115 +614,3 @@ register_experiment(
     help="LASA handwriting skills (manipulability, stiffness): SPD-DMP vs GMR 4/7/10, "
     "leave-one-out (needs spd-dmp[lasa]; not run by all)",
 )
-
-
-# --------------------------------------------------------------------------- figures
-
-
-def _matrices(frame: pd.DataFrame) -> np.ndarray:
-    X = np.empty((len(frame), 2, 2))
-    X[:, 0, 0] = frame["x00"].to_numpy()
-    X[:, 0, 1] = X[:, 1, 0] = frame["x01"].to_numpy()
-    X[:, 1, 1] = frame["x11"].to_numpy()
-    return X
-
-
-_STYLES = {
-    "demonstration": {"color": "0.55", "lw": 2.5, "label": "demonstration (left out)"},
-    "spd-dmp-all-adapt/loo": {"color": "tab:green", "lw": 1.0, "label": "SPD-DMP, adapted (LOO)"},
-    "gmr-7/loo": {"color": "tab:blue", "lw": 1.0, "ls": "--", "label": "GMR, 7 states (LOO)"},
-}
-
-
-def figure_lasa_ellipses(
-    tables: dict[str, pd.DataFrame], shapes: Sequence[str] | None = None, n_ellipses: int = 14
-) -> Any:
-    """Ellipses along the letters: demonstration 0 and its leave-one-out reproductions.
-
-    One row per shape, one column per kind. Each ellipse is
-    :math:`\\{c + s\\, X^{1/2} u : \\|u\\| = 1\\}`, drawn at the pen position,
-    with a scale ``s`` per panel so that the largest one spans 12 % of the letter.
-    """
-    from evaluation.plots import require_matplotlib
-
-    Figure = require_matplotlib()
-    from matplotlib.lines import Line2D
-
-    profiles = tables["lasa_profiles"]
-    available = list(dict.fromkeys(profiles["shape"]))
-    if shapes is None:
-        shapes = [s for s in DEFAULT_FIGURE_SHAPES if s in available] or available[:3]
-    kinds = list(dict.fromkeys(profiles["kind"]))
-    fig = Figure(figsize=(4.2 * len(kinds), 3.8 * len(shapes)), layout="constrained")
-    axes = np.atleast_2d(fig.subplots(len(shapes), len(kinds), squeeze=False))
-    angles = np.linspace(0, 2 * np.pi, 60)
-    circle = np.stack([np.cos(angles), np.sin(angles)])
-    for r, shape in enumerate(shapes):
-        for c, kind in enumerate(kinds):
-            ax = axes[r, c]
-            sel = profiles[(profiles["shape"] == shape) & (profiles["kind"] == kind)]
-            demo = sel[sel["source"] == "demonstration"]
-            xy = demo[["position_0", "position_1"]].to_numpy()
-            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.6)
-            idx = np.unique(np.linspace(0, len(demo) - 1, n_ellipses).astype(int))
-            roots = {src: manifold.sqrtm(_matrices(sel[sel["source"] == src]))
-                     for src in _STYLES if (sel["source"] == src).any()}
-            biggest = max(float(np.linalg.eigvalsh(R).max()) for R in roots.values())
-            scale = 0.06 * float(np.ptp(xy, axis=0).max()) / biggest
-            for src, R in roots.items():
-                style = {k: v for k, v in _STYLES[src].items() if k != "label"}
-                for i in idx:
-                    pts = xy[i][:, None] + scale * R[i] @ circle
-                    ax.plot(pts[0], pts[1], **style)
-            ax.plot(*xy[0], "o", color="k", ms=3)
-            ax.set_aspect("equal", adjustable="datalim")
-            ax.set_title(f"{shape}: {kind}", fontsize="medium")
-            ax.set_xlabel("x [LASA units]")
-    handles = [Line2D([], [], **s) for s in _STYLES.values()]
-    fig.legend(handles=handles, loc="outside lower center", ncol=3 if len(kinds) > 1 else 1,
-               fontsize="small")
-    return fig
-
-
-def figure_lasa_errors(tables: dict[str, pd.DataFrame]) -> Any:
-    """Log-Euclidean error along the phase, averaged over shapes, per method and kind."""
-    from evaluation.plots import require_matplotlib
-
-    Figure = require_matplotlib()
-    per_time = tables["lasa_per_time"]
-    col = METRICS["log_euclidean"]
-    kinds = list(dict.fromkeys(per_time["kind"]))
-    order = list(dict.fromkeys(per_time["method"]))
-    colors = [f"C{k}" for k in range(10)]
-    fig = Figure(figsize=(5.0 * len(kinds), 6.0), layout="constrained")
-    axes = fig.subplots(2, len(kinds), squeeze=False, sharex=True)
-    for c, kind in enumerate(kinds):
-        for r, split in enumerate(("fit", "loo")):
-            ax = axes[r, c]
-            sel = per_time[(per_time["kind"] == kind) & (per_time["split"] == split)]
-            for method, group in sel.groupby("method", sort=False):
-                curve = group.groupby("step")[[col, "phase"]].mean()
-                ax.semilogy(curve["phase"], curve[col], label=method, lw=1.2,
-                            color=colors[order.index(method) % len(colors)],
-                            ls=":" if method == REFERENCE else "-")
-            ax.set_ylim(bottom=1e-6)
-            ax.set_title(f"{kind}, split {split}", fontsize="medium")
-            ax.set_ylabel("Log-Euclidean error")
-            ax.grid(True, which="both", alpha=0.3)
-            if r == 1:
-                ax.set_xlabel("phase t / duration")
-        axes[0, c].legend(fontsize="x-small")
-    fig.suptitle("LASA: error along the movement, mean over shapes and demonstrations")
-    return fig
-
-
-def write_lasa_figures(tables: dict[str, pd.DataFrame], folder: Any) -> list:
-    """Draw both figures and save them as ``lasa_ellipses.png`` and ``lasa_errors.png``."""
-    from pathlib import Path
-
-    written = []
-    for stem, fn in (("lasa_ellipses", figure_lasa_ellipses), ("lasa_errors", figure_lasa_errors)):
-        path = Path(folder) / f"{stem}.png"
-        fn(tables).savefig(path, dpi=110)
-        written.append(path)
-    return written

@@ -1,4 +1,4 @@
-"""The figures of the paper (Figs. 1-5), drawn from the experiments' tidy tables.
+"""The figures of the experiments (the paper's Figs. 1-5, LASA), drawn from their tidy tables.
 
 Matplotlib is an optional extra (``spd-dmp[plot]``), imported only when a
 figure is drawn; the object-oriented API (:class:`matplotlib.figure.Figure`)
@@ -9,15 +9,17 @@ Every figure is drawn from the CSV tables alone, so it can be redrawn later.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from evaluation import lasa_experiment
 from evaluation.episode import stiffness_columns
 from evaluation.parallel import MissingExtraError
+from methods import registry
 from spd_envs import manifold
 
 __all__ = [
@@ -26,8 +28,11 @@ __all__ = [
     "figure_compare_errors",
     "figure_goal_switch_distances",
     "figure_goal_switch_ellipses",
+    "figure_lasa_ellipses",
+    "figure_lasa_errors",
     "figure_reproduce_distances",
     "figure_reproduce_ellipses",
+    "lasa_sources",
     "register_figures",
     "require_matplotlib",
     "write_figures",
@@ -64,6 +69,33 @@ def _first_seed(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["seed"] == df["seed"].iloc[0]] if "seed" in df else df
 
 
+def _label(spec: str) -> str:
+    """The registry's label of a method spec; the spec itself for an unregistered one."""
+    try:
+        return registry.label(spec)
+    except ValueError:
+        return str(spec)
+
+
+def _family(spec: str) -> str:
+    """The label of the method family of ``spec`` (``"GMM/GMR"`` for ``"gmr-4"``)."""
+    try:
+        return registry.label(registry.parse_spec(spec)[0])
+    except ValueError:
+        return str(spec)
+
+
+def _by_method(df: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    """The rows of each method, in table order (one group without a ``method`` column)."""
+    if "method" not in df:
+        return [("", df)]
+    return [(str(m), part) for m, part in df.groupby("method", sort=False)]
+
+
+def _method_color(k: int) -> str:
+    return _COLORS["reproduce"] if k == 0 else f"C{(k + 1) % 10}"
+
+
 def _matrices(frame: pd.DataFrame) -> np.ndarray:
     n = sum(1 for c in frame.columns if c.startswith("stiffness_mandel_"))
     m = int(round((np.sqrt(8 * n + 1) - 1) / 2))
@@ -94,11 +126,14 @@ def _ellipse_panels(
     Figure = require_matplotlib()
     fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax_xy, ax_t = fig.subplots(2, 1, height_ratios=(4, 1))
-    demo = profiles[profiles["source"] == "demonstration"]
-    rep = profiles[profiles["source"] == "reproduce"]
-    X_demo, X_rep = _matrices(demo), _matrices(rep)
+    groups = _by_method(profiles)
+    demo = groups[0][1][groups[0][1]["source"] == "demonstration"]
+    X_demo = _matrices(demo)
+    reps = [(method, _matrices(part[part["source"] == "reproduce"]))
+            for method, part in groups if (part["source"] == "reproduce").any()]
     idx = np.unique(np.r_[np.arange(0, len(demo), every), len(demo) - 1])
-    biggest = float(np.linalg.eigvalsh(np.concatenate([X_demo, X_rep])[:, :2, :2]).max())
+    biggest = float(np.linalg.eigvalsh(
+        np.concatenate([X_demo] + [X for _, X in reps])[:, :2, :2]).max())
     if "position_0" in demo and demo["position_0"].notna().all():
         xy = demo[["position_0", "position_1"]].to_numpy()
         extent = float(np.ptp(xy, axis=0).max()) or 1.0
@@ -106,8 +141,9 @@ def _ellipse_panels(
         ax_xy.plot(xy[:, 0], xy[:, 1], color="k", lw=0.8, label="mass trajectory")
         draw_ellipses(ax_xy, xy[idx], X_demo[idx], scale, color=_COLORS["demonstration"], lw=2.5,
                       label="demonstration")
-        draw_ellipses(ax_xy, xy[idx], X_rep[idx], scale, color=_COLORS["reproduce"], lw=1.0,
-                      label="SPD-DMP")
+        for k, (method, X_rep) in enumerate(reps):
+            draw_ellipses(ax_xy, xy[idx], X_rep[idx], scale, color=_method_color(k), lw=1.0,
+                          label=_label(method))
         if extra is not None:
             extra(ax_xy, xy, scale)
         reach = scale * biggest
@@ -127,7 +163,8 @@ def _ellipse_panels(
     scale_t = 0.45 * spacing / biggest
     centers = np.column_stack([t[idx], np.zeros(idx.size)])
     draw_ellipses(ax_t, centers, X_demo[idx], scale_t, color=_COLORS["demonstration"], lw=2.5)
-    draw_ellipses(ax_t, centers, X_rep[idx], scale_t, color=_COLORS["reproduce"], lw=1.0)
+    for k, (_, X_rep) in enumerate(reps):
+        draw_ellipses(ax_t, centers, X_rep[idx], scale_t, color=_method_color(k), lw=1.0)
     if extra is not None:
         extra(ax_t, np.column_stack([t, np.zeros_like(t)]), scale_t)
     ax_t.set_xlim(t[0] - spacing, t[-1] + spacing)
@@ -140,10 +177,13 @@ def _ellipse_panels(
 
 
 def figure_reproduce_ellipses(tables: dict[str, pd.DataFrame], every: int = 20) -> Any:
-    """Fig. 1: demonstrated (gray) and reproduced (green) stiffness ellipses,
-    along the Cartesian trajectory of the mass (top) and over time (bottom)."""
-    return _ellipse_panels(_first_seed(tables["reproduce_profiles"]), every,
-                           "Stiffness profile: demonstration and SPD-DMP reproduction")
+    """Fig. 1: demonstrated (gray) and reproduced (green, then one color per
+    method) stiffness ellipses, along the Cartesian trajectory of the mass
+    (top) and over time (bottom)."""
+    profiles = _first_seed(tables["reproduce_profiles"])
+    names = ", ".join(_label(m) for m, _ in _by_method(profiles))
+    return _ellipse_panels(profiles, every,
+                           f"Stiffness profile: demonstration and {names} reproduction")
 
 
 def _distance_axes(fig: Any) -> tuple[Any, Any]:
@@ -160,12 +200,16 @@ def figure_reproduce_distances(tables: dict[str, pd.DataFrame]) -> Any:
     fig = Figure(figsize=(8, 5), layout="constrained")
     ax_le, ax_j = _distance_axes(fig)
     per_time = _first_seed(tables["reproduce_per_time"])
-    for setting, style in (("reproduce", "-"), ("episode", "--")):
-        part = per_time[per_time["setting"] == setting]
-        ax_le.plot(part["time"], part["log_euclidean_distance"], style, label=setting)
-        ax_j.plot(part["time"], part["jbld_divergence"], style, label=setting)
+    groups = _by_method(per_time)
+    for k, (method, rows) in enumerate(groups):
+        for setting, style in (("reproduce", "-"), ("episode", "--")):
+            part = rows[rows["setting"] == setting]
+            name = setting if len(groups) == 1 else f"{_label(method)}, {setting}"
+            for ax, col in ((ax_le, "log_euclidean_distance"), (ax_j, "jbld_divergence")):
+                ax.plot(part["time"], part[col], style, color=f"C{k}", label=name)
     ax_le.legend(fontsize="small")
-    fig.suptitle("SPD-DMP: distance to the demonstration")
+    title = _label(groups[0][0]) if len(groups) == 1 else "Each method"
+    fig.suptitle(f"{title}: distance to the demonstration")
     return fig
 
 
@@ -175,13 +219,14 @@ def figure_goal_switch_ellipses(tables: dict[str, pd.DataFrame], every: int = 20
     profiles = _first_seed(tables["goal_switch_profiles"])
     t_switch = float(profiles["t_switch"].iloc[0])
     rep = profiles[profiles["source"] == "reproduce"]
-    at = int(np.argmin(np.abs(rep["time"].to_numpy() - t_switch)))
-    X_switch = _matrices(rep.iloc[[at]])
-    X_goal = _matrices(profiles[profiles["source"] == "new_goal"])
+    rep = _by_method(rep)[0][1] if len(rep) else rep  # the switch of the first method run
+    X_goal = _matrices(_by_method(profiles)[0][1].query("source == 'new_goal'"))
 
     def extra(ax: Any, centers: np.ndarray, scale: float) -> None:
-        draw_ellipses(ax, centers[[at]], X_switch, scale, color=_COLORS["switch"], lw=2,
-                      label="goal switch")
+        if len(rep):
+            at = int(np.argmin(np.abs(rep["time"].to_numpy() - t_switch)))
+            draw_ellipses(ax, centers[[at]], _matrices(rep.iloc[[at]]), scale,
+                          color=_COLORS["switch"], lw=2, label="goal switch")
         draw_ellipses(ax, centers[[-1]], X_goal, scale, color=_COLORS["new_goal"], lw=2,
                       label="new goal")
 
@@ -195,29 +240,163 @@ def figure_goal_switch_distances(tables: dict[str, pd.DataFrame]) -> Any:
     fig = Figure(figsize=(8, 5), layout="constrained")
     ax_le, ax_j = _distance_axes(fig)
     per_time = _first_seed(tables["goal_switch_per_time"])
-    per_time = per_time[per_time["setting"] == "reproduce"]
-    for phase, color in (("d1", _COLORS["switch"]), ("d2", _COLORS["new_goal"])):
-        part = per_time[per_time["distance"] == phase]
-        ax_le.plot(part["time"], part["log_euclidean_distance"], color=color, label=phase)
-        ax_j.plot(part["time"], part["jbld_divergence"], color=color, label=phase)
-    ax_le.legend(fontsize="small")
+    if len(per_time):
+        per_time = per_time[per_time["setting"] == "reproduce"]
+    groups = _by_method(per_time) if len(per_time) else []
+    styles = ("-", "--", ":", "-.")
+    for k, (method, rows) in enumerate(groups):
+        for phase, color in (("d1", _COLORS["switch"]), ("d2", _COLORS["new_goal"])):
+            part = rows[rows["distance"] == phase]
+            name = phase if len(groups) == 1 else f"{_label(method)}, {phase}"
+            for ax, col in ((ax_le, "log_euclidean_distance"), (ax_j, "jbld_divergence")):
+                ax.plot(part["time"], part[col], styles[k % 4], color=color, label=name)
+    if groups:
+        ax_le.legend(fontsize="small")
+    else:
+        ax_le.text(0.5, 0.5, "no method with goal switching was run", ha="center",
+                   va="center", transform=ax_le.transAxes)
     fig.suptitle("Goal switching: d1 to the demonstration, d2 to the new goal")
     return fig
 
 
 def figure_compare_errors(tables: dict[str, pd.DataFrame]) -> Any:
-    """Fig. 5: Log-Euclidean error over time of GMM/GMR (1, 4, 7, 10 states) and SPD-DMP."""
+    """Fig. 5: Log-Euclidean error over time of each method (GMM/GMR with 1, 4, 7, 10
+    states and SPD-DMP by default)."""
     Figure = require_matplotlib()
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
     per_time = _first_seed(tables["compare_per_time"])
     for method, part in per_time.groupby("method", sort=False):
         values = np.maximum(part["log_euclidean_distance"].to_numpy(), 1e-16)
-        ax.semilogy(part["time"], values, label=method)
+        ax.semilogy(part["time"], values, label=_label(method))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("Log-Euclidean distance to the demonstration")
     ax.legend(fontsize="small", ncols=3)
-    fig.suptitle("GMM/GMR vs SPD-DMP")
+    fig.suptitle(" vs ".join(dict.fromkeys(_family(m) for m in per_time["method"].unique())))
+    return fig
+
+
+# --------------------------------------------------------------------------- LASA
+
+
+def _lasa_matrices(frame: pd.DataFrame) -> np.ndarray:
+    X = np.empty((len(frame), 2, 2))
+    X[:, 0, 0] = frame["x00"].to_numpy()
+    X[:, 0, 1] = X[:, 1, 0] = frame["x01"].to_numpy()
+    X[:, 1, 1] = frame["x11"].to_numpy()
+    return X
+
+
+def _lasa_row_label(row: str) -> str:
+    spec, variant = lasa_experiment.row_method(row)
+    suffix = {"single": ", one demonstration", "all": "", "adapt": ", adapted"}.get(variant, "")
+    return _label(spec) + suffix
+
+
+def lasa_sources(profiles: pd.DataFrame, limit: int = 3) -> list[str]:
+    """Leave-one-out reproductions drawn by :func:`figure_lasa_ellipses` by default.
+
+    Each method's row that uses what it knows at run time (``-all-adapt`` for
+    a method with a goal, the method itself otherwise), not the reference;
+    at most ``limit`` of them, the first and evenly spaced ones after it.
+    """
+    rows = [src.removesuffix("/loo") for src in dict.fromkeys(profiles["source"])
+            if src.endswith("/loo")]
+    rows = [r for r in rows if r != lasa_experiment.REFERENCE
+            and lasa_experiment.row_method(r)[1] in ("adapt", "own")]
+    if len(rows) > limit:
+        rows = [rows[int(k)] for k in np.round(np.linspace(0, len(rows) - 1, limit))]
+    return [f"{r}/loo" for r in rows]
+
+
+def figure_lasa_ellipses(
+    tables: dict[str, pd.DataFrame],
+    shapes: Sequence[str] | None = None,
+    n_ellipses: int = 14,
+    sources: Sequence[str] | None = None,
+) -> Any:
+    """Ellipses along the letters: demonstration 0 and its leave-one-out reproductions.
+
+    One row per shape, one column per kind. Each ellipse is
+    :math:`\\{c + s\\, X^{1/2} u : \\|u\\| = 1\\}`, drawn at the pen position,
+    with a scale ``s`` per panel so that the largest one spans 12 % of the letter.
+    ``sources`` are ``"<row>/loo"`` names of ``lasa_profiles``
+    (:func:`lasa_sources` by default).
+    """
+    Figure = require_matplotlib()
+    from matplotlib.lines import Line2D
+
+    profiles = tables["lasa_profiles"]
+    available = list(dict.fromkeys(profiles["shape"]))
+    if shapes is None:
+        shapes = [s for s in lasa_experiment.DEFAULT_FIGURE_SHAPES if s in available]
+        shapes = shapes or available[:3]
+    sources = lasa_sources(profiles) if sources is None else list(sources)
+    styles = {"demonstration": {"color": "0.55", "lw": 2.5, "label": "demonstration (left out)"}}
+    for k, src in enumerate(sources):
+        styles[src] = {"color": f"C{(k + 2) % 10}", "lw": 1.0, "ls": ("-", "--", ":")[k % 3],
+                       "label": f"{_lasa_row_label(src.removesuffix('/loo'))} (LOO)"}
+    kinds = list(dict.fromkeys(profiles["kind"]))
+    fig = Figure(figsize=(4.2 * len(kinds), 3.8 * len(shapes)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(shapes), len(kinds), squeeze=False))
+    angles = np.linspace(0, 2 * np.pi, 60)
+    circle = np.stack([np.cos(angles), np.sin(angles)])
+    for r, shape in enumerate(shapes):
+        for c, kind in enumerate(kinds):
+            ax = axes[r, c]
+            sel = profiles[(profiles["shape"] == shape) & (profiles["kind"] == kind)]
+            demo = sel[sel["source"] == "demonstration"]
+            xy = demo[["position_0", "position_1"]].to_numpy()
+            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.6)
+            idx = np.unique(np.linspace(0, len(demo) - 1, n_ellipses).astype(int))
+            roots = {src: manifold.sqrtm(_lasa_matrices(sel[sel["source"] == src]))
+                     for src in styles if (sel["source"] == src).any()}
+            biggest = max(float(np.linalg.eigvalsh(R).max()) for R in roots.values())
+            scale = 0.06 * float(np.ptp(xy, axis=0).max()) / biggest
+            for src, R in roots.items():
+                style = {k: v for k, v in styles[src].items() if k != "label"}
+                for i in idx:
+                    pts = xy[i][:, None] + scale * R[i] @ circle
+                    ax.plot(pts[0], pts[1], **style)
+            ax.plot(*xy[0], "o", color="k", ms=3)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(f"{shape}: {kind}", fontsize="medium")
+            ax.set_xlabel("x [LASA units]")
+    handles = [Line2D([], [], **style) for style in styles.values()]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3)
+               if len(kinds) > 1 else 1, fontsize="small")
+    return fig
+
+
+def figure_lasa_errors(tables: dict[str, pd.DataFrame]) -> Any:
+    """Log-Euclidean error along the phase, averaged over shapes, per method and kind."""
+    Figure = require_matplotlib()
+    per_time = tables["lasa_per_time"]
+    col = lasa_experiment.METRICS["log_euclidean"]
+    kinds = list(dict.fromkeys(per_time["kind"]))
+    order = list(dict.fromkeys(per_time["method"]))
+    colors = [f"C{k}" for k in range(10)]
+    fig = Figure(figsize=(5.0 * len(kinds), 6.0), layout="constrained")
+    axes = fig.subplots(2, len(kinds), squeeze=False, sharex=True)
+    for c, kind in enumerate(kinds):
+        for r, split in enumerate(("fit", "loo")):
+            ax = axes[r, c]
+            sel = per_time[(per_time["kind"] == kind) & (per_time["split"] == split)]
+            for method, group in sel.groupby("method", sort=False):
+                curve = group.groupby("step")[[col, "phase"]].mean()
+                reference = method == lasa_experiment.REFERENCE
+                ax.semilogy(curve["phase"], curve[col], lw=1.2,
+                            label=method if reference else _lasa_row_label(method),
+                            color=colors[order.index(method) % len(colors)],
+                            ls=":" if reference else "-")
+            ax.set_ylim(bottom=1e-6)
+            ax.set_title(f"{kind}, split {split}", fontsize="medium")
+            ax.set_ylabel("Log-Euclidean error")
+            ax.grid(True, which="both", alpha=0.3)
+            if r == 1:
+                ax.set_xlabel("phase t / duration")
+        axes[0, c].legend(fontsize="x-small")
+    fig.suptitle("LASA: error along the movement, mean over shapes and demonstrations")
     return fig
 
 
@@ -233,16 +412,10 @@ FIGURES: dict[str, list[tuple[str, Callable[..., Any], bool]]] = {
     ],
     "compare": [("fig5_compare_errors", figure_compare_errors, False)],
     "lasa": [
-        ("lasa_ellipses", lambda tables: _lasa_figure("figure_lasa_ellipses", tables), False),
-        ("lasa_errors", lambda tables: _lasa_figure("figure_lasa_errors", tables), False),
+        ("lasa_ellipses", figure_lasa_ellipses, False),
+        ("lasa_errors", figure_lasa_errors, False),
     ],
 }
-
-
-def _lasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
-    from evaluation import lasa_experiment
-
-    return getattr(lasa_experiment, name)(tables)
 
 
 def register_figures(

@@ -204,8 +204,8 @@ def test_jackknife_leaves_each_drawing_out():
 def small_run(lasa_extra):
     from evaluation.lasa_experiment import run_lasa
 
-    return run_lasa(["Sshape", "Zshape"], demos=[0, 1, 2], n_samples=60, gmr_states=(3,),
-                    timing=False)
+    return run_lasa(["Sshape", "Zshape"], demos=[0, 1, 2], n_samples=60,
+                    methods=["spd-dmp", "gmr-3"], timing=False)
 
 
 @needs_lasa
@@ -235,9 +235,11 @@ def test_experiment_tables(small_run):
 @needs_lasa
 def test_experiment_figures(small_run, tmp_path):
     pytest.importorskip("matplotlib")
-    from evaluation.lasa_experiment import write_lasa_figures
+    from evaluation import plots
 
-    paths = write_lasa_figures(small_run.tables, tmp_path)
+    assert plots.lasa_sources(small_run.tables["lasa_profiles"]) == [
+        "spd-dmp-all-adapt/loo", "gmr-3/loo"]
+    paths = plots.write_figures("lasa", small_run.tables, tmp_path)
     assert [p.name for p in paths] == ["lasa_ellipses.png", "lasa_errors.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -251,6 +253,19 @@ def test_experiment_refuses_bad_choices():
         run_lasa(["Omega"])
     with pytest.raises(ValueError, match="demos must be"):
         run_lasa(["Sshape"], demos=[7])
+    with pytest.raises(ValueError, match="method spec must be a registered name"):
+        run_lasa(["Sshape"], methods=["dmp"])
+
+
+def test_row_names_of_the_methods():
+    from evaluation.lasa_experiment import method_names, row_method
+
+    rows = method_names(["spd-dmp", "gmr-4"])
+    assert rows == ["spd-dmp-single", "spd-dmp-all", "spd-dmp-all-adapt", "gmr-4",
+                    "pointwise-mean"]
+    assert [row_method(r) for r in rows] == [
+        ("spd-dmp", "single"), ("spd-dmp", "all"), ("spd-dmp", "adapt"), ("gmr-4", "own"),
+        ("pointwise-mean", "")]
 
 
 # --------------------------------------------------------------------------- spd-eval lasa

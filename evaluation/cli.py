@@ -44,6 +44,8 @@ from typing import Any, TextIO
 import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 from evaluation import registry
+from evaluation.bench import study as bench_study
+from methods import registry as method_registry
 from spd_envs import __version__
 
 DEFAULT_OUT = "spd-eval-results"
@@ -136,6 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not draw the PNG figures (which need spd-dmp[plot])")
     parser.add_argument("--quick", action="store_true",
                         help="few timing repeats and one seed: a few seconds, for tests")
+    parser.add_argument(
+        "--methods", nargs="*", metavar="SPEC",
+        help="methods every chosen experiment compares, as registered names or name-<int> "
+        "specs (gmr-4 = gmr with 4 states); default: each experiment's own set "
+        "(spd-dmp; compare: gmr-1 gmr-4 gmr-7 gmr-10 spd-dmp; lasa: spd-dmp gmr-4 gmr-7 "
+        "gmr-10). Without SPEC: list the registered methods and exit",
+    )
     for name, exp in known.items():
         if exp.add_arguments is not None:
             exp.add_arguments(parser.add_argument_group(f"{name} experiment"))
@@ -177,6 +186,23 @@ def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[
     return [n for n in known if n in chosen]
 
 
+def methods_text() -> str:
+    """The registered methods as a plain-text table (``spd-eval --methods``)."""
+    rows = [("name", "label", "spec", "goal switching", "factory")]
+    for name in method_registry.available():
+        entry = method_registry.entry(name)
+        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
+        try:
+            switching = "yes" if method_registry.make(name).supports_goal_switching else "no"
+        except (TypeError, ValueError):
+            switching = "?"
+        factory = f"{entry.factory.__module__}.{getattr(entry.factory, '__qualname__', '')}"
+        rows.append((name, entry.label_for({}), spec, switching, factory))
+    widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    return "registered methods (spd-eval --methods SPEC ...):\n" + "\n".join(lines) + "\n"
+
+
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
     from evaluation.report import format_table
 
@@ -189,18 +215,29 @@ def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``spd-eval``; returns the exit code (2 on a usage error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["bench"]:  # its own options: evaluation.bench
-        from evaluation.bench import main as bench_main
-
-        return bench_main(argv[1:])
+    if argv[:1] == ["bench"]:  # its own options and output: evaluation.bench.study
+        return bench_study.main(argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     stdout, stderr = sys.stdout, sys.stderr
+    if args.methods == []:
+        stdout.write(methods_text())
+        return 0
     try:
         experiments = _experiments(parser, args.experiments)
+        for spec in args.methods or ():
+            if spec in registry.experiments() or spec == "all":
+                parser.error(f"--methods: {spec!r} is an experiment; name the experiments "
+                             "before --methods (spd-eval compare --methods spd-dmp gmr-4)")
+            try:
+                method_registry.parse_spec(spec)
+            except ValueError as exc:
+                parser.error(f"--methods: {exc}")
+        if args.methods is not None and len(set(args.methods)) != len(args.methods):
+            parser.error(f"--methods must be distinct; found {args.methods}")
         from evaluation.parallel import MissingExtraError, check_backend
         from evaluation.report import OutputFolder
 
@@ -249,8 +286,9 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 progress.label = name
                 tic = time.perf_counter()
                 result = registry.run_experiment(
-                    name, settings, seeds=seeds, n_jobs=args.n_jobs, backend=args.backend,
-                    scheduler=args.scheduler, progress=progress, **args.options[name],
+                    name, settings, methods=args.methods, seeds=seeds, n_jobs=args.n_jobs,
+                    backend=args.backend, scheduler=args.scheduler, progress=progress,
+                    **args.options[name],
                 )
                 written, missing = write_tables(result.tables, folder, ["csv"])
                 more, missing2 = write_tables(result.summary, folder, args.formats, result.notes)
@@ -282,9 +320,10 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 ),
                 demonstration_seeds={s: exp.demonstration_seed(s) for s in seeds},
                 demonstration=exp.demonstration(settings, seeds[0]).meta,
+                methods=args.methods or "each experiment's default",
                 method_params={
                     m: exp.make_policy(m, settings).get_params()
-                    for m in exp.method_names(settings)
+                    for m in (args.methods or exp.method_names(settings))
                 },
                 quick=args.quick,
                 settings=settings.as_dict(),

@@ -63,7 +63,11 @@ def _count(value: int, name: str, minimum: int) -> int:
 
 
 def time_call(
-    fn: Callable[[], Any], repeat: int = 7, warmup: int = 1, number: int = 1
+    fn: Callable[[], Any],
+    repeat: int = 7,
+    warmup: int = 1,
+    number: int = 1,
+    setup: Callable[[], Any] | None = None,
 ) -> Timing:
     """Time ``fn()`` with :func:`time.perf_counter`.
 
@@ -81,6 +85,9 @@ def time_call(
         Untimed calls before the first repeat (>= 0).
     number : int
         Calls per repeat (>= 1); raise it for calls of a few microseconds.
+    setup : callable, optional
+        Called untimed before each warm-up call and each timed repeat (say, an
+        environment's ``reset`` before an episode of timed steps).
 
     Returns
     -------
@@ -91,10 +98,15 @@ def time_call(
     repeat = _count(repeat, "repeat", 1)
     warmup = _count(warmup, "warmup", 0)
     number = _count(number, "number", 1)
+    if setup is not None and not callable(setup):
+        raise ValueError(f"setup must be callable or None; found {type(setup).__name__}")
+    prepare = setup or (lambda: None)
     for _ in range(warmup):
+        prepare()
         fn()
     times = []
     for _ in range(repeat):
+        prepare()
         start = time.perf_counter()
         for _ in range(number):
             fn()

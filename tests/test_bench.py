@@ -4,22 +4,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import methods
-from evaluation import bench
-
-pytestmark = pytest.mark.skipif(
-    not (hasattr(methods, "SPDDMP") and hasattr(methods, "RiemannianGMR")),
-    reason="needs methods.SPDDMP (issue 4) and methods.RiemannianGMR (issue 5)",
-)
+from evaluation.bench import study as bench
 
 TIMED = ["_s_median", "_s_min", "_s_max", "_s_cpu_median", "_page_faults", "_repeat"]
 COLUMNS = {
     "bench_targets": ["target", "case", "measured", "limit", "unit", "met"],
-    "bench_methods": ["method", "model", "n_states", "T", "m"]
+    "bench_methods": ["method", "model", "n_states", "T", "m", "status"]
     + [f"{op}{s}" for op in ("learning", "reproduction") for s in TIMED],
-    "bench_table_one": ["method", "paper_learning_s", "learning_s", "learning_paper_over_ours",
+    "bench_table_one": ["method", "paper_learning_s", "learning_s", "learning_speedup_vs_paper",
                         "paper_reproduction_s", "reproduction_s",
-                        "reproduction_paper_over_ours", "reproduction_vs_spd_dmp"],
+                        "reproduction_speedup_vs_paper", "reproduction_vs_spd_dmp"],
     "bench_scaling_T": ["method", "T", "m", "learning_s_median", "reproduction_s_median"],
     "bench_scaling_m": ["method", "T", "m", "learning_s_median", "reproduction_s_median"],
     "bench_scaling_B": ["method", "B", "batched", "T", "reproduction_s_median",
@@ -60,6 +54,7 @@ def test_quick_bench_rows_cover_the_configuration(quick):
     cfg = bench.BenchConfig.quick()
     methods_ = tables["bench_methods"]["method"].tolist()
     assert methods_ == ["spd-dmp"] + [f"gmr-{k}" for k in cfg.states]
+    assert (tables["bench_methods"]["status"] == "ok").all()
     scaling_t = tables["bench_scaling_T"]
     assert sorted(set(scaling_t["T"])) == list(cfg.samples)
     assert set(scaling_t["method"]) == {"spd-dmp", f"gmr-{cfg.scaling_states}"}
@@ -104,3 +99,45 @@ def test_peak_rss_is_read_in_kib():
     kib, source = bench.peak_rss_kib()
     assert source in {"VmHWM", "ru_maxrss"}
     assert 10 * 1024 < kib < 64 * 1024**2  # between 10 MiB and 64 GiB for a Python process
+
+
+def test_module_entry_points_of_the_benchmarks(capsys):
+    import importlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-m", "evaluation.bench", "--help"], cwd=root,
+                         capture_output=True, text=True)
+    assert run.returncode == 0 and "usage: spd-eval bench" in run.stdout, run.stderr
+    for name in ("geometry", "methods", "env", "runs"):
+        module = importlib.import_module(f"evaluation.bench.{name}")
+        with pytest.raises(SystemExit) as exit_:
+            module.main(["--help"])
+        assert exit_.value.code == 0
+        assert f"usage: python -m evaluation.bench.{name}" in capsys.readouterr().out
+
+
+def test_environment_step_timing_excludes_the_reset():
+    from evaluation.bench.env import time_steps
+    from spd_envs import MassSpringDamperEnv
+
+    env = MassSpringDamperEnv(horizon=20)
+    resets = []
+    reset = env.reset
+    env.reset = lambda **kw: (resets.append(kw), reset(**kw))[1]
+    actions = np.stack([np.diag([300.0, 100.0])] * 20)
+    t = time_steps(env, actions, repeats=3, warmup=1, seed=5)
+    assert resets == [{"seed": 5}] * 4 and t.number == 20 and len(t.times) == 3
+    assert 0 < t.min <= t.median <= t.max < 1e-2
+
+
+def test_method_benchmarks_print_their_figures(capsys):
+    from evaluation.bench import methods as bench_methods
+
+    rows = bench_methods.benchmark_gmr(states=(1, 2), repeats=1)
+    assert [r["n_states"] for r in rows] == [1, 2]
+    out = bench_methods.benchmark_dmp(repeats=1, batch=3)
+    assert out["error_mean"] <= 1e-4 and out["switch_end_distance"] <= 1e-3
+    assert "target <= 2 ms" in capsys.readouterr().out

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from evaluation import bench_geometry
+from evaluation.bench import geometry as bench_geometry
 from spd_envs import manifold as mf
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import methods
+from evaluation.bench.methods import REFERENCE_ERRORS
 from methods import GoalSwitchingNotSupported, NotFittedError, RiemannianGMR
-from methods.benchmark_gmr import REFERENCE_ERRORS
 from spd_envs import Demonstration
 from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
 from spd_envs.manifold import is_spd, log_euclidean

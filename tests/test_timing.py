@@ -30,3 +30,15 @@ def test_bad_counts(kwargs):
 def test_not_callable():
     with pytest.raises(ValueError, match="callable"):
         time_call(3)
+
+
+def test_setup_runs_untimed_before_each_repeat():
+    import time
+
+    events = []
+    result = time_call(lambda: events.append("call"), repeat=3, warmup=1,
+                       setup=lambda: (events.append("setup"), time.sleep(0.02)))
+    assert events == ["setup", "call"] * 4
+    assert result.max < 0.01  # the sleeping setup is not in the times
+    with pytest.raises(ValueError, match="setup must be callable"):
+        time_call(lambda: None, setup=3)

@@ -1,6 +1,6 @@
 """Benchmark of the batched geometry against a naive composition of ``eigh`` calls.
 
-Run ``python -m evaluation.bench_geometry [--pairs N] [--repeat R]``; prints the
+Run ``python -m evaluation.bench.geometry [--pairs N] [--repeat R]``; prints the
 median time over repeats of ``log_map`` on ``N`` pairs for m = 2, 3 and 6.
 """
 
@@ -28,12 +28,8 @@ def naive_log_map(base: np.ndarray, point: np.ndarray) -> np.ndarray:
     return root @ fn_of(inv_root @ point @ inv_root, np.log) @ root
 
 
-def median_time(fn: Callable[[], object], repeat: int) -> float:
-    return time_call(fn, repeat=repeat, warmup=1).median
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluation.bench_geometry")
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.geometry")
     parser.add_argument("--pairs", type=int, default=100_000, help="pairs of matrices")
     parser.add_argument("--repeat", type=int, default=7, help="timed repeats after a warm-up")
     args = parser.parse_args(argv)
@@ -48,8 +44,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for m in (2, 3, 6):
         base = manifold.random_spd(m, args.pairs, rng=0, cond=10.0)
         point = manifold.random_spd(m, args.pairs, rng=1, cond=10.0)
-        ours = median_time(lambda: manifold.log_map(base, point), args.repeat)
-        naive = median_time(lambda: naive_log_map(base, point), args.repeat)
+        ours = time_call(lambda: manifold.log_map(base, point), repeat=args.repeat).median
+        naive = time_call(lambda: naive_log_map(base, point), repeat=args.repeat).median
         diff = np.abs(manifold.log_map(base, point) - naive_log_map(base, point)).max()
         print(f"{m:>3} {ours:>13.4f} {naive:>15.4f} {naive / ours:>8.1f}x {diff:>11.1e}")
     return 0

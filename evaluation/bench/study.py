@@ -1,17 +1,20 @@
-"""Benchmark and scaling study: ``spd-eval bench [--quick] [--out DIR]``.
+"""Benchmark and scaling study: ``spd-eval bench [--quick] [--methods SPEC ...] [--out DIR]``.
 
-Also ``python -m evaluation.bench [--quick] [--out DIR]``. Measures, one call
-at a time in this process, with :func:`evaluation.timing.time_call` (warm-up,
-then the median, min and max over repeats):
+Also ``python -m evaluation.bench``. Measures, one call at a time in this
+process, with :func:`evaluation.timing.time_call` (warm-up, then the median,
+min and max over repeats):
 
-1. learning and reproduction of SPD-DMP and of the Riemannian GMM/GMR with 1,
-   4, 7 and 10 states on :func:`spd_envs.demos.rotating_stiffness` (400
-   samples of 2x2), beside the paper's Table I;
-2. the scaling of both with the number of samples T (a movement of fixed
-   duration sampled more finely), with the matrix size m (the rotating
-   stiffness with ``m`` eigenvalues from 400 to 100 N/m), and, for SPD-DMP,
-   with the batch of goals B reproduced together; log-log slopes;
-3. one environment step (:func:`spd_envs.benchmark_env.time_steps`);
+1. learning and reproduction of every registered method
+   (:func:`methods.available`; the Riemannian GMM/GMR with 1, 4, 7 and 10
+   states) or of the ``--methods`` given, on
+   :func:`spd_envs.demos.rotating_stiffness` (400 samples of 2x2), beside the
+   paper's Table I;
+2. the scaling of each method (GMR at ``scaling_states`` states) with the
+   number of samples T (a movement of fixed duration sampled more finely),
+   with the matrix size m (the rotating stiffness with ``m`` eigenvalues
+   from 400 to 100 N/m), and, for SPD-DMP, with the batch of goals B
+   reproduced together; log-log slopes;
+3. one environment step (:func:`evaluation.bench.env.time_steps`);
 4. the peak memory of the largest cases, each run in a fresh child process:
    the child's peak resident set size (``resource.getrusage(RUSAGE_SELF)
    .ru_maxrss``, the kernel's high-water mark, which includes the interpreter
@@ -21,7 +24,9 @@ then the median, min and max over repeats):
 5. the machine: cores, CPU model, numpy and its BLAS, and the load average,
    since other processes running meanwhile slow every figure down.
 
-The targets of the issue are checked in the table ``bench_targets``.
+The speed targets (medians on a 2-core machine, :data:`TARGETS`) are checked
+in the table ``bench_targets``. A method that fails on a case (say, a matrix
+size it does not handle) gets a row whose ``status`` gives the error.
 """
 
 from __future__ import annotations
@@ -40,19 +45,38 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 
+from evaluation.bench.env import time_steps
+from evaluation.experiments import check_methods, make_policy, table_one
+from evaluation.parallel import MissingExtraError
+from evaluation.plots import require_matplotlib
+from evaluation.report import (
+    MANIFEST,
+    OutputFolder,
+    check_output_folder,
+    format_table,
+    machine_info,
+    package_versions,
+    write_manifest,
+    write_tables,
+)
+from evaluation.settings import Settings
 from evaluation.timing import time_call
+from methods import registry
+from spd_envs import ENV_ID, MassSpringDamperEnv, manifold
+from spd_envs.demos import rotating_stiffness
 
 __all__ = [
     "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope", "machine_table",
-    "main", "peak_rss_kib", "report_text", "run_bench",
+    "default_methods", "main", "peak_rss_kib", "report_text", "run_bench",
 ]
 
 DEFAULT_OUT = "spd-eval-bench"
 
-#: Targets of the issue on a 2-core machine: (table key, limit, unit). Times are medians.
+#: Speed targets on a 2-core machine: table key -> (limit, unit). Times are medians.
 TARGETS: dict[str, tuple[float, str]] = {
     "SPD-DMP fit, 400 samples 2x2": (2e-3, "s"),
     "SPD-DMP reproduction, 400 steps": (10e-3, "s"),
@@ -83,7 +107,8 @@ class BenchConfig:
     min_repeat : int
         Fewest repeats of a slow case.
     states : tuple of int
-        Numbers of GMM states of the comparison (paper: 1, 4, 7, 10).
+        Numbers of GMM states of the ``gmr`` methods compared by default
+        (paper: 1, 4, 7, 10).
     samples : tuple of int
         Numbers of samples T of the scaling study, duration fixed at
         ``duration`` seconds.
@@ -97,7 +122,7 @@ class BenchConfig:
         Duration of the movement in seconds, ``(base_samples - 1) * 0.01``
         for the paper's demonstration (the grid is ``duration / (T - 1)``).
     scaling_states : int
-        GMM states in the scaling study.
+        GMM states of the ``gmr`` method in the scaling study.
     env_steps : int
         Steps of one timed environment episode.
     """
@@ -165,8 +190,6 @@ def _stats(prefix: str, timing: dict[str, float]) -> dict[str, float]:
 
 
 def _demo(cfg: BenchConfig, n_samples: int | None = None, m: int = 2) -> Any:
-    from spd_envs.demos import rotating_stiffness
-
     n = cfg.base_samples if n_samples is None else n_samples
     return rotating_stiffness(
         n_samples=n, dt=cfg.duration / (n - 1), eigenvalues=np.linspace(400.0, 100.0, m)
@@ -174,10 +197,22 @@ def _demo(cfg: BenchConfig, n_samples: int | None = None, m: int = 2) -> Any:
 
 
 def _policy(method: str) -> Any:
-    from evaluation.experiments import make_policy
-    from evaluation.settings import Settings
-
     return make_policy(method, Settings.default(), random_state=0)
+
+
+def default_methods(cfg: BenchConfig) -> list[str]:
+    """Every registered method, in registration order; ``gmr`` with each of ``cfg.states``."""
+    out = []
+    for name in registry.available():
+        out += [f"gmr-{k}" for k in cfg.states] if name == "gmr" else [name]
+    return out
+
+
+def _scaling_methods(specs: Sequence[str], cfg: BenchConfig) -> list[str]:
+    """Each method once: the ``gmr`` family at ``cfg.scaling_states`` states."""
+    picked = [f"gmr-{cfg.scaling_states}" if registry.parse_spec(s)[0] == "gmr" else s
+              for s in specs]
+    return list(dict.fromkeys(picked))
 
 
 def _learn_reproduce(method: str, demo: Any, cfg: BenchConfig) -> dict[str, float]:
@@ -188,26 +223,31 @@ def _learn_reproduce(method: str, demo: Any, cfg: BenchConfig) -> dict[str, floa
     }
 
 
-def _model(method: str) -> tuple[str, Any]:
-    if method == "spd-dmp":
-        return "SPD-DMP", pd.NA
-    return "GMM/GMR", int(method.split("-")[1])
-
-
-def _methods_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
+def _methods_table(
+    specs: Sequence[str], cfg: BenchConfig, say: Callable[[str], None]
+) -> pd.DataFrame:
     demo = _demo(cfg)
     rows = []
-    for method in ["spd-dmp"] + [f"gmr-{k}" for k in cfg.states]:
+    for method in specs:
         say(f"methods: {method}")
         rows.append(_method_row(method, demo, cfg))
     return _method_frame(rows)
 
 
 def _method_row(method: str, demo: Any, cfg: BenchConfig) -> dict[str, Any]:
-    """One timed row: the method, its model and size, learning and reproduction."""
-    model, states = _model(method)
-    return {"method": method, "model": model, "n_states": states,
-            "T": demo.n_samples, "m": demo.dim, **_learn_reproduce(method, demo, cfg)}
+    """One timed row: the method, its model and size, learning and reproduction.
+
+    ``status`` is ``"ok"``, or the error the method raised on this case
+    (whose times are then missing).
+    """
+    name, params = registry.parse_spec(method)
+    row = {"method": method, "model": registry.label(name), "n_states": params.get("n_states"),
+           "T": demo.n_samples, "m": demo.dim, "status": "ok"}
+    try:
+        row.update(_learn_reproduce(method, demo, cfg))
+    except Exception as exc:  # noqa: BLE001 - a method's failure is a result, not a crash
+        row["status"] = f"failed: {type(exc).__name__}: {exc}"
+    return row
 
 
 def _method_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
@@ -216,25 +256,34 @@ def _method_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     return df
 
 
-def _scaling(cfg: BenchConfig, variable: str, say: Callable[[str], None]) -> pd.DataFrame:
-    methods = ["spd-dmp", f"gmr-{cfg.scaling_states}"]
+def _scaling(
+    specs: Sequence[str], cfg: BenchConfig, variable: str, say: Callable[[str], None]
+) -> pd.DataFrame:
     values = cfg.samples if variable == "T" else cfg.sizes
     rows = []
     for value in values:
         demo = _demo(cfg, n_samples=value) if variable == "T" else _demo(cfg, m=value)
-        for method in methods:
+        for method in _scaling_methods(specs, cfg):
             say(f"scaling in {variable}: {method}, {variable} = {value}")
             rows.append(_method_row(method, demo, cfg))
     return _method_frame(rows)
 
 
 def _batch_goals(b: int) -> np.ndarray:
-    from spd_envs import manifold
-
     return manifold.random_spd(2, b, rng=0, cond=4.0, scale=100.0)
 
 
-def _scaling_batch(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
+_BATCH_COLUMNS = ["method", "B", "batched", "T", "m", "reproduction_s_median",
+                  "reproduction_s_min", "reproduction_s_max", "reproduction_s_cpu_median",
+                  "reproduction_page_faults", "reproduction_repeat", "reproduction_s_per_goal"]
+
+
+def _scaling_batch(
+    specs: Sequence[str], cfg: BenchConfig, say: Callable[[str], None]
+) -> pd.DataFrame:
+    """SPD-DMP reproducing B goals at once (empty without ``"spd-dmp"`` in ``specs``)."""
+    if "spd-dmp" not in specs:
+        return pd.DataFrame(columns=_BATCH_COLUMNS).astype({"batched": bool})
     demo = _demo(cfg)
     dmp = _policy("spd-dmp").fit(demo)
     rows = []
@@ -257,11 +306,14 @@ def _slopes(scaling_t: pd.DataFrame, scaling_b: pd.DataFrame) -> pd.DataFrame:
         for op in ("learning", "reproduction"):
             rows.append(_slope_row(method, op, "T", df))
     df = scaling_b[scaling_b["batched"]].sort_values("B")
-    rows.append(_slope_row("spd-dmp", "reproduction", "B", df))
+    if len(df):
+        rows.append(_slope_row("spd-dmp", "reproduction", "B", df))
     return pd.DataFrame(rows)
 
 
 def _slope_row(method: str, op: str, variable: str, df: pd.DataFrame) -> dict[str, Any]:
+    if "status" in df:
+        df = df[df["status"] == "ok"]
     x = df[variable].to_numpy()
     y, cpu = df[f"{op}_s_median"].to_numpy(), df[f"{op}_s_cpu_median"].to_numpy()
     return {"method": method, "operation": op, "variable": variable,
@@ -271,11 +323,6 @@ def _slope_row(method: str, op: str, variable: str, df: pd.DataFrame) -> dict[st
 
 
 def _env_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
-    import gymnasium as gym
-
-    from spd_envs import ENV_ID, MassSpringDamperEnv
-    from spd_envs.benchmark_env import time_steps
-
     demo = _demo(cfg, n_samples=max(cfg.env_steps, 3))
     actions = demo.X[: cfg.env_steps]
     cases = {
@@ -286,13 +333,10 @@ def _env_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
     rows = []
     for name, env in cases.items():
         say(f"environment: {name}")
-        time_steps(env, actions, repeats=max(cfg.warmup, 1))
-        # One episode per repeat, as time_steps does, to keep the per-episode spread.
-        per_step = np.array([time_steps(env, actions, repeats=1) for _ in range(cfg.repeat)])
+        t = time_steps(env, actions, repeats=cfg.repeat, warmup=max(cfg.warmup, 1))
         rows.append({"case": name, "steps_per_episode": len(actions),
-                     "step_s_median": float(np.median(per_step)),
-                     "step_s_min": float(per_step.min()), "step_s_max": float(per_step.max()),
-                     "step_repeat": cfg.repeat})
+                     "step_s_median": t.median, "step_s_min": t.min, "step_s_max": t.max,
+                     "step_repeat": t.repeat})
         env.close()
     return pd.DataFrame(rows)
 
@@ -352,20 +396,28 @@ def _memory_child(argv: Sequence[str]) -> None:
                       "traced_peak": peak}))
 
 
-def _memory_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
+def _memory_table(
+    specs: Sequence[str], cfg: BenchConfig, say: Callable[[str], None]
+) -> pd.DataFrame:
+    """The largest cases of SPD-DMP and GMR among ``specs``, each in a child process."""
     gmr = f"gmr-{cfg.scaling_states}"
     t_max = max(cfg.samples)
-    cases = [
-        ("spd-dmp batch", max(cfg.batches),
-         f"SPD-DMP reproduction, {max(cfg.batches)} goals x {cfg.base_samples} steps, 2x2"),
-        (f"{gmr} fit", t_max, f"GMR {cfg.scaling_states} states fit, T = {t_max}, 2x2"),
-        (f"{gmr} reproduce", t_max,
-         f"GMR {cfg.scaling_states} states prediction, T = {t_max}, 2x2"),
-    ]
-    root = str(Path(__file__).resolve().parents[1])
+    cases = []
+    if "spd-dmp" in specs:
+        cases.append(("spd-dmp batch", max(cfg.batches),
+                      f"SPD-DMP reproduction, {max(cfg.batches)} goals x {cfg.base_samples} "
+                      "steps, 2x2"))
+    if gmr in _scaling_methods(specs, cfg):
+        cases += [
+            (f"{gmr} fit", t_max, f"GMR {cfg.scaling_states} states fit, T = {t_max}, 2x2"),
+            (f"{gmr} reproduce", t_max,
+             f"GMR {cfg.scaling_states} states prediction, T = {t_max}, 2x2"),
+        ]
+    root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
-    code = "import sys; from evaluation.bench import _memory_child; _memory_child(sys.argv[1:])"
+    code = ("import sys; from evaluation.bench.study import _memory_child; "
+            "_memory_child(sys.argv[1:])")
     rows = []
     for case, size, description in cases:
         say(f"memory: {description}")
@@ -383,70 +435,67 @@ def _memory_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
             "tracemalloc_peak_mib": res["traced_peak"] / 2**20,
             "rss_source": res["source"],
         })
-    return pd.DataFrame(rows)
+    columns = ["case", "peak_rss_mib", "rss_before_case_mib", "rss_growth_mib",
+               "tracemalloc_peak_mib", "rss_source"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 # --------------------------------------------------------------------------- summaries
 
 
-def _table_one(methods_df: pd.DataFrame) -> pd.DataFrame:
-    from evaluation.settings import PAPER_TABLE_I
-
-    df = methods_df[["method", "learning_s_median", "reproduction_s_median"]].rename(
-        columns={"learning_s_median": "learning_s", "reproduction_s_median": "reproduction_s"})
-    for op, i in (("learning", 0), ("reproduction", 1)):
-        df[f"paper_{op}_s"] = [PAPER_TABLE_I.get(m, (math.nan, math.nan))[i] for m in df.method]
-        df[f"{op}_paper_over_ours"] = df[f"paper_{op}_s"] / df[f"{op}_s"]
-        dmp = df["method"] == "spd-dmp"
-        df[f"{op}_vs_spd_dmp"] = df[f"{op}_s"] / df.loc[dmp, f"{op}_s"].iloc[0]
-        df[f"paper_{op}_vs_spd_dmp"] = df[f"paper_{op}_s"] / df.loc[dmp, f"paper_{op}_s"].iloc[0]
-    order = ["method"] + [f"{p}{op}{s}" for op in ("learning", "reproduction")
-                          for p, s in (("paper_", "_s"), ("", "_s"), ("", "_paper_over_ours"),
-                                       ("paper_", "_vs_spd_dmp"), ("", "_vs_spd_dmp"))]
-    return df[order]
-
-
 def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
-    """The issue's targets beside the measured medians; ``case`` says what was measured."""
+    """The speed targets beside the measured medians; ``case`` says what was measured.
+
+    A target whose method was not run (``--methods`` without it) has no
+    measurement: ``measured`` is NaN and ``met`` is missing.
+    """
     meth = tables["bench_methods"].set_index("method")
     scaling_b = tables["bench_scaling_B"]
     batch = scaling_b[scaling_b["batched"]].set_index("B")
     env = tables["bench_env"].set_index("case")
     gmr = "gmr-10" if "gmr-10" in meth.index else f"gmr-{max(cfg.states)}"
-    b = 1000 if 1000 in batch.index else int(batch.index.max())
+    b = 1000 if 1000 in batch.index else (int(batch.index.max()) if len(batch) else 1000)
     t, steps = cfg.base_samples, cfg.env_steps
+
+    def at(frame: pd.DataFrame, key: Any, column: str) -> float:
+        return float(frame.loc[key, column]) if key in frame.index else math.nan
+
     measured = {
         "SPD-DMP fit, 400 samples 2x2":
-            (f"spd-dmp fit, T={t}, m=2", meth.loc["spd-dmp", "learning_s_median"]),
+            (f"spd-dmp fit, T={t}, m=2", at(meth, "spd-dmp", "learning_s_median")),
         "SPD-DMP reproduction, 400 steps":
-            (f"spd-dmp reproduce, T={t}", meth.loc["spd-dmp", "reproduction_s_median"]),
+            (f"spd-dmp reproduce, T={t}", at(meth, "spd-dmp", "reproduction_s_median")),
         "SPD-DMP reproduction, 1000 goals x 400 steps":
-            (f"spd-dmp reproduce, B={b}, T={t}", batch.loc[b, "reproduction_s_median"]),
-        "GMR 10 states fit": (f"{gmr} fit, T={t}", meth.loc[gmr, "learning_s_median"]),
+            (f"spd-dmp reproduce, B={b}, T={t}", at(batch, b, "reproduction_s_median")),
+        "GMR 10 states fit": (f"{gmr} fit, T={t}", at(meth, gmr, "learning_s_median")),
         "GMR 10 states prediction, 400 steps":
-            (f"{gmr} reproduce, T={t}", meth.loc[gmr, "reproduction_s_median"]),
+            (f"{gmr} reproduce, T={t}", at(meth, gmr, "reproduction_s_median")),
         "environment step (raw 2-DoF)":
-            (f"raw 2-DoF, {steps}-step episodes", env.loc["raw 2-DoF", "step_s_median"]),
+            (f"raw 2-DoF, {steps}-step episodes", at(env, "raw 2-DoF", "step_s_median")),
     }
     rows = []
     for name, (limit, unit) in TARGETS.items():
         case, value = measured[name]
-        rows.append({"target": name, "case": case, "measured": float(value), "limit": limit,
-                     "unit": unit, "met": bool(value <= limit)})
+        if math.isnan(value):
+            case = f"not run: {case.split(',')[0].split()[0]} is not among the methods"
+        rows.append({"target": name, "case": case, "measured": value, "limit": limit,
+                     "unit": unit, "met": pd.NA if math.isnan(value) else value <= limit})
     slopes = tables["bench_slopes"]
-    for r in slopes[slopes["variable"] == "T"].itertuples():
+    for r in slopes[slopes["variable"] == "T"].itertuples() if len(slopes) else ():
         largest = r.sizes.split()[-2:]
+        if len(largest) < 2:
+            continue
         rows.append({"target": f"linear growth in T, log-log slope <= {MAX_SLOPE}",
                      "case": f"{r.method} {r.operation}, T={largest[0]}..{largest[1]}",
                      "measured": r.slope_two_largest, "limit": MAX_SLOPE, "unit": "slope",
                      "met": bool(r.slope_two_largest <= MAX_SLOPE)})
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    out["met"] = out["met"].astype("boolean")
+    return out
 
 
 def machine_table() -> pd.DataFrame:
     """The machine as a two-column table (``item``, ``value``)."""
-    from evaluation.report import machine_info, package_versions
-
     info = machine_info()
     versions = package_versions(("numpy", "scipy", "pandas", "threadpoolctl"))
     rows = [
@@ -485,7 +534,8 @@ NOTES: dict[str, str] = {
     "when a second thread (an OpenBLAS worker) is busy or spinning. *_page_faults: minor "
     "page faults per call (median; fresh memory mapped by large temporaries).",
     "bench_table_one": "The paper's Table I (MATLAB, i9-8950HK) beside our medians; "
-    "paper_over_ours > 1 means faster than the paper; *_vs_spd_dmp relative to SPD-DMP.",
+    "speedup_vs_paper = paper time / ours (> 1: faster than the paper); *_vs_spd_dmp = time "
+    "/ SPD-DMP's time.",
     "bench_scaling_T": "Number of samples T over the same 3.99 s movement (finer grid).",
     "bench_scaling_m": "Matrix size m: the rotating stiffness with m eigenvalues "
     "from 400 to 100 N/m.",
@@ -495,12 +545,13 @@ NOTES: dict[str, str] = {
     "and between the two largest sizes, less biased by fixed per-call costs; _cpu: of the "
     "process CPU time, less sensitive to other processes' load).",
     "bench_env": "Seconds per step of spd_envs MassSpringDamper, one episode per repeat "
-    "(spd_envs.benchmark_env.time_steps), reset excluded.",
+    "(evaluation.bench.env.time_steps), reset excluded.",
     "bench_memory": "Each case in a fresh child process. peak_rss: the child's peak resident "
     "set size after the case (VmHWM of /proc/self/status, else getrusage ru_maxrss; includes "
     "the interpreter and imports); rss_before_case: the same after set-up; tracemalloc_peak: "
     "peak of the allocations traced by tracemalloc during a second, traced run of the case.",
-    "bench_targets": "Targets of the issue (medians, 2-core machine).",
+    "bench_targets": "Speed targets (medians, 2-core machine); met is empty for a target "
+    "whose method was not run.",
     "bench_machine": "Load average: other processes running meanwhile slow every figure.",
 }
 
@@ -509,37 +560,42 @@ NOTES: dict[str, str] = {
 
 
 def figure_scaling(tables: dict[str, pd.DataFrame]) -> Any:
-    """Log-log figure: time against T (both methods) and against B (SPD-DMP)."""
-    from evaluation.plots import require_matplotlib
-
+    """Log-log figure: time against T (each method) and against B (SPD-DMP)."""
     figure_cls = require_matplotlib()
     fig = figure_cls(figsize=(10, 4), layout="constrained")
     ax_t, ax_b = fig.subplots(1, 2)
     slopes = tables["bench_slopes"].set_index(["method", "operation", "variable"])
-    for method, df in tables["bench_scaling_T"].groupby("method", sort=False):
+    scaling_t = tables["bench_scaling_T"]
+    scaling_t = scaling_t[scaling_t["status"] == "ok"]
+    for method, df in scaling_t.groupby("method", sort=False):
         df = df.sort_values("T")
         for op, style in (("learning", "o-"), ("reproduction", "s--")):
             p, q = slopes.loc[(method, op, "T"), ["slope", "slope_two_largest"]]
             ax_t.loglog(df["T"], df[f"{op}_s_median"], style,
                         label=f"{method} {op} (slope {p:.2f}; two largest {q:.2f})")
             ax_t.fill_between(df["T"], df[f"{op}_s_min"], df[f"{op}_s_max"], alpha=0.2)
-    t = tables["bench_scaling_T"]
+    t = scaling_t
     x = np.array([t["T"].min(), t["T"].max()], dtype=float)
     y0 = float(t.loc[t["T"] == x[0], "learning_s_median"].min())
     ax_t.loglog(x, y0 * x / x[0], ":", color="0.5", label="slope 1 (reference)")
     ax_t.set(xlabel="samples T", ylabel="seconds per call (median)", title="time vs T")
     df = tables["bench_scaling_B"]
     df = df[df["batched"]].sort_values("B")
-    p = slopes.loc[("spd-dmp", "reproduction", "B"), "slope"]
-    ax_b.loglog(df["B"], df["reproduction_s_median"], "o-",
-                label=f"spd-dmp reproduction (slope {p:.2f})")
-    ax_b.fill_between(df["B"], df["reproduction_s_min"], df["reproduction_s_max"], alpha=0.2)
-    single = tables["bench_scaling_B"]
-    single = single[~single["batched"]]
-    ax_b.loglog(single["B"], single["reproduction_s_median"], "*", markersize=12,
-                label="spd-dmp, one (m, m) goal (unbatched)")
-    ax_b.set(xlabel="goals B", ylabel="seconds per call (median)",
-             title=f"time vs B ({int(df['T'].iloc[0])} steps)")
+    if len(df):
+        p = slopes.loc[("spd-dmp", "reproduction", "B"), "slope"]
+        ax_b.loglog(df["B"], df["reproduction_s_median"], "o-",
+                    label=f"spd-dmp reproduction (slope {p:.2f})")
+        ax_b.fill_between(df["B"], df["reproduction_s_min"], df["reproduction_s_max"],
+                          alpha=0.2)
+        single = tables["bench_scaling_B"]
+        single = single[~single["batched"]]
+        ax_b.loglog(single["B"], single["reproduction_s_median"], "*", markersize=12,
+                    label="spd-dmp, one (m, m) goal (unbatched)")
+        ax_b.set(title=f"time vs B ({int(df['T'].iloc[0])} steps)")
+    else:
+        ax_b.text(0.5, 0.5, "spd-dmp not among the methods", ha="center", va="center",
+                  transform=ax_b.transAxes)
+    ax_b.set(xlabel="goals B", ylabel="seconds per call (median)")
     for ax in (ax_t, ax_b):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
@@ -548,8 +604,6 @@ def figure_scaling(tables: dict[str, pd.DataFrame]) -> Any:
 
 def report_text(tables: dict[str, pd.DataFrame], title: str = "spd-eval bench") -> str:
     """All tables as one Markdown document, each headed by its note."""
-    from evaluation.report import format_table
-
     parts = [f"# {title}\n"]
     for name, df in tables.items():
         parts.append(f"## {name}\n\n{NOTES.get(name, '')}\n\n{format_table(df)}\n")
@@ -557,10 +611,7 @@ def report_text(tables: dict[str, pd.DataFrame], title: str = "spd-eval bench") 
 
 
 def _write(tables: dict[str, pd.DataFrame], out: str | os.PathLike, cfg: BenchConfig,
-           quick: bool, seconds: float) -> list[str]:
-    from evaluation.parallel import MissingExtraError
-    from evaluation.report import MANIFEST, OutputFolder, write_manifest, write_tables
-
+           quick: bool, specs: Sequence[str], seconds: float) -> list[str]:
     output = OutputFolder(out)
     with output as folder:
         written, problems = write_tables(tables, folder, ["csv", "markdown"], NOTES)
@@ -576,13 +627,15 @@ def _write(tables: dict[str, pd.DataFrame], out: str | os.PathLike, cfg: BenchCo
         for msg in problems:
             sys.stderr.write(f"spd-eval bench: {msg}\n")
         write_manifest(folder / MANIFEST, command="spd-eval bench", quick=quick,
-                       config=asdict(cfg), notes=NOTES, files=sorted(files),
+                       config=asdict(cfg), methods=list(specs), notes=NOTES,
+                       files=sorted(files),
                        missing_extras=problems, total_s=seconds)
     return files
 
 
 def run_bench(
     *,
+    methods: Sequence[str] | None = None,
     quick: bool = False,
     out: str | os.PathLike | None = None,
     config: BenchConfig | None = None,
@@ -592,6 +645,9 @@ def run_bench(
 
     Parameters
     ----------
+    methods : sequence of str, optional
+        Method specs (:func:`methods.parse_spec`); :func:`default_methods` if
+        not given: every registered method.
     quick : bool
         Few repeats and small sizes (:meth:`BenchConfig.quick`), a few seconds.
     out : path, optional
@@ -611,22 +667,21 @@ def run_bench(
         ``bench_slopes``, ``bench_env``, ``bench_memory``, ``bench_machine``.
     """
     cfg = config or (BenchConfig.quick() if quick else BenchConfig())
+    specs = check_methods(methods, default_methods(cfg))
     say = progress or (lambda _msg: None)
     if out is not None:
-        from evaluation.report import check_output_folder
-
         check_output_folder(out)  # fail before the work, not after
     started = time.perf_counter()
     machine_before = machine_table()
     tables: dict[str, pd.DataFrame] = {}
-    tables["bench_methods"] = _methods_table(cfg, say)
-    tables["bench_table_one"] = _table_one(tables["bench_methods"])
-    tables["bench_scaling_T"] = _scaling(cfg, "T", say)
-    tables["bench_scaling_m"] = _scaling(cfg, "m", say)
-    tables["bench_scaling_B"] = _scaling_batch(cfg, say)
+    tables["bench_methods"] = _methods_table(specs, cfg, say)
+    tables["bench_table_one"] = table_one(tables["bench_methods"])
+    tables["bench_scaling_T"] = _scaling(specs, cfg, "T", say)
+    tables["bench_scaling_m"] = _scaling(specs, cfg, "m", say)
+    tables["bench_scaling_B"] = _scaling_batch(specs, cfg, say)
     tables["bench_slopes"] = _slopes(tables["bench_scaling_T"], tables["bench_scaling_B"])
     tables["bench_env"] = _env_table(cfg, say)
-    tables["bench_memory"] = _memory_table(cfg, say)
+    tables["bench_memory"] = _memory_table(specs, cfg, say)
     machine = machine_table()
     load = machine_before["item"] == "load_average_1_5_15_min"
     if load.any():
@@ -634,7 +689,7 @@ def run_bench(
         machine = pd.concat([machine, extra], ignore_index=True)
     tables = {"bench_targets": _targets(tables, cfg), **tables, "bench_machine": machine}
     if out is not None:
-        _write(tables, out, cfg, quick, time.perf_counter() - started)
+        _write(tables, out, cfg, quick, specs, time.perf_counter() - started)
     return tables
 
 
@@ -642,10 +697,13 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``spd-eval bench``."""
     parser = argparse.ArgumentParser(
         prog="spd-eval bench",
-        description="Time SPD-DMP and the Riemannian GMM/GMR, their scaling in T, m and B, "
-        "the environment step and the peak memory; print the tables and, with --out, write "
-        "CSV, Markdown, a log-log figure and run.json.",
+        description="Time every registered method (SPD-DMP, the Riemannian GMM/GMR, ...), "
+        "their scaling in T, m and B, the environment step and the peak memory; print the "
+        "tables and, with --out, write CSV, Markdown, a log-log figure and run.json.",
     )
+    parser.add_argument("--methods", nargs="+", metavar="SPEC",
+                        help="method specs to time (default: every registered method, gmr "
+                        "with 1 4 7 10 states; with --quick 1 4)")
     parser.add_argument("--quick", action="store_true",
                         help="two repeats and small sizes: a few seconds, for tests")
     parser.add_argument("--out", metavar="DIR", default=None,
@@ -660,19 +718,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         if args.out is not None:
-            from evaluation.report import check_output_folder
-
             try:
                 check_output_folder(args.out)
             except ValueError as exc:
                 parser.error(str(exc))
+        if args.methods is not None:
+            try:
+                check_methods(args.methods, ())
+            except ValueError as exc:
+                parser.error(f"--methods: {exc}")
     except SystemExit as exc:
         return int(exc.code or 0)
 
     def progress(msg: str) -> None:
         sys.stderr.write(f"spd-eval bench: {msg}\n")
 
-    tables = run_bench(quick=args.quick, out=args.out, progress=progress)
+    tables = run_bench(methods=args.methods, quick=args.quick, out=args.out, progress=progress)
     sys.stdout.write(report_text(tables))
     if args.out is not None:
         sys.stdout.write(f"\nWrote the tables to {Path(args.out).absolute()}\n")

@@ -1,20 +1,21 @@
-"""Benchmark of the ``spd-eval`` runs: ``python -m evaluation.bench_eval``.
+"""Benchmark of the ``spd-eval`` runs: ``python -m evaluation.bench.runs``.
 
-Targets (issue 6): the default set (the three experiments, three seeds, with
-figures) in under a minute on a 2-core machine, ``--quick`` in a few seconds.
+Targets: the default set (the three experiments, three seeds, with figures)
+in under 60 s on a 2-core machine, ``--quick`` in under 10 s.
 Each run is timed end to end in this process (imports excluded) with
 :func:`evaluation.timing.time_call`; the medians are printed.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import sys
 import tempfile
 from pathlib import Path
 
-from evaluation.cli import main
+from evaluation import cli
 from evaluation.timing import Timing, time_call
 
 __all__ = ["benchmark_spd_eval"]
@@ -22,7 +23,7 @@ __all__ = ["benchmark_spd_eval"]
 
 def _run(argv: list[str]) -> None:
     with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
-        code = main([*argv, "--out", str(Path(tmp) / "results")])
+        code = cli.main([*argv, "--out", str(Path(tmp) / "results")])
     if code != 0:
         raise RuntimeError(f"spd-eval {' '.join(argv)} exited with {code}")
 
@@ -40,5 +41,15 @@ def benchmark_spd_eval(repeat: int = 3, warmup: int = 1) -> dict[str, Timing]:
     return results
 
 
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m evaluation.bench.runs``."""
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.runs",
+                                     description="Time spd-eval --quick and spd-eval.")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs of each")
+    args = parser.parse_args(argv)
+    benchmark_spd_eval(repeat=args.repeat)
+    return 0
+
+
 if __name__ == "__main__":
-    benchmark_spd_eval()
+    raise SystemExit(main())

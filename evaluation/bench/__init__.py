@@ -1,0 +1,15 @@
+"""Benchmarks, all timed with :func:`evaluation.timing.time_call`.
+
+=============================  ==============================================
+``spd-eval bench``             the study (:mod:`evaluation.bench.study`): every
+(``python -m evaluation.bench``)  registered method, scaling, environment, memory
+``python -m evaluation.bench.geometry``  batched geometry against naive ``eigh`` calls
+``python -m evaluation.bench.methods``   SPD-DMP and GMR on the paper's demonstration
+``python -m evaluation.bench.env``       the environment's step
+``python -m evaluation.bench.runs``      ``spd-eval --quick`` and ``spd-eval`` end to end
+=============================  ==============================================
+"""
+
+from evaluation.bench.study import BenchConfig, main, run_bench
+
+__all__ = ["BenchConfig", "main", "run_bench"]

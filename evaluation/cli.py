@@ -41,10 +41,20 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
-from evaluation import registry
+from evaluation import experiments as exp
+from evaluation import parallel, registry
 from evaluation.bench import study as bench_study
+from evaluation.parallel import MissingExtraError
+from evaluation.plots import write_figures
+from evaluation.report import (
+    MANIFEST,
+    OutputFolder,
+    format_table,
+    write_manifest,
+    write_tables,
+)
+from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
 from methods import registry as method_registry
 from spd_envs import __version__
 
@@ -145,9 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(spd-dmp; compare: gmr-1 gmr-4 gmr-7 gmr-10 spd-dmp; lasa: spd-dmp gmr-4 gmr-7 "
         "gmr-10). Without SPEC: list the registered methods and exit",
     )
-    for name, exp in known.items():
-        if exp.add_arguments is not None:
-            exp.add_arguments(parser.add_argument_group(f"{name} experiment"))
+    for name, entry in known.items():
+        if entry.add_arguments is not None:
+            entry.add_arguments(parser.add_argument_group(f"{name} experiment"))
     return parser
 
 
@@ -204,8 +214,6 @@ def methods_text() -> str:
 
 
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
-    from evaluation.report import format_table
-
     stdout.write(f"\n## {name}\n\n")
     if note:
         stdout.write(f"{note}\n\n")
@@ -238,11 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.error(f"--methods: {exc}")
         if args.methods is not None and len(set(args.methods)) != len(args.methods):
             parser.error(f"--methods must be distinct; found {args.methods}")
-        from evaluation.parallel import MissingExtraError, check_backend
-        from evaluation.report import OutputFolder
-
         try:
-            check_backend(args.backend, args.scheduler)
+            parallel.check_backend(args.backend, args.scheduler)
         except (ValueError, MissingExtraError) as exc:
             parser.error(str(exc))
         args.options = {}
@@ -266,12 +271,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
          stderr: TextIO) -> int:
-    from evaluation import experiments as exp
-    from evaluation.parallel import MissingExtraError
-    from evaluation.plots import write_figures
-    from evaluation.report import MANIFEST, write_manifest, write_tables
-    from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
-
     settings = Settings.quick() if args.quick else Settings.default()
     seeds = list(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
     progress = Progress(stderr)

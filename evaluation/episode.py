@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
@@ -19,8 +20,8 @@ ENV_ID = "spd_envs/MassSpringDamper-v0"
 def stiffness_columns(m: int) -> list[str]:
     """Names of the Mandel coordinates of an ``m x m`` stiffness: ``stiffness_mandel_0`` ...
 
-    The order is :func:`spd_envs.manifold.vec`'s (PAPER_NOTES.md, convention 4):
-    the diagonal first, then sqrt(2) times each superdiagonal in turn.
+    The order is :func:`spd_envs.manifold.vec`'s (docs/conventions.md, "Mandel
+    vectorization"): the diagonal first, then sqrt(2) times each superdiagonal in turn.
     """
     return [f"stiffness_mandel_{k}" for k in range(m * (m + 1) // 2)]
 
@@ -34,9 +35,6 @@ def make_env(*, dim: int, dt: float, n_steps: int, **kwargs: Any) -> Any:
     Keyword arguments the environment does not take are an error (from
     Gymnasium), so a typo in ``Settings.env_params`` is not ignored.
     """
-    import gymnasium as gym
-
-    import spd_envs  # noqa: F401  (registers ENV_ID)
 
     return gym.make(
         ENV_ID, dim=dim, dt=dt, horizon=n_steps, max_episode_steps=n_steps, **kwargs

@@ -5,7 +5,7 @@ Column names say exactly what is measured: ``log_euclidean_distance`` is
 ``jbld_divergence`` is the Jensen-Bregman LogDet divergence itself (not its
 square root, which pyRiemann calls ``distance_logdet``), and
 ``affine_invariant_distance`` is :math:`\\|\\mathrm{logm}(A^{-1/2} B A^{-1/2})\\|_F`.
-All three come from :mod:`spd_envs.manifold` (PAPER_NOTES.md, convention 5).
+All three come from :mod:`spd_envs.manifold` (docs/conventions.md, "Distances").
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.parallel import MissingExtraError
+from spd_envs import __version__
 
 __all__ = [
     "FORMATS",
@@ -195,8 +196,6 @@ def package_versions(
         except importlib.metadata.PackageNotFoundError:
             versions[name] = None
     if versions.get("spd-dmp") is None:
-        from spd_envs import __version__
-
         versions["spd-dmp"] = f"{__version__} (not installed; from source)"
     return versions
 

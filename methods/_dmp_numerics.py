@@ -502,7 +502,8 @@ class _ArrayOps:
 
     @staticmethod
     def check(det: NDArray, y0: NDArray) -> None:
-        pass
+        """Nothing per step: a state no longer SPD turns to NaN, which the caller
+        detects once, after the whole rollout."""
 
     @staticmethod
     def atanh_ratio(rm: NDArray, m0: NDArray) -> NDArray:

@@ -53,7 +53,13 @@ class MeanPolicy(Policy):
         return self.mean_.copy()
 
 
-methods.register("test-mean", MeanPolicy, overwrite=True)
+@pytest.fixture(autouse=True)
+def registered(monkeypatch):
+    """MeanPolicy registered (save and load find classes there), for this module only."""
+    from methods import registry
+
+    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
+    methods.register("test-mean", MeanPolicy)
 
 
 @pytest.fixture

@@ -58,7 +58,8 @@ def test_both_tangent_coordinates_reproduce_the_demonstration(demo, whiten):
 
 
 def test_whitened_and_paper_coordinates_give_the_same_profile(demo):
-    # the ridge regression is equivariant under the linear whitening map (E7)
+    # the ridge regression is equivariant under the linear whitening map
+    # (docs/conventions.md, "Whitened tangent coordinates")
     paper = SPDDMP().fit(demo)
     whitened = SPDDMP(whiten=True).fit(demo)
     assert not np.allclose(paper.weights_, whitened.weights_)

@@ -94,7 +94,8 @@ def test_ridge_weights_shrink_with_regularization():
 
 
 def test_ridge_weights_are_equivariant_under_a_change_of_coordinates():
-    # the reason whitened (E7) and paper coordinates give the same forcing term
+    # the reason whitened and paper coordinates give the same forcing term
+    # (docs/conventions.md, "Whitened tangent coordinates")
     rng = np.random.default_rng(3)
     phi = rng.random((60, 8))
     f = rng.standard_normal((60, 3))
@@ -181,7 +182,8 @@ def test_integration_step_is_the_papers_exp_map_step(m):
 
 @pytest.mark.parametrize("m", SIZES)
 def test_targets_consistent_with_the_integrator_reproduce_exactly(m):
-    # E6: with the forcing term equal to its targets, the rollout is the demo
+    # consistent differences (docs/conventions.md, "Discretization"): with the
+    # forcing term equal to its targets, the rollout is the demo
     t, x = _curve(m)
     w = mf.invsqrtm(x[0])
     y = nx.to_frame(x, w)
@@ -243,7 +245,8 @@ def test_rollout_raises_when_the_integration_overflows(m, batch):
 
 @pytest.mark.parametrize("m", [2, 3])
 def test_goal_filter_fractions_follow_the_exp_map_recursion(m):
-    # g <- Exp_g(c Log_g(g_new)) step by step with the public functions (E3)
+    # g <- Exp_g(c Log_g(g_new)) step by step with the public functions
+    # (docs/conventions.md, "Goal filter")
     rng = np.random.default_rng(50 + m)
     g, g_new = mf.random_spd(m, (2,), rng=rng, cond=10.0)
     c = np.full(12, 0.2)

@@ -1,8 +1,14 @@
 """The ``spd-eval`` command line.
 
-``spd-eval [EXPERIMENT ...] [--out DIR] [--seeds 0 1 2 ...] [--n-jobs N]
-[--backend loky|dask] [--scheduler ADDRESS] [--format csv markdown latex]
-[--no-plots] [--quick]``
+``spd-eval [EXPERIMENT ...] [--methods SPEC ...] [--out DIR] [--seeds 0 1 2 ...]
+[--n-jobs N] [--backend loky|dask] [--scheduler ADDRESS]
+[--format csv markdown latex] [--no-plots] [--quick] [experiment options]``;
+``spd-eval --methods`` lists the registered methods; ``spd-eval bench ...`` runs
+the benchmark study (:mod:`evaluation.bench.study`).
+
+The experiments are those of :mod:`evaluation.registry` (each one's own
+options come from its ``add_arguments`` hook), the methods those of
+:mod:`methods.registry`.
 
 Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
@@ -91,6 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
     known = registry.experiments()
     experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
     in_all = [k for k, e in known.items() if e.in_all]
+    specs = []
+    for name in method_registry.available():
+        entry = method_registry.entry(name)
+        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
+        specs.append(f"  {spec:<16} {entry.label_for({})}")
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -98,7 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
             "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
             "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
             f"experiments:\n{experiments}\n  {'all':<12} {', '.join(in_all)} (the default)\n"
-            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)"
+            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)\n\n"
+            "methods (--methods SPEC ...; spd-eval --methods lists them in full):\n"
+            + "\n".join(specs)
         ),
         epilog=(
             "Writes, under --out: tidy CSV tables (one row per method x setting x seed, "

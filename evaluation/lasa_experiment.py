@@ -89,24 +89,24 @@ REFERENCE = "pointwise-mean"
 _SUFFIXES = {"single": "-single", "all": "-all", "adapt": "-all-adapt"}
 
 
-def _has_goal(spec: str) -> bool:
-    return bool(make_policy(spec, Settings()).supports_goal_switching)
-
-
-def _plan(specs: Sequence[str]) -> list[tuple[str, str, str]]:
+def _plan(
+    specs: Sequence[str], settings: Settings | None = None
+) -> list[tuple[str, str, str]]:
     """``(row name, spec, variant)`` in table order; variant: single, all, adapt or own."""
     plan = []
     for spec in specs:
-        if _has_goal(spec):
+        if make_policy(spec, settings or Settings()).supports_goal_switching:
             plan += [(spec + suffix, spec, variant) for variant, suffix in _SUFFIXES.items()]
         else:
             plan.append((spec, spec, "own"))
     return plan
 
 
-def method_names(methods: Sequence[str] = DEFAULT_METHODS) -> list[str]:
+def method_names(
+    methods: Sequence[str] = DEFAULT_METHODS, settings: Settings | None = None
+) -> list[str]:
     """Row names of the compared methods, in table order, the reference last."""
-    return [row for row, _, _ in _plan(methods)] + [REFERENCE]
+    return [row for row, _, _ in _plan(methods, settings)] + [REFERENCE]
 
 
 def row_method(row: str) -> tuple[str, str]:
@@ -126,13 +126,11 @@ def row_method(row: str) -> tuple[str, str]:
 class _PointwiseMean:
     """The Log-Euclidean mean of the training demonstrations at each sample."""
 
-    supports_goal_switching = False
-
     def fit(self, demos: Sequence[Demonstration]) -> _PointwiseMean:
         self.mean_ = manifold.expm(np.mean([manifold.logm(d.X) for d in demos], axis=0))
         return self
 
-    def reproduce(self, t: np.ndarray, *, goal: Any = None) -> np.ndarray:
+    def reproduce(self, t: np.ndarray) -> np.ndarray:
         return self.mean_
 
 
@@ -198,7 +196,7 @@ def _lasa_trial(
     profiles: list[pd.DataFrame] = []
     convergence: list[dict] = []
 
-    plan = _plan(methods)
+    plan = _plan(methods, settings)
     singles = {row for row, _, variant in plan if variant == "single"}
 
     def fit(method: str, train: list[Demonstration], split: str, left_out: int | None) -> Any:
@@ -381,7 +379,7 @@ def _timings(
                 chosen = [_skill_demos(shape, kind, n_samples, arm)[k] for k in demos]
             ss = trial_seed_sequence(f"lasa/{shape}/{kind}", seed)
             random_state = int(ss.generate_state(1, dtype=np.uint32)[0])
-            for row, spec, variant in _plan(methods):
+            for row, spec, variant in _plan(methods, settings):
                 train = chosen[0] if variant == "single" else chosen
                 learn = time_call(lambda: make_policy(spec, settings, random_state).fit(train),
                                   repeat=repeat, warmup=1)
@@ -496,7 +494,7 @@ def run_lasa(
                 for key, values in r["raw"].items():
                     merged.setdefault(key, []).append(values)
         raw_by_kind.append({k: np.concatenate(v) for k, v in merged.items()})
-    out.summary["lasa_summary"] = _aggregate(raw_by_kind, method_names(specs), kinds)
+    out.summary["lasa_summary"] = _aggregate(raw_by_kind, method_names(specs, settings), kinds)
     out.summary["lasa_worst"] = _worst(out.tables["lasa_per_shape"], out.tables["lasa_per_time"])
     out.notes["lasa_summary"] = (
         f"{len(shapes)} shape(s), demonstrations {demos}, T = {n_samples}; statistics over "

@@ -211,3 +211,26 @@ def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):
     for name in ("compare", "compare_per_time", "goal_switch", "goal_switch_per_time"):
         pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "loky" / f"{name}.csv"),
                                       pd.read_csv(tmp_path / "dask" / f"{name}.csv"))
+
+
+def test_methods_lists_the_registry_and_bad_specs_exit_2(tmp_path, capsys):
+    assert cli.main(["--methods"]) == 0
+    listing = capsys.readouterr().out
+    assert "spd-dmp  SPD-DMP" in listing and "gmr-<n_states>" in listing
+    out = tmp_path / "results"
+    for argv, message in ((["--methods", "dmp"], "method spec must be a registered name"),
+                          (["--methods", "spd-dmp", "spd-dmp"], "--methods must be distinct"),
+                          (["--methods", "spd-dmp", "compare"], "name the experiments before")):
+        assert cli.main([*argv, "--quick", "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_chosen_methods_are_run_and_recorded(tmp_path, standins, capsys):
+    out = tmp_path / "results"
+    assert cli.main(["compare", "--methods", "spd-dmp", "gmr-3", "--quick", "--no-plots",
+                     "--out", str(out)]) == 0
+    assert pd.read_csv(out / "compare.csv")["method"].tolist() == ["spd-dmp", "gmr-3"]
+    record = json.loads((out / "run.json").read_text())
+    assert record["methods"] == ["spd-dmp", "gmr-3"]
+    assert set(record["method_params"]) == {"spd-dmp", "gmr-3"}

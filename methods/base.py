@@ -232,12 +232,13 @@ class Policy(ABC):
             If the file is not a saved policy, is corrupt, or holds another method.
         """
         meta, arrays = _read(path)
-        if cls.method and meta["method"] != cls.method:
+        saved = _class_for(meta["method"])
+        if not issubclass(saved, cls):
             raise ValueError(
                 f"{os.fspath(path)!r} holds a {meta['method']!r} policy, not "
-                f"{cls.method!r}; use methods.load(path) to load any method"
+                f"{cls.method or cls.__name__!r}; use methods.load(path) to load any method"
             )
-        return _build(_class_for(meta["method"]) if not cls.method else cls, meta, arrays)
+        return _build(saved, meta, arrays)
 
 
 def _class_for(key: str) -> type[Policy]:

@@ -305,3 +305,17 @@ def test_zip_with_a_pickled_metadata_entry(tmp_path):
         zf.write(tmp_path / f"{METADATA_KEY}.npy", f"{METADATA_KEY}.npy")
     with pytest.raises(ValueError):
         methods.load(path)
+
+
+def test_load_of_a_class_without_a_key_checks_the_class(tmp_path, demo, fitted):
+    class Keyless(MeanPolicy):
+        method = ""
+
+    methods.register("keyless", Keyless)
+    path = tmp_path / "keyless.npz"
+    Keyless().fit(demo).save(path)
+    assert type(Keyless.load(path)) is Keyless and type(methods.load(path)) is Keyless
+    other = tmp_path / "mean.npz"
+    fitted.save(other)
+    with pytest.raises(ValueError, match="not 'Keyless'"):
+        Keyless.load(other)

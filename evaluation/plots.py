@@ -92,8 +92,12 @@ def _by_method(df: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     return [(str(m), part) for m, part in df.groupby("method", sort=False)]
 
 
+_METHOD_COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:cyan")
+
+
 def _method_color(k: int) -> str:
-    return _COLORS["reproduce"] if k == 0 else f"C{(k + 1) % 10}"
+    """The color of the k-th method's reproduction (the first one green, as in the paper)."""
+    return _METHOD_COLORS[k % len(_METHOD_COLORS)]
 
 
 def _matrices(frame: pd.DataFrame) -> np.ndarray:

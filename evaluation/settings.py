@@ -8,7 +8,8 @@ JSON record of every ``spd-eval`` run.
 The demonstration is :func:`spd_envs.demos.rotating_stiffness` with its own
 documented defaults (the stiffness ellipse rotating by 90 degrees, recorded in
 the environment under the trial's seed); the methods use their documented
-default hyper-parameters unless ``dmp_params`` / ``gmr_params`` say otherwise.
+default hyper-parameters unless ``dmp_params`` / ``gmr_params`` (or, for
+other registered methods, ``method_params``) say otherwise.
 """
 
 from __future__ import annotations

@@ -1,8 +1,14 @@
 """The ``spd-eval`` command line.
 
-``spd-eval [EXPERIMENT ...] [--out DIR] [--seeds 0 1 2 ...] [--n-jobs N]
-[--backend loky|dask] [--scheduler ADDRESS] [--format csv markdown latex]
-[--no-plots] [--quick]``
+``spd-eval [EXPERIMENT ...] [--methods SPEC ...] [--out DIR] [--seeds 0 1 2 ...]
+[--n-jobs N] [--backend loky|dask] [--scheduler ADDRESS]
+[--format csv markdown latex] [--no-plots] [--quick] [experiment options]``;
+``spd-eval --methods`` lists the registered methods; ``spd-eval bench ...`` runs
+the benchmark study (:mod:`evaluation.bench.study`).
+
+The experiments are those of :mod:`evaluation.registry` (each one's own
+options come from its ``add_arguments`` hook), the methods those of
+:mod:`methods.registry`.
 
 Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
@@ -43,18 +49,22 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-from evaluation import lasa_cli
+import evaluation.lasa_experiment  # noqa: F401 - registers lasa
+from evaluation import experiments as exp
+from evaluation import parallel, registry
+from evaluation.bench import study as bench_study
+from evaluation.parallel import MissingExtraError
+from evaluation.plots import write_figures
+from evaluation.report import (
+    MANIFEST,
+    OutputFolder,
+    format_table,
+    write_manifest,
+    write_tables,
+)
+from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
+from methods import registry as method_registry
 from spd_envs import __version__
-
-#: Experiments the command can run, in the order ``all`` runs them.
-EXPERIMENTS: dict[str, str] = {
-    "reproduce": "learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
-    "goal-switch": "switch the goal by 90 degrees at the middle of the movement (Figs. 3, 4)",
-    "compare": "SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
-    "lasa": lasa_cli.DESCRIPTION,
-}
-#: Experiments that ``all`` leaves out (optional extras, long runs).
-NOT_IN_ALL: tuple[str, ...] = ("lasa",)
 
 DEFAULT_OUT = "spd-eval-results"
 DEFAULT_FORMATS = ("csv", "markdown")
@@ -86,15 +96,24 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``spd-eval``."""
-    experiments = "\n".join(f"  {k:<12} {v}" for k, v in EXPERIMENTS.items())
+    known = registry.experiments()
+    experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
+    in_all = [k for k, e in known.items() if e.in_all]
+    specs = []
+    for name in method_registry.available():
+        entry = method_registry.entry(name)
+        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
+        specs.append(f"  {spec:<16} {entry.label_for({})}")
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
             "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
-            f"experiments:\n{experiments}\n  {'all':<12} the three above (the default)\n"
-            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)"
+            f"experiments:\n{experiments}\n  {'all':<12} {', '.join(in_all)} (the default)\n"
+            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)\n\n"
+            "methods (--methods SPEC ...; spd-eval --methods lists them in full):\n"
+            + "\n".join(specs)
         ),
         epilog=(
             "Writes, under --out: tidy CSV tables (one row per method x setting x seed, "
@@ -107,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument(
         "experiments", nargs="*", metavar="EXPERIMENT",
-        help=f"experiments to run: {', '.join(EXPERIMENTS)} or all (default: all)",
+        help=f"experiments to run: {', '.join(known)} or all (default: all)",
     )
     parser.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR",
@@ -144,7 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not draw the PNG figures (which need spd-dmp[plot])")
     parser.add_argument("--quick", action="store_true",
                         help="few timing repeats and one seed: a few seconds, for tests")
-    lasa_cli.add_arguments(parser)
+    parser.add_argument(
+        "--methods", nargs="*", metavar="SPEC",
+        help="methods every chosen experiment compares, as registered names or name-<int> "
+        "specs (gmr-4 = gmr with 4 states); default: each experiment's own set "
+        "(spd-dmp; compare: gmr-1 gmr-4 gmr-7 gmr-10 spd-dmp; lasa: spd-dmp gmr-4 gmr-7 "
+        "gmr-10). Without SPEC: list the registered methods and exit",
+    )
+    for name, entry in known.items():
+        if entry.add_arguments is not None:
+            entry.add_arguments(parser.add_argument_group(f"{name} experiment"))
     return parser
 
 
@@ -170,21 +198,37 @@ class Progress:
 
 
 def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[str]:
-    unknown = [n for n in names if n not in EXPERIMENTS and n != "all"]
+    known = registry.experiments()
+    unknown = [n for n in names if n not in known and n != "all"]
     if unknown:
         parser.error(
             f"unknown experiment(s) {', '.join(map(repr, unknown))}; "
-            f"choose from {', '.join(EXPERIMENTS)} or all"
+            f"choose from {', '.join(known)} or all"
         )
     chosen = [n for n in names if n != "all"]
     if not names or "all" in names:
-        chosen = [n for n in EXPERIMENTS if n not in NOT_IN_ALL] + chosen
-    return [n for n in EXPERIMENTS if n in chosen]
+        chosen = [n for n, e in known.items() if e.in_all] + chosen
+    return [n for n in known if n in chosen]
+
+
+def methods_text() -> str:
+    """The registered methods as a plain-text table (``spd-eval --methods``)."""
+    rows = [("name", "label", "spec", "goal switching", "factory")]
+    for name in method_registry.available():
+        entry = method_registry.entry(name)
+        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
+        try:
+            switching = "yes" if method_registry.make(name).supports_goal_switching else "no"
+        except (TypeError, ValueError):
+            switching = "?"
+        factory = f"{entry.factory.__module__}.{getattr(entry.factory, '__qualname__', '')}"
+        rows.append((name, entry.label_for({}), spec, switching, factory))
+    widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    return "registered methods (spd-eval --methods SPEC ...):\n" + "\n".join(lines) + "\n"
 
 
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
-    from evaluation.report import format_table
-
     stdout.write(f"\n## {name}\n\n")
     if note:
         stdout.write(f"{note}\n\n")
@@ -194,29 +238,38 @@ def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``spd-eval``; returns the exit code (2 on a usage error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["bench"]:  # its own options: evaluation.bench
-        from evaluation.bench import main as bench_main
-
-        return bench_main(argv[1:])
+    if argv[:1] == ["bench"]:  # its own options and output: evaluation.bench.study
+        return bench_study.main(argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
     stdout, stderr = sys.stdout, sys.stderr
+    if args.methods == []:
+        stdout.write(methods_text())
+        return 0
     try:
         experiments = _experiments(parser, args.experiments)
-        from evaluation.parallel import MissingExtraError, check_backend
-        from evaluation.report import OutputFolder
-
+        for spec in args.methods or ():
+            if spec in registry.experiments() or spec == "all":
+                parser.error(f"--methods: {spec!r} is an experiment; name the experiments "
+                             "before --methods (spd-eval compare --methods spd-dmp gmr-4)")
+            try:
+                method_registry.parse_spec(spec)
+            except ValueError as exc:
+                parser.error(f"--methods: {exc}")
+        if args.methods is not None and len(set(args.methods)) != len(args.methods):
+            parser.error(f"--methods must be distinct; found {args.methods}")
         try:
-            check_backend(args.backend, args.scheduler)
+            parallel.check_backend(args.backend, args.scheduler)
         except (ValueError, MissingExtraError) as exc:
             parser.error(str(exc))
-        args.lasa_options = {}
-        if "lasa" in experiments:
+        args.options = {}
+        for name in experiments:
+            hook = registry.experiment(name).options
             try:
-                args.lasa_options = lasa_cli.options(args)
+                args.options[name] = hook(args) if hook is not None else {}
             except (ValueError, ImportError) as exc:
                 parser.error(str(exc))
         seeds = args.seeds
@@ -233,12 +286,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
          stderr: TextIO) -> int:
-    from evaluation import experiments as exp
-    from evaluation.parallel import MissingExtraError
-    from evaluation.plots import write_figures
-    from evaluation.report import MANIFEST, write_manifest, write_tables
-    from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
-
     settings = Settings.quick() if args.quick else Settings.default()
     seeds = list(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
     progress = Progress(stderr)
@@ -252,10 +299,10 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
             for name in experiments:
                 progress.label = name
                 tic = time.perf_counter()
-                result = exp.run_experiment(
-                    name, settings, seeds=seeds, n_jobs=args.n_jobs, backend=args.backend,
-                    scheduler=args.scheduler, progress=progress,
-                    **(args.lasa_options if name == "lasa" else {}),
+                result = registry.run_experiment(
+                    name, settings, methods=args.methods, seeds=seeds, n_jobs=args.n_jobs,
+                    backend=args.backend, scheduler=args.scheduler, progress=progress,
+                    **args.options[name],
                 )
                 written, missing = write_tables(result.tables, folder, ["csv"])
                 more, missing2 = write_tables(result.summary, folder, args.formats, result.notes)
@@ -287,9 +334,10 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 ),
                 demonstration_seeds={s: exp.demonstration_seed(s) for s in seeds},
                 demonstration=exp.demonstration(settings, seeds[0]).meta,
+                methods=args.methods or "each experiment's default",
                 method_params={
                     m: exp.make_policy(m, settings).get_params()
-                    for m in exp.method_names(settings)
+                    for m in (args.methods or exp.method_names(settings))
                 },
                 quick=args.quick,
                 settings=settings.as_dict(),

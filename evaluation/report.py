@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.parallel import MissingExtraError
+from spd_envs import __version__
 
 try:
     import fcntl
@@ -210,8 +211,6 @@ def package_versions(
         except importlib.metadata.PackageNotFoundError:
             versions[name] = None
     if versions.get("spd-dmp") is None:
-        from spd_envs import __version__
-
         versions["spd-dmp"] = f"{__version__} (not installed; from source)"
     return versions
 

@@ -53,6 +53,15 @@ class MeanPolicy(Policy):
         return self.mean_.copy()
 
 
+@pytest.fixture(autouse=True)
+def registered(monkeypatch):
+    """MeanPolicy registered (save and load find classes there), for this module only."""
+    from methods import registry
+
+    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
+    methods.register("test-mean", MeanPolicy)
+
+
 @pytest.fixture
 def demo():
     t = 0.1 * np.arange(5)
@@ -83,11 +92,25 @@ def test_is_fitted_and_not_fitted_error(demo):
     assert policy.is_fitted
 
 
-def test_subclasses_with_a_method_are_registered():
-    from methods.base import _REGISTRY
+def test_saved_classes_are_found_through_the_registry():
+    from methods import registry
 
-    assert _REGISTRY["_test_mean"] is MeanPolicy
-    assert _REGISTRY["spd_dmp"] is methods.SPDDMP
+    assert registry.policy_class("_test_mean") is MeanPolicy
+    assert registry.policy_class("spd_dmp") is methods.SPDDMP
+    assert registry.policy_class("gmr") is methods.RiemannianGMR
+
+
+def test_an_unregistered_class_is_not_saved(tmp_path, demo):
+    class Unregistered(MeanPolicy):
+        method = ""
+
+    class Inheriting(MeanPolicy):
+        pass  # inherits the key "_test_mean", which loads as MeanPolicy
+
+    for cls in (Unregistered, Inheriting):
+        with pytest.raises(ValueError, match="register"):
+            cls().fit(demo).save(tmp_path / "p.npz")
+    assert not (tmp_path / "p.npz").exists()
 
 
 def test_goal_switching_is_refused_by_default(fitted):
@@ -329,3 +352,17 @@ def test_a_saved_dmp_of_a_later_format_version_is_refused(tmp_path):
     np.savez(path, **content)
     with pytest.raises(ValueError, match="format version 2"):
         methods.SPDDMP.load(path)
+
+
+def test_load_of_a_class_without_a_key_checks_the_class(tmp_path, demo, fitted):
+    class Keyless(MeanPolicy):
+        method = ""
+
+    methods.register("keyless", Keyless)
+    path = tmp_path / "keyless.npz"
+    Keyless().fit(demo).save(path)
+    assert type(Keyless.load(path)) is Keyless and type(methods.load(path)) is Keyless
+    other = tmp_path / "mean.npz"
+    fitted.save(other)
+    with pytest.raises(ValueError, match="not 'Keyless'"):
+        Keyless.load(other)

@@ -8,11 +8,17 @@ from methods.base import (
     as_demonstrations,
     load,
 )
+from methods.cholesky_dmp import CholeskyDMP
 from methods.dmp import SPDDMP
+from methods.euclidean_dmp import EuclideanDMP
 from methods.gmr import RiemannianGMR
+from methods.log_euclidean_dmp import LogEuclideanDMP
 
 __all__ = [
+    "CholeskyDMP",
+    "EuclideanDMP",
     "GoalSwitchingNotSupported",
+    "LogEuclideanDMP",
     "NotFittedError",
     "Policy",
     "RiemannianGMR",

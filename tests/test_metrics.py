@@ -3,7 +3,13 @@ import pandas as pd
 import pytest
 from scipy.linalg import logm
 
-from evaluation.metrics import METRIC_COLUMNS, error_table, summary_columns
+from evaluation.metrics import (
+    MANIFOLD_COLUMNS,
+    METRIC_COLUMNS,
+    error_table,
+    manifold_summary,
+    summary_columns,
+)
 
 
 def _rotating(T=20):
@@ -26,13 +32,14 @@ def test_columns_say_the_metric():
     est = 1.1 * ref
     table = error_table(ref, est, t=np.arange(20) * 0.1)
     assert list(table.per_time.columns) == [
-        "step", "time", "log_euclidean_distance", "jbld_divergence"
+        "step", "time", "log_euclidean_distance", "jbld_divergence", "min_eigenvalue"
     ]
-    assert list(table.summary.columns) == summary_columns() == [
+    assert summary_columns() == [
         "log_euclidean_distance_mean", "log_euclidean_distance_max",
         "log_euclidean_distance_final", "jbld_divergence_mean", "jbld_divergence_max",
         "jbld_divergence_final",
     ]
+    assert list(table.summary.columns) == summary_columns() + list(MANIFOLD_COLUMNS)
     assert len(table.summary) == 1
 
 
@@ -72,7 +79,11 @@ def test_single_matrix_reference_broadcasts():
 def test_zero_error_on_identical_profiles():
     ref = _rotating()
     table = error_table(ref, ref.copy())
-    assert np.all(table.summary.to_numpy() <= 1e-12)
+    assert np.all(table.summary[summary_columns()].to_numpy() <= 1e-12)
+    assert table.summary["non_spd_fraction"].iloc[0] == 0.0
+    # the rotating profile keeps its determinant: no swelling
+    assert table.summary["swelling"].iloc[0] == pytest.approx(0.0, abs=1e-12)
+    assert table.summary["min_eigenvalue"].iloc[0] == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize(
@@ -98,10 +109,80 @@ def test_bad_shapes_and_non_spd():
         error_table(ref[0], ref[0])
     bad = ref.copy()
     bad[2] = -bad[2]
-    with pytest.raises(ValueError):
-        error_table(ref, bad)
+    with pytest.raises(ValueError, match="reference must be symmetric positive definite"):
+        error_table(bad, ref)
 
 
 def test_metric_names_are_exact():
     assert METRIC_COLUMNS["jbld"] == "jbld_divergence"
     assert isinstance(error_table(_rotating(3), _rotating(3)).per_time, pd.DataFrame)
+
+
+# ------------------------------------------------------------------ outside the cone
+
+
+def _indefinite_path(T=11):
+    """Entry-wise interpolation between diag(4, 1) and diag(1, 4) with a large
+    off-diagonal bump: indefinite in the middle (det = 4 - 9 sin^2 < 0)."""
+    u = np.linspace(0.0, 1.0, T)
+    a, d = 4.0 - 3.0 * u, 1.0 + 3.0 * u
+    b = 3.0 * np.sin(np.pi * u)
+    return np.stack([np.stack([a, b], -1), np.stack([b, d], -1)], -2)
+
+
+def test_non_spd_samples_have_nan_distances_and_are_counted():
+    est = _indefinite_path()
+    ref = _rotating(11)
+    table = error_table(ref, est, metrics=("log_euclidean", "jbld", "affine_invariant"))
+    eig = np.linalg.eigvalsh(est)[:, 0]
+    spd = eig > 0
+    assert 0 < spd.sum() < len(spd)
+    for column in METRIC_COLUMNS.values():
+        values = table.per_time[column].to_numpy()
+        assert np.all(np.isnan(values[~spd])) and np.all(np.isfinite(values[spd]))
+    np.testing.assert_allclose(table.per_time["min_eigenvalue"], eig, rtol=1e-12)
+    s = table.summary.iloc[0]
+    assert s["non_spd_fraction"] == pytest.approx(1 - spd.mean())
+    assert s["min_eigenvalue"] == pytest.approx(eig.min())
+    le = [_reference_le(a, b) for a, b in zip(ref[spd], est[spd])]
+    assert s["log_euclidean_distance_mean"] == pytest.approx(np.mean(le))
+    assert s["log_euclidean_distance_max"] == pytest.approx(np.max(le))
+    assert s["log_euclidean_distance_final"] == pytest.approx(le[-1])
+
+
+def test_a_profile_with_no_spd_sample_gives_nan_not_an_error():
+    est = -np.stack([np.eye(2)] * 4)
+    table = error_table(np.eye(2), est)
+    s = table.summary.iloc[0]
+    assert s["non_spd_fraction"] == 1.0
+    assert s["min_eigenvalue"] == -1.0
+    assert np.isnan(s["swelling"]) and np.isnan(s["log_euclidean_distance_mean"])
+
+
+def test_non_finite_samples_are_not_spd():
+    est = np.stack([np.eye(2), np.full((2, 2), np.nan), np.eye(2)])
+    table = error_table(np.eye(2), est)
+    assert table.summary["non_spd_fraction"].iloc[0] == pytest.approx(1 / 3)
+    assert np.isnan(table.summary["min_eigenvalue"].iloc[0])
+    assert np.isnan(table.per_time["log_euclidean_distance"].iloc[1])
+
+
+def test_swelling_of_the_euclidean_interpolation():
+    # the entry-wise mean of diag(4, 1) and diag(1, 4) has determinant 6.25 > 4
+    a, b = np.diag([4.0, 1.0]), np.diag([1.0, 4.0])
+    u = np.linspace(0.0, 1.0, 21)[:, None, None]
+    linear = (1 - u) * a + u * b
+    out = manifold_summary(linear, a, b)
+    assert out["swelling"] == pytest.approx(np.log(6.25) - np.log(4.0))
+    assert out["non_spd_fraction"] == 0.0
+    assert out["min_eigenvalue"] == pytest.approx(1.0)
+    # the Log-Euclidean interpolation keeps the determinant: no swelling
+    geodesic = np.stack([np.diag([4.0 ** (1 - v), 4.0**v]) for v in u.ravel()])
+    assert manifold_summary(geodesic, a, b)["swelling"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_swelling_end_points_can_be_given():
+    est = _rotating(5)
+    table = error_table(est[-1], est, start=np.eye(2), goal=2 * np.eye(2))
+    # log det of the profile is log 4; the larger end is log det(2 I) = log 4
+    assert table.summary["swelling"].iloc[0] == pytest.approx(0.0, abs=1e-12)

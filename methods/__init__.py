@@ -1,4 +1,10 @@
-"""Methods that learn SPD-valued skills, behind one :class:`Policy` interface."""
+"""Methods that learn SPD-valued skills, behind one :class:`Policy` interface.
+
+Every method is registered in :mod:`methods.registry` under a name
+(:func:`available` lists them) and built with :func:`make`; the built-in ones
+are registered here, others by their own module or through the entry-point
+group ``spd_dmp.methods``.
+"""
 
 from methods._dmp_numerics import StepSizeWarning
 from methods.base import (
@@ -8,11 +14,23 @@ from methods.base import (
     as_demonstrations,
     load,
 )
-from methods.cholesky_dmp import CholeskyDMP
 from methods.dmp import SPDDMP
-from methods.euclidean_dmp import EuclideanDMP
 from methods.gmr import RiemannianGMR
-from methods.log_euclidean_dmp import LogEuclideanDMP
+from methods.registry import available, label, make, parse_spec, register
+
+
+def _gmr_label(params: dict) -> str:
+    states = params.get("n_states")
+    return "GMM/GMR" if states is None else f"GMM/GMR, {states} state{'s' * (states != 1)}"
+
+
+register("spd-dmp", SPDDMP, label="SPD-DMP")
+register("gmr", RiemannianGMR, label=_gmr_label, spec_param="n_states")
+
+# The baselines register themselves at import, after the built-ins.
+from methods.cholesky_dmp import CholeskyDMP  # noqa: E402
+from methods.euclidean_dmp import EuclideanDMP  # noqa: E402
+from methods.log_euclidean_dmp import LogEuclideanDMP  # noqa: E402
 
 __all__ = [
     "CholeskyDMP",
@@ -25,5 +43,10 @@ __all__ = [
     "SPDDMP",
     "StepSizeWarning",
     "as_demonstrations",
+    "available",
+    "label",
     "load",
+    "make",
+    "parse_spec",
+    "register",
 ]

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from methods._coordinate_dmp import CoordinateDMP
+from methods.registry import register
 
 __all__ = ["CholeskyDMP"]
 
@@ -50,3 +51,6 @@ class CholeskyDMP(CoordinateDMP):
         factor[..., rows, cols] = y
         out = factor @ np.swapaxes(factor, -1, -2)
         return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+register("cholesky-dmp", CholeskyDMP, label="Cholesky DMP")

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from methods._coordinate_dmp import SPD_DMP_DEFAULTS, CoordinateDMP
 from methods._validation import positive_float
+from methods.registry import register
 from spd_envs.manifold import project_spd
 from spd_envs.spaces import SPDSpace
 
@@ -143,3 +144,6 @@ class EuclideanDMP(CoordinateDMP):
             self.n_projected_ += 1
             return project_spd(out, self.min_eig)
         return out
+
+
+register("euclidean-dmp", EuclideanDMP, label="Euclidean DMP")

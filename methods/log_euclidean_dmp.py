@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from methods._coordinate_dmp import CoordinateDMP
+from methods.registry import register
 from spd_envs.manifold import _apply, _mat, _vec
 
 __all__ = ["LogEuclideanDMP"]
@@ -45,3 +46,6 @@ class LogEuclideanDMP(CoordinateDMP):
     @staticmethod
     def _decode(y: NDArray[np.float64], m: int) -> NDArray[np.float64]:
         return _apply(_mat(y, m), np.exp, positive=False)
+
+
+register("log-euclidean-dmp", LogEuclideanDMP, label="Log-Euclidean DMP")

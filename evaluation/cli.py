@@ -42,6 +42,7 @@ from collections.abc import Sequence
 from typing import Any, TextIO
 
 import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
+import evaluation.generalize  # noqa: F401 - registers generalize
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 from evaluation import registry
 from spd_envs import __version__

@@ -97,14 +97,16 @@ import numpy as np
 import pandas as pd
 
 from evaluation.episode import make_env, run_episode, stiffness_columns
-from evaluation.experiments import ExperimentResult, _demo_kwargs, demonstration
+from evaluation.experiments import _demo_kwargs, demonstration, policy_params
 from evaluation.metrics import log_det, min_eigenvalues
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, Settings
+from methods import registry
 from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
 from spd_envs import manifold
-from spd_envs.spaces import SPDSpace
+from spd_envs.spaces import EIG_RTOL, SPDSpace
 
 __all__ = [
     "CONDITIONS",
@@ -128,55 +130,23 @@ PAPER_GOAL: np.ndarray = 20.0 * np.eye(2)
 #: Stiffness bounds (N/m) of the environment the episodes run in: any SPD matrix.
 EPISODE_BOUNDS: tuple[float, float] = (float(np.finfo(float).tiny), 1e12)
 
-_LABELS = {
-    "spd-dmp": "SPD-DMP",
-    "euclidean-dmp": "Euclidean DMP",
-    "cholesky-dmp": "Cholesky DMP",
-    "log-euclidean-dmp": "Log-Euclidean DMP",
-}
+def make_method(spec: str, settings: Settings) -> Any:
+    """An unfitted method, with one tuning for every DMP.
 
-
-def _classes() -> dict[str, type]:
-    from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP
-
-    return {
-        "spd-dmp": SPDDMP,
-        "euclidean-dmp": EuclideanDMP,
-        "cholesky-dmp": CholeskyDMP,
-        "log-euclidean-dmp": LogEuclideanDMP,
-    }
-
-
-def make_method(name: str, settings: Settings) -> Any:
-    """An unfitted method by name, with ``settings.dmp_params`` for every DMP.
-
-    The baselines take the same gains as SPD-DMP (all but ``whiten``, which
-    only SPD-DMP has), so every DMP runs with one tuning.
+    The DMP gains of ``settings.dmp_params`` (all but ``whiten``, which only
+    SPD-DMP has) go to every method that takes them, so the baselines run
+    with SPD-DMP's tuning; ``settings.method_params[name]`` and the spec's
+    own parameters come on top (:func:`evaluation.experiments.policy_params`).
 
     Raises
     ------
     ValueError
-        On an unknown name.
+        On an unknown method.
     """
-    import methods
-
-    params = dict(settings.dmp_params)
-    if name != "spd-dmp":
-        params.pop("whiten", None)
-    if hasattr(methods, "make"):
-        return methods.make(name, **params)
-    classes = _classes()
-    if name not in classes:
-        raise ValueError(f"methods must be among {list(classes)}; found {name!r}")
-    return classes[name](**params)
-
-
-def _label(name: str) -> str:
-    import methods
-
-    if hasattr(methods, "label"):
-        return methods.label(name)
-    return _LABELS.get(name, name)
+    name, _ = registry.parse_spec(spec)
+    shared = {k: v for k, v in settings.dmp_params.items()
+              if k != "whiten" and registry.accepts(name, k)}
+    return registry.make(name, **{**shared, **policy_params(spec, settings)})
 
 
 def draw_targets(
@@ -272,7 +242,8 @@ def _profile_metrics(
     spd = np.asarray(manifold.is_spd(X))
     eig = np.linalg.eigvalsh(np.where(np.isfinite(X), X, 0.0))
     lam = min_eigenvalues(X)
-    valid = (eig[..., 0] >= space.min_eig * (1 - 1e-9)) & (eig[..., -1] <= space.max_eig * (1 + 1e-9))
+    lo, hi = space.min_eig * (1 - EIG_RTOL), space.max_eig * (1 + EIG_RTOL)
+    valid = (eig[..., 0] >= lo) & (eig[..., -1] <= hi)
     first = np.argmax(~spd, axis=-1)
     left = ~spd.all(axis=-1)
     steps = _masked_le(X[:, 1:], X[:, :-1], spd[:, 1:] & spd[:, :-1])
@@ -461,7 +432,7 @@ def _summary(table: pd.DataFrame) -> pd.DataFrame:
     random = table[table["case"] == "random"]
     for (method, condition), part in random.groupby(["method", "condition"], sort=False):
         row: dict[str, Any] = {
-            "method": method, "label": _label(method), "condition": condition,
+            "method": method, "label": registry.label(method), "condition": condition,
             "profiles": len(part),
             "left_cone_fraction": float(part["left_cone"].mean()),
             "within_bounds_fraction": float((part["out_of_bounds_fraction"] == 0).mean()),
@@ -498,7 +469,8 @@ def _paper_case(table: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (method, condition), group in part.groupby(["method", "condition"], sort=False):
         first = group.iloc[0]
-        row: dict[str, Any] = {"method": method, "label": _label(method), "condition": condition}
+        row: dict[str, Any] = {"method": method, "label": registry.label(method),
+                               "condition": condition}
         for column in _PAPER_COLUMNS:
             row[column] = first[column]
         row["episodes_completed"] = f"{int(group['episode_completed'].astype(bool).sum())}/" \
@@ -615,3 +587,41 @@ def generalize(
         f"start; episodes over {len(seeds)} seed(s) of the environment's force"
     )
     return out
+
+
+def add_arguments(group: Any) -> None:
+    """Add ``--n-goals`` and ``--n-episodes`` (used by ``generalize`` only)."""
+    group.add_argument("--n-goals", type=int, metavar="N",
+                       help="new goals, and new starts, per seed (default: 100, with --quick: 10)")
+    group.add_argument("--n-episodes", type=int, metavar="N",
+                       help="draws per condition also run in the environment (default: 10, "
+                       "with --quick: 2)")
+
+
+def options(args: Any) -> dict[str, Any]:
+    """Keyword options of :func:`generalize` from the parsed command line.
+
+    Raises
+    ------
+    ValueError
+        On ``--n-goals`` < 1 or ``--n-episodes`` < 0.
+    """
+    n_goals = getattr(args, "n_goals", None)
+    n_episodes = getattr(args, "n_episodes", None)
+    if n_goals is not None and n_goals < 1:
+        raise ValueError(f"--n-goals must be >= 1; found {n_goals}")
+    if n_episodes is not None and n_episodes < 0:
+        raise ValueError(f"--n-episodes must be >= 0; found {n_episodes}")
+    quick = bool(getattr(args, "quick", False))
+    return {
+        "n_goals": n_goals if n_goals is not None else (10 if quick else 100),
+        "n_episodes": n_episodes,
+        "quick": quick,
+    }
+
+
+register_experiment(
+    "generalize", generalize, add_arguments=add_arguments, options=options,
+    help="the four DMPs to 100 new goals, starts and mid-movement switches per seed, with "
+    "the paper's 20 I case: non-SPD fraction, swelling, shape kept (not run by all)",
+)

@@ -15,8 +15,8 @@ from scipy.linalg import expm as scipy_expm
 from scipy.linalg import logm as scipy_logm
 
 import methods
-from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFittedError
-from methods._coordinate_dmp import linear_rollout
+from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFittedError, registry
+from methods._coordinate_dmp import CoordinateDMP, linear_rollout
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
 from spd_envs.demos import rotating_stiffness
@@ -29,14 +29,17 @@ CLASSES = {
     "log-euclidean-dmp": LogEuclideanDMP,
 }
 BASELINES = ["euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp"]
+#: Every registered DMP: the contract below runs on each.
+DMP_NAMES = [
+    name for name in methods.available()
+    if issubclass(registry.entry(name).policy_class or object, (SPDDMP, CoordinateDMP))
+]
 #: The soft isotropic goal of the paper's argument against the entry-wise DMP.
 SOFT_GOAL = 20.0 * np.eye(2)
 
 
 def _make(name: str, **params):
-    if hasattr(methods, "make"):
-        return methods.make(name, **params)
-    return CLASSES[name](**params)
+    return methods.make(name, **params)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +47,7 @@ def demo() -> Demonstration:
     return rotating_stiffness()
 
 
-@pytest.fixture(scope="module", params=list(CLASSES))
+@pytest.fixture(scope="module", params=DMP_NAMES)
 def name(request) -> str:
     return request.param
 
@@ -375,8 +378,13 @@ def test_cholesky_output_is_never_indefinite(demo):
 
 
 def test_every_baseline_is_a_registered_goal_switching_policy():
+    assert set(CLASSES) <= set(DMP_NAMES)
     for name in BASELINES:
         cls = CLASSES[name]
+        assert registry.entry(name).policy_class is cls
         assert cls.method == name
         assert cls.supports_goal_switching
         assert not inspect.isabstract(cls)
+    assert methods.label("euclidean-dmp") == "Euclidean DMP"
+    assert methods.label("cholesky-dmp") == "Cholesky DMP"
+    assert methods.label("log-euclidean-dmp") == "Log-Euclidean DMP"

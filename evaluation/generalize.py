@@ -519,9 +519,10 @@ def generalize(
         New goals, and new starts, per seed (N = 100 by default; >= 1).
     n_episodes : int, optional
         Draws per condition also run in the environment (besides the paper's
-        case): 10 by default, 2 with ``quick``.
+        case): 5 by default, 1 with ``quick`` (an episode costs as much as
+        about 50 reproductions of a batch of 100).
     quick : bool
-        10 goals, 2 episodes per condition, as a smoke test (a few seconds);
+        10 goals, 1 episode per condition, as a smoke test (a few seconds);
         explicit ``n_goals`` / ``n_episodes`` win.
 
     Returns
@@ -543,7 +544,7 @@ def generalize(
     if quick and n_goals == 100:
         n_goals = 10
     if n_episodes is None:
-        n_episodes = 2 if quick else 10
+        n_episodes = 1 if quick else 5
     for name, value, low in (("n_goals", n_goals, 1), ("n_episodes", n_episodes, 0)):
         if isinstance(value, bool) or int(value) != value or value < low:
             raise ValueError(f"{name} must be an integer >= {low}; found {value!r}")
@@ -594,8 +595,8 @@ def add_arguments(group: Any) -> None:
     group.add_argument("--n-goals", type=int, metavar="N",
                        help="new goals, and new starts, per seed (default: 100, with --quick: 10)")
     group.add_argument("--n-episodes", type=int, metavar="N",
-                       help="draws per condition also run in the environment (default: 10, "
-                       "with --quick: 2)")
+                       help="draws per condition also run in the environment (default: 5, "
+                       "with --quick: 1)")
 
 
 def options(args: Any) -> dict[str, Any]:

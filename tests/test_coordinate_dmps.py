@@ -11,6 +11,8 @@ import inspect
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy.linalg import expm as scipy_expm
 from scipy.linalg import logm as scipy_logm
 
@@ -55,6 +57,9 @@ def name(request) -> str:
 @pytest.fixture(scope="module")
 def fitted(name, demo):
     return _make(name).fit(demo)
+
+
+_FITTED = {name: CLASSES[name]().fit(rotating_stiffness()) for name in BASELINES}
 
 
 def _rotated_90(x: np.ndarray) -> np.ndarray:
@@ -369,6 +374,35 @@ def test_euclidean_bad_projection_parameters(demo):
         EuclideanDMP(project="yes").fit(demo)
     with pytest.raises(ValueError, match="min_eig"):
         EuclideanDMP(min_eig=0.0).fit(demo)
+
+
+@given(st.integers(0, 2**31 - 1))
+def test_the_representations_keep_what_they_promise(seed):
+    """Any SPD goal and start: the Log-Euclidean DMP stays SPD, the Cholesky DMP
+    semi-definite, the entry-wise DMP symmetric; all reach the goal."""
+    rng = np.random.default_rng(seed)
+    space = SPDSpace(2, 10.0, 1000.0, seed=rng)
+    goal, start = space.sample(), space.sample()
+    t = 0.01 * np.arange(600)
+    for name, fitted in _FITTED.items():
+        out = fitted.reproduce(t, goal=goal, start=start)
+        low = np.linalg.eigvalsh(out)[:, 0]
+        if name == "log-euclidean-dmp":
+            assert np.all(mf.is_spd(out))
+        if name == "cholesky-dmp":
+            assert low.min() >= -1e-9 * np.abs(out).max()
+        np.testing.assert_array_equal(out, np.swapaxes(out, -1, -2))
+        assert mf.log_euclidean(out[-1], goal) < 1e-3
+
+
+def test_several_demonstrations_fit_like_one(name, demo):
+    single = _make(name).fit(demo)
+    joint = _make(name).fit([demo, demo])
+    # (the ridge term weighs half as much against a doubled Gram matrix)
+    expected = single.reproduce()
+    np.testing.assert_allclose(joint.reproduce(), expected, rtol=1e-8,
+                               atol=1e-8 * np.abs(expected).max())
+    np.testing.assert_allclose(joint.goal_, single.goal_, rtol=1e-10)
 
 
 def test_cholesky_output_is_never_indefinite(demo):

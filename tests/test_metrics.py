@@ -1,6 +1,8 @@
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy.linalg import logm
 
 from evaluation.metrics import (
@@ -186,3 +188,19 @@ def test_swelling_end_points_can_be_given():
     table = error_table(est[-1], est, start=np.eye(2), goal=2 * np.eye(2))
     # log det of the profile is log 4; the larger end is log det(2 I) = log 4
     assert table.summary["swelling"].iloc[0] == pytest.approx(0.0, abs=1e-12)
+
+
+@given(st.integers(0, 2**31 - 1), st.integers(1, 12), st.sampled_from([2, 3]))
+def test_any_symmetric_profile_gives_a_table(seed, T, m):
+    """Symmetric estimates with eigenvalues of either sign never raise; the
+    counts and the minimum match numpy's eigenvalues."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(T, m, m))
+    est = a + np.swapaxes(a, -1, -2) + rng.uniform(-1.0, 3.0) * np.eye(m)
+    table = error_table(np.eye(m), est, metrics=("log_euclidean", "affine_invariant"))
+    eig = np.linalg.eigvalsh(est)[:, 0]
+    s = table.summary.iloc[0]
+    assert s["non_spd_fraction"] == pytest.approx(np.mean(eig <= 0))
+    assert s["min_eigenvalue"] == pytest.approx(eig.min())
+    distances = table.per_time["log_euclidean_distance"].to_numpy()
+    np.testing.assert_array_equal(np.isnan(distances), eig <= 0)

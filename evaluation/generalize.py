@@ -283,21 +283,29 @@ class _EnergyLog:
         return out
 
 
-def _failure(message: str) -> str:
-    if "positive definite" in message:
+def _failure(message: str) -> str | None:
+    """The kind of invalid action an environment error reports (None: not one)."""
+    if "action must be positive definite" in message:
         return "not positive definite"
-    if "eigenvalues in" in message:
+    if "action must have eigenvalues in" in message:
         return "eigenvalue out of bounds"
-    return "other"
+    return None
 
 
 def _episode(env: _EnergyLog, policy: Any, seed: int, **kwargs: Any) -> dict[str, Any]:
-    """One episode of ``run_episode``; an invalid action ends it and is reported."""
+    """One episode of ``run_episode``; an invalid action ends it and is reported.
+
+    Any other error is raised: only the environment's action check ends an
+    episode early.
+    """
     failure = ""
     try:
         run_episode(env, policy, seed=seed, **kwargs)
     except ValueError as exc:
-        failure = _failure(str(exc))
+        kind = _failure(str(exc))
+        if kind is None:
+            raise
+        failure = kind
     energy = np.asarray(env.energy)
     return {
         "episode_completed": failure == "",

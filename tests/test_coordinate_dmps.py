@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from scipy.linalg import expm as scipy_expm
-from scipy.linalg import logm as scipy_logm
 
 import methods
 from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFittedError, registry
@@ -311,13 +309,15 @@ def test_log_euclidean_dmp_is_the_entry_wise_dmp_of_the_logarithm(demo):
     """With eigenvalues > 1, logm X is SPD: the Log-Euclidean DMP must equal
     expm of the entry-wise DMP fitted on logm X (Mandel's sqrt 2 scales one
     coordinate, and a linear DMP is equivariant under that)."""
-    w, v = np.linalg.eigh(demo.X)
-    log_demo = Demonstration(t=demo.t, X=(v * np.log(w)[:, None, :]) @ np.swapaxes(v, 1, 2))
+    def spectral(x, fn):  # numpy's eigh, independent of spd_envs.manifold's closed forms
+        w, v = np.linalg.eigh(x)
+        return (v * fn(w)[..., None, :]) @ np.swapaxes(v, -1, -2)
+
+    log_demo = Demonstration(t=demo.t, X=spectral(demo.X, np.log))
     goal = mf.random_spd(2, rng=7, cond=3.0, scale=50.0)
-    log_goal = scipy_logm(goal).real
     le = LogEuclideanDMP().fit(demo).reproduce(goal=goal)
-    flat = EuclideanDMP().fit(log_demo).reproduce(goal=log_goal)
-    expected = np.stack([scipy_expm(y) for y in flat])
+    flat = EuclideanDMP().fit(log_demo).reproduce(goal=spectral(goal, np.log))
+    expected = spectral(flat, np.exp)
     np.testing.assert_allclose(le, expected, rtol=1e-8)
 
 

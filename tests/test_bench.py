@@ -53,16 +53,22 @@ def test_quick_bench_rows_cover_the_configuration(quick):
     tables, _ = quick
     cfg = bench.BenchConfig.quick()
     methods_ = tables["bench_methods"]["method"].tolist()
-    assert methods_ == ["spd-dmp"] + [f"gmr-{k}" for k in cfg.states]
+    assert methods_ == bench.default_methods(cfg)
+    assert methods_[: 1 + len(cfg.states)] == ["spd-dmp"] + [f"gmr-{k}" for k in cfg.states]
+    assert {"euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp"} <= set(methods_)
     assert (tables["bench_methods"]["status"] == "ok").all()
     scaling_t = tables["bench_scaling_T"]
     assert sorted(set(scaling_t["T"])) == list(cfg.samples)
-    assert set(scaling_t["method"]) == {"spd-dmp", f"gmr-{cfg.scaling_states}"}
+    assert set(scaling_t["method"]) == (
+        {f"gmr-{cfg.scaling_states}"} | set(methods_) - {f"gmr-{k}" for k in cfg.states})
     assert sorted(set(tables["bench_scaling_m"]["m"])) == list(cfg.sizes)
     scaling_b = tables["bench_scaling_B"]
     assert scaling_b.loc[scaling_b["batched"], "B"].tolist() == list(cfg.batches)
     assert scaling_b.loc[~scaling_b["batched"], "B"].tolist() == [1]
-    assert len(tables["bench_targets"]) == len(bench.TARGETS) + 4
+    # one "linear growth in T" row per slope in T (learning and reproduction per method)
+    slopes_t = int((tables["bench_slopes"]["variable"] == "T").sum())
+    assert slopes_t == 2 * len(set(scaling_t["method"]))
+    assert len(tables["bench_targets"]) == len(bench.TARGETS) + slopes_t
     table_one = tables["bench_table_one"].set_index("method")
     assert table_one.loc["spd-dmp", "paper_learning_s"] == 0.0941
     assert table_one.loc["spd-dmp", "reproduction_vs_spd_dmp"] == 1.0

@@ -422,3 +422,14 @@ def test_every_baseline_is_a_registered_goal_switching_policy():
     assert methods.label("euclidean-dmp") == "Euclidean DMP"
     assert methods.label("cholesky-dmp") == "Cholesky DMP"
     assert methods.label("log-euclidean-dmp") == "Log-Euclidean DMP"
+
+
+def test_the_benchmark_of_the_four_dmps(capsys):
+    from evaluation.bench.baselines import bench_baselines
+
+    table = bench_baselines(repeat=1, batch=2)
+    assert list(table["method"]) == ["spd-dmp", "euclidean-dmp", "cholesky-dmp",
+                                     "log-euclidean-dmp"]
+    assert (table["error_mean"] <= 1e-4).all()
+    assert (table[["fit_ms", "reproduce_ms", "batch_2_ms", "act_400_ms"]] > 0).all().all()
+    assert "fit <= 2 ms" in capsys.readouterr().out

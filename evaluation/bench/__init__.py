@@ -5,6 +5,7 @@
 (``python -m evaluation.bench``)  registered method, scaling, environment, memory
 ``python -m evaluation.bench.geometry``  batched geometry against naive ``eigh`` calls
 ``python -m evaluation.bench.methods``   SPD-DMP and GMR on the paper's demonstration
+``python -m evaluation.bench.baselines`` the four DMPs (SPD-DMP and the baselines)
 ``python -m evaluation.bench.env``       the environment's step
 ``python -m evaluation.bench.runs``      ``spd-eval --quick`` and ``spd-eval`` end to end
 =============================  ==============================================

@@ -1,6 +1,6 @@
 """Speed and accuracy of the three baselines beside SPD-DMP on the paper's demonstration.
 
-Run ``python -m evaluation.bench_baselines`` (``--repeat N``, ``--batch B``):
+Run ``python -m evaluation.bench.baselines`` (``--repeat N``, ``--batch B``):
 prints, per DMP with its default hyper-parameters on ``rotating_stiffness()``
 (400 samples of 2x2, dt = 0.01 s), the median wall-clock time of ``fit``, of
 one ``reproduce`` (400 steps), of a batch of ``B`` goals, and of ``reset`` +
@@ -76,7 +76,7 @@ def bench_baselines(repeat: int = 31, batch: int = 100) -> pd.DataFrame:
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(prog="python -m evaluation.bench_baselines")
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.baselines")
     parser.add_argument("--repeat", type=int, default=31)
     parser.add_argument("--batch", type=int, default=100)
     args = parser.parse_args(argv)

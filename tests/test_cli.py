@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -216,7 +217,7 @@ def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):
 def test_methods_lists_the_registry_and_bad_specs_exit_2(tmp_path, capsys):
     assert cli.main(["--methods"]) == 0
     listing = capsys.readouterr().out
-    assert "spd-dmp  SPD-DMP" in listing and "gmr-<n_states>" in listing
+    assert re.search(r"^spd-dmp +SPD-DMP ", listing, re.M) and "gmr-<n_states>" in listing
     out = tmp_path / "results"
     for argv, message in ((["--methods", "dmp"], "method spec must be a registered name"),
                           (["--methods", "spd-dmp", "spd-dmp"], "--methods must be distinct"),

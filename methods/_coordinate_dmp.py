@@ -183,8 +183,6 @@ class CoordinateDMP(Policy):
     """
 
     supports_goal_switching: ClassVar[bool] = True
-    #: What the coordinates are, for messages and docs.
-    coordinates: ClassVar[str] = ""
     _fitted_attributes: ClassVar[tuple[str, ...]] = ("weights_", "start_", "goal_", "t_", "tau_")
 
     def __init__(

@@ -37,7 +37,6 @@ class CholeskyDMP(CoordinateDMP):
     """
 
     method: ClassVar[str] = "cholesky-dmp"
-    coordinates: ClassVar[str] = "lower-triangle entries of the Cholesky factor"
 
     @staticmethod
     def _encode(x: NDArray[np.float64]) -> NDArray[np.float64]:

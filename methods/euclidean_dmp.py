@@ -57,7 +57,6 @@ class EuclideanDMP(CoordinateDMP):
     """
 
     method: ClassVar[str] = "euclidean-dmp"
-    coordinates: ClassVar[str] = "upper-triangle matrix entries"
 
     def __init__(
         self,

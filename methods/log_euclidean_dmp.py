@@ -37,7 +37,6 @@ class LogEuclideanDMP(CoordinateDMP):
     """
 
     method: ClassVar[str] = "log-euclidean-dmp"
-    coordinates: ClassVar[str] = "Mandel vector of the matrix logarithm"
 
     @staticmethod
     def _encode(x: NDArray[np.float64]) -> NDArray[np.float64]:

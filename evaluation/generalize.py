@@ -74,10 +74,11 @@ where :math:`c_l` is the response, from rest at 0, of the linear system
 a goal that follows the condition's schedule in units of the change: a unit
 step at the start for ``goal``, the goal filter's fractions from the switch
 for ``switch``, and one minus the response to a unit step for ``start`` (the
-offset decays from 1). So :math:`R_0 = S` and :math:`R_T \\approx G`, and a
-DMP that superimposes the demonstrated motion and the attractor's approach to
-the new parameter along the affine-invariant geodesics scores
-:math:`e = 0`: zero means the demonstrated motion was kept.
+offset decays from 1). So :math:`R` starts at the start in force and ends,
+once the attractor has settled, at the goal in force, and a DMP that
+superimposes the demonstrated motion and the attractor's approach to the new
+parameter along the affine-invariant geodesics scores :math:`e = 0` (up to
+its own reproduction error): zero means the demonstrated motion was kept.
 ``shape_error_mean`` / ``_max`` are the mean / max of :math:`e_l` over the SPD
 samples. A linear DMP in coordinates :math:`\\phi` keeps the motion exactly in
 its own coordinates (superposition); the error measures how far that is from
@@ -85,7 +86,10 @@ the affine-invariant transport, plus the nonlinearity of SPD-DMP.
 
 Every draw comes from :func:`evaluation.parallel.trial_seed_sequence` with
 the trial names ``generalize/goals`` and ``generalize/starts``, shared by the
-methods of a seed: all methods see the same goals and starts.
+methods of a seed: all methods see the same goals and starts. Each trial (one
+method, one seed) also gets its own stream from
+:func:`evaluation.parallel.run_trials`, which the deterministic DMPs do not
+use.
 """
 
 from __future__ import annotations

@@ -49,6 +49,7 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
+import evaluation.generalize  # noqa: F401 - registers generalize
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 from evaluation import experiments as exp
 from evaluation import parallel, registry

@@ -1,0 +1,551 @@
+"""The ``rlasa`` experiment: every method on R-LASA SPD, the published results beside ours.
+
+One model per shape and method, learned from the shape's 4 demonstrations
+(:func:`evaluation.datasets.rlasa.load`), is reproduced from each
+demonstration's first sample and scored by the protocols of
+:mod:`evaluation.rlasa_protocols`:
+
+``riemannianflow``
+    mean and max Log-Euclidean error after the monotone pairing, all 30
+    shapes, beside RiemannianFlow's published per-shape errors;
+``sdsrm``
+    SDS-RM's RMSE (LASA units) on every 10th sample, convergence at 10 % and
+    5 % of the initial distance, training time per shape; first 26 shapes;
+``held-out``
+    one model per demonstration left out, learned from the other 3,
+    reproduced from the left-out start and scored against it with
+    RiemannianFlow's measure (SDS-RM's RMSE is recorded too).
+
+How a method is rolled out (:func:`rollout`):
+
+- time-driven (the default): ``policy.reproduce(t, start=X_0)`` on the
+  demonstration's 1,000-sample grid, ``start`` passed only if ``reproduce``
+  takes it (Riemannian GMR does not: it has no start input, so its 4
+  reproductions of a shape are the same);
+- state-driven, a :class:`~methods.Policy` whose class attribute
+  ``autonomous`` is True (an autonomous dynamical system, whose
+  ``reproduce(t, start=X_0)`` integrates it on the grid ``t``): integrated for
+  1,000 steps of 0.003 s and cut at the first sample within
+  :data:`CONVERGENCE_TOL` (Log-Euclidean) of the goal. RiemannianFlow's
+  pairing scores that rollout, held at its last state up to 1,000 samples if
+  it converged sooner; SDS-RM's scores its first 1,000 samples, i.e. the
+  system integrated on the demonstration's own grid, as SDS-RM does.
+
+Training and reproduction times are wall times of each call, measured inside
+the trials; with ``n_jobs > 1`` they run beside the other trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from evaluation.datasets import rlasa as data
+from evaluation.parallel import Trial, run_trials
+from evaluation.rlasa_protocols import (
+    PROTOCOLS,
+    PUBLISHED_SOURCE,
+    SDSRM_SHAPES,
+    held_out_splits,
+    pairing_scale,
+    published_riemannianflow,
+    riemannianflow_score,
+    sdsrm_indices,
+    sdsrm_score,
+    sdsrm_statistics,
+    wins,
+)
+from evaluation.settings import Settings
+from spd_envs import Demonstration, manifold
+
+try:
+    from evaluation.registry import ExperimentResult
+except ImportError:
+    from evaluation.experiments import ExperimentResult
+
+__all__ = [
+    "CONVERGENCE_TOL",
+    "DEFAULT_METHODS",
+    "MAX_STEPS",
+    "QUICK_SHAPES",
+    "add_arguments",
+    "is_autonomous",
+    "options",
+    "rlasa",
+    "rollout",
+]
+
+#: Methods run when the method registry is not available.
+DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp", "gmr-10")
+#: Shapes of ``quick=True``: a smooth S, loops, and several patterns from several starts.
+QUICK_SHAPES: tuple[str, ...] = ("Sshape", "heee", "Multi_Models_1")
+#: Largest number of steps of a state-driven rollout.
+MAX_STEPS = 1000
+#: A state-driven rollout has converged within this Log-Euclidean distance of the goal
+#: (0.1 LASA units).
+CONVERGENCE_TOL = 1e-3
+PUBLISHED_LABEL = "RiemannianFlow (published)"
+
+
+# --------------------------------------------------------------------------- methods
+
+
+def _registry() -> Any:
+    """The method registry module, or None before it exists."""
+    try:
+        from methods import registry
+    except ImportError:
+        return None
+    return registry
+
+
+def _default_methods() -> list[str]:
+    registry = _registry()
+    return list(registry.available()) if registry is not None else list(DEFAULT_METHODS)
+
+
+def _label(spec: str) -> str:
+    registry = _registry()
+    if registry is not None:
+        return str(registry.label(spec))
+    if spec == "spd-dmp":
+        return "SPD-DMP"
+    return f"GMM/GMR, {spec.split('-')[1]} states"
+
+
+def _make(spec: str, settings: Settings, random_state: int) -> Any:
+    """An unfitted policy for ``spec``, with the settings' hyper-parameters.
+
+    SPD-DMP takes ``settings.dmp_params`` and the GMR family
+    ``settings.gmr_params``; any method with a ``random_state`` parameter left
+    at None gets the trial's seed.
+    """
+    registry = _registry()
+    if registry is None:
+        from evaluation.experiments import make_policy
+
+        return make_policy(spec, settings, random_state)
+    name = registry.parse_spec(spec)[0]
+    params = {"spd-dmp": settings.dmp_params, "gmr": settings.gmr_params}.get(name, {})
+    policy = registry.make(spec, **params)
+    if policy.get_params().get("random_state", 0) is None:
+        policy = registry.make(spec, **{**params, "random_state": random_state})
+    return policy
+
+
+def is_autonomous(policy: Any) -> bool:
+    """Whether a policy is state-driven: its class sets ``autonomous = True``.
+
+    An autonomous policy is a dynamical system in the state alone (no phase or
+    clock): :func:`rollout` integrates it until it converges. Every other
+    policy is time-driven and is reproduced on the demonstration's grid.
+    """
+    return bool(getattr(type(policy), "autonomous", False))
+
+
+def _takes_start(policy: Any) -> bool:
+    return "start" in inspect.signature(policy.reproduce).parameters
+
+
+def rollout(policy: Any, demo: Demonstration) -> dict[str, np.ndarray | int | bool]:
+    """Reproduce ``demo`` from its first sample (module docstring: time- vs state-driven).
+
+    Returns
+    -------
+    dict
+        ``grid``: the reproduction on the demonstration's times (n, m, m), for
+        SDS-RM's protocol; ``paired``: the samples RiemannianFlow's pairing
+        sees; ``n_steps``: steps until converged (state-driven) or n - 1;
+        ``converged``: whether a state-driven rollout reached
+        :data:`CONVERGENCE_TOL` (None for time-driven ones).
+    """
+    kwargs = {"start": demo.X[0]} if _takes_start(policy) else {}
+    n = demo.n_samples
+    if not is_autonomous(policy):
+        X = np.asarray(policy.reproduce(demo.t, **kwargs))
+        return {"grid": X, "paired": X, "n_steps": n - 1, "converged": None}
+    if "start" not in kwargs:
+        raise ValueError(
+            f"{type(policy).__name__} is autonomous but its reproduce takes no start; "
+            "an autonomous policy must integrate from reproduce(t, start=X0)"
+        )
+    dt = float(demo.t[1] - demo.t[0])
+    t = demo.t[0] + dt * np.arange(max(MAX_STEPS, n - 1) + 1)
+    X = np.asarray(policy.reproduce(t, **kwargs))
+    reached = np.flatnonzero(manifold.log_euclidean(X, demo.X[-1]) <= CONVERGENCE_TOL)
+    last = int(reached[0]) if reached.size else MAX_STEPS
+    paired = X[: last + 1]
+    if paired.shape[0] < n:
+        paired = np.concatenate([paired, np.repeat(paired[-1:], n - paired.shape[0], axis=0)])
+    return {"grid": X[:n], "paired": paired, "n_steps": last, "converged": bool(reached.size)}
+
+
+def _fit(spec: str, train: list[Demonstration], settings: Settings, seed: int) -> tuple:
+    policy = _make(spec, settings, seed)
+    tic = time.perf_counter()
+    policy.fit(train)
+    return policy, time.perf_counter() - tic
+
+
+# --------------------------------------------------------------------------- one trial
+
+
+def _score(
+    demo: Demonstration, out: dict, center: np.ndarray, scale: np.ndarray, protocols: set
+) -> dict[str, dict]:
+    v = demo.meta["tangent"]
+    scores = {}
+    if protocols & {"riemannianflow", "held-out"}:
+        scores["riemannianflow"] = riemannianflow_score(
+            demo.X, out["paired"], v, data.tangent(out["paired"]), center, scale
+        )
+    if protocols & {"sdsrm", "held-out"}:
+        scores["sdsrm"] = sdsrm_score(v, data.tangent(out["grid"]))
+    return scores
+
+
+def _rlasa_trial(
+    ss: np.random.SeedSequence,
+    *,
+    shape: str,
+    method: str,
+    protocols: Sequence[str],
+    settings: Settings,
+    seed: int,
+) -> dict[str, pd.DataFrame]:
+    demos = data.load(shape)
+    center, scale = pairing_scale(np.concatenate([d.meta["tangent"] for d in demos]))
+    random_state = int(ss.generate_state(1, dtype=np.uint32)[0])
+    chosen = set(protocols)
+    base = {"shape": shape, "method": method, "seed": seed}
+    rows, profiles = [], []
+    fit_protocols = [p for p in ("riemannianflow", "sdsrm")
+                     if p in chosen and (p != "sdsrm" or shape in SDSRM_SHAPES)]
+    if fit_protocols:
+        policy, train_s = _fit(method, demos, settings, random_state)
+        for k, demo in enumerate(demos):
+            tic = time.perf_counter()
+            out = rollout(policy, demo)
+            repro_s = time.perf_counter() - tic
+            scores = _score(demo, out, center, scale, set(fit_protocols))
+            common = {**base, "demo": k, "train_demos": "0 1 2 3", "train_s": train_s,
+                      "reproduce_s": repro_s, "n_steps": out["n_steps"],
+                      "state_converged": out["converged"]}
+            for protocol in fit_protocols:
+                rows.append({**common, "protocol": protocol, **scores[protocol]})
+            idx = sdsrm_indices(demo.n_samples)
+            profiles.append(_profile(shape, method, k, demo.t[idx], data.tangent(out["grid"][idx])))
+    if "held-out" in chosen:
+        for train, k in held_out_splits(len(demos)):
+            policy, train_s = _fit(method, [demos[j] for j in train], settings, random_state)
+            tic = time.perf_counter()
+            out = rollout(policy, demos[k])
+            repro_s = time.perf_counter() - tic
+            scores = _score(demos[k], out, center, scale, {"held-out"})
+            rows.append({**base, "demo": k, "train_demos": " ".join(map(str, train)),
+                         "train_s": train_s, "reproduce_s": repro_s, "n_steps": out["n_steps"],
+                         "state_converged": out["converged"], "protocol": "held-out",
+                         **scores["riemannianflow"], **scores["sdsrm"]})
+    return {"rows": pd.DataFrame(rows), "profiles": pd.concat(profiles, ignore_index=True)
+            if profiles else pd.DataFrame()}
+
+
+def _profile(shape: str, source: str, demo: int, t: np.ndarray, v: np.ndarray) -> pd.DataFrame:
+    return pd.DataFrame({"shape": shape, "source": source, "demo": demo, "t": t,
+                         "v11": v[:, 0], "v22": v[:, 1], "v12_sqrt2": v[:, 2]})
+
+
+# --------------------------------------------------------------------------- summaries
+
+_COLUMNS = ["shape", "demo", "method", "protocol", "seed", "train_demos",
+            "mean_log_euclidean", "max_log_euclidean", "n_generated", "rmse", "final_error",
+            "initial_distance", "converged_10", "converged_5", "train_s", "reproduce_s",
+            "n_steps", "state_converged"]
+
+
+def _tidy(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    rows = pd.concat([f for f in frames if len(f)], ignore_index=True)
+    for col in _COLUMNS:
+        if col not in rows:
+            rows[col] = np.nan
+    for col in ("converged_10", "converged_5", "state_converged"):
+        rows[col] = rows[col].astype("boolean")
+    rows["n_generated"] = rows["n_generated"].astype("Int64")
+    return rows[_COLUMNS]
+
+
+def _per_shape(rows: pd.DataFrame, methods: list[str], shapes: list[str]) -> pd.DataFrame:
+    """RiemannianFlow's protocol per shape: published mean and max beside each method's."""
+    published = published_riemannianflow().set_index("shape").loc[shapes]
+    rf = rows[rows["protocol"] == "riemannianflow"]
+    by = rf.groupby(["shape", "method"])
+    mean = by["mean_log_euclidean"].mean().unstack("method")
+    peak = by["max_log_euclidean"].max().unstack("method")
+    table = pd.DataFrame({"shape": shapes, "published_mean": published["avg_log_euclidean"].values})
+    for m in methods:
+        table[f"{m}_mean"] = mean[m].reindex(shapes).to_numpy() if m in mean else np.nan
+    table["published_max"] = published["max_log_euclidean"].values
+    for m in methods:
+        table[f"{m}_max"] = peak[m].reindex(shapes).to_numpy() if m in peak else np.nan
+    return table
+
+
+def _sdsrm_table(rows: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
+    sel = rows[rows["protocol"] == "sdsrm"]
+    out = []
+    for m in methods:
+        group = sel[sel["method"] == m]
+        if not len(group):
+            continue
+        rmse = sdsrm_statistics(group["rmse"])
+        train = sdsrm_statistics(group.groupby(["shape", "seed"])["train_s"].first())
+        out.append({
+            "method": m, "label": _label(m), "n_shapes": group["shape"].nunique(),
+            "n_rollouts": len(group),
+            **{f"rmse_{k}": v for k, v in rmse.items()},
+            "convergence_10": float(group["converged_10"].astype(float).mean()),
+            "convergence_5": float(group["converged_5"].astype(float).mean()),
+            **{f"train_s_{k}": v for k, v in train.items()},
+        })
+    return pd.DataFrame(out)
+
+
+def _times(rows: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
+    out = []
+    for m in methods:
+        group = rows[rows["method"] == m]
+        fits = group[group["protocol"] != "held-out"].drop_duplicates(["shape", "seed", "demo"])
+        held = group[group["protocol"] == "held-out"]
+        row = {"method": m, "label": _label(m)}
+        for name, sel in (("train_4_demos", fits.drop_duplicates(["shape", "seed"])),
+                          ("train_3_demos", held)):
+            row[f"{name}_s_median"] = float(sel["train_s"].median()) if len(sel) else np.nan
+            row[f"{name}_s_max"] = float(sel["train_s"].max()) if len(sel) else np.nan
+        both = pd.concat([fits, held])
+        row["reproduce_s_median"] = float(both["reproduce_s"].median())
+        row["reproduce_s_max"] = float(both["reproduce_s"].max())
+        row["n_steps_median"] = float(both["n_steps"].median())
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def _table(rows: pd.DataFrame, per_shape: pd.DataFrame, sdsrm: pd.DataFrame,
+           methods: list[str]) -> pd.DataFrame:
+    """The README table: one row per method, the published one first."""
+    out = [{"method": "riemannianflow", "label": PUBLISHED_LABEL,
+            "mean_log_euclidean": float(per_shape["published_mean"].mean()),
+            "wins": np.nan, "n_shapes": len(per_shape)}]
+    for m in methods:
+        group = rows[rows["method"] == m]
+        rf = group[group["protocol"] == "riemannianflow"]
+        held = group[group["protocol"] == "held-out"]
+        row: dict[str, Any] = {"method": m, "label": _label(m)}
+        col = f"{m}_mean"
+        if len(rf) and per_shape[col].notna().any():
+            ok = per_shape[col].notna()
+            row["mean_log_euclidean"] = float(per_shape.loc[ok, col].mean())
+            row["wins"] = wins(per_shape.loc[ok, col], per_shape.loc[ok, "published_mean"])
+            row["n_shapes"] = int(ok.sum())
+        s = sdsrm[sdsrm["method"] == m] if len(sdsrm) else sdsrm
+        if len(s):
+            row["sdsrm_rmse"] = float(s["rmse_mean"].iloc[0])
+            row["sdsrm_convergence_10"] = float(s["convergence_10"].iloc[0])
+            row["sdsrm_convergence_5"] = float(s["convergence_5"].iloc[0])
+        if len(held):
+            row["held_out_mean_log_euclidean"] = float(
+                held.groupby("shape")["mean_log_euclidean"].mean().mean())
+        fits = group[group["protocol"] != "held-out"].drop_duplicates(["shape", "seed"])
+        if len(fits):
+            row["train_s_mean"] = float(fits["train_s"].mean())
+        out.append(row)
+    order = ["method", "label", "mean_log_euclidean", "wins", "n_shapes", "sdsrm_rmse",
+             "sdsrm_convergence_10", "sdsrm_convergence_5", "held_out_mean_log_euclidean",
+             "train_s_mean"]
+    table = pd.DataFrame(out)
+    for col in order:
+        if col not in table:
+            table[col] = np.nan
+    table["wins"] = table["wins"].astype("Int64")
+    return table[order]
+
+
+def _demo_profiles(shapes: list[str]) -> pd.DataFrame:
+    frames = []
+    idx = sdsrm_indices(data.N_SAMPLES)
+    t = data.DT * np.arange(data.N_SAMPLES)
+    for shape in shapes:
+        for k, v in enumerate(data.tangent_vectors(shape)):
+            frames.append(_profile(shape, "demonstration", k, t[idx], v[idx]))
+    return pd.concat(frames, ignore_index=True)
+
+
+# --------------------------------------------------------------------------- the experiment
+
+
+def _choice(values: Sequence[str] | None, allowed: Sequence[str], name: str,
+            default: Sequence[str]) -> list[str]:
+    if values is None:
+        return list(default)
+    if isinstance(values, str):
+        raise ValueError(f"{name} must be a sequence of names, not the string {values!r}")
+    values = list(values)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad or len(set(values)) != len(values):
+        raise ValueError(
+            f"{name} must be distinct values from {list(allowed)}; found {values!r}"
+            + (f" (unknown: {bad})" if bad else "")
+        )
+    return values
+
+
+def _check_methods(methods: Sequence[str] | None) -> list[str]:
+    if methods is None:
+        return _default_methods()
+    if isinstance(methods, str):
+        raise ValueError(f"methods must be a sequence of specs, not the string {methods!r}")
+    methods = list(methods)
+    if not methods or len(set(methods)) != len(methods):
+        raise ValueError(f"methods must be distinct method specs; found {methods!r}")
+    for spec in methods:
+        _make(spec, Settings.default(), 0)  # raises ValueError on an unknown spec
+    return methods
+
+
+def rlasa(
+    settings: Settings | None = None,
+    *,
+    methods: Sequence[str] | None = None,
+    shapes: Sequence[str] | None = None,
+    protocols: Sequence[str] | None = None,
+    seeds: Sequence[int] = (0,),
+    n_jobs: int = 1,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    quick: bool = False,
+) -> ExperimentResult:
+    """R-LASA SPD under RiemannianFlow's, SDS-RM's and the held-out protocol.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        ``dmp_params`` and ``gmr_params`` hold SPD-DMP's and GMR's
+        hyper-parameters (their defaults when empty).
+    methods : sequence of str, optional
+        Method specs (``"spd-dmp"``, ``"gmr-10"``, ...); every registered
+        method by default (``DEFAULT_METHODS`` without the method registry).
+    shapes : sequence of str, optional
+        From :data:`evaluation.datasets.rlasa.SHAPES`; all 30 by default,
+        :data:`QUICK_SHAPES` with ``quick``.
+    protocols : sequence of str, optional
+        From :data:`evaluation.rlasa_protocols.PROTOCOLS`; all by default.
+    seeds : sequence of int
+        One trial per shape x method x seed; the seed reaches the methods that
+        draw random numbers (``random_state``) through
+        :func:`evaluation.parallel.trial_seed_sequence`.
+    n_jobs, backend, scheduler, progress
+        As :func:`evaluation.parallel.run_trials`.
+    quick : bool
+        3 shapes instead of 30 (when ``shapes`` is not given).
+
+    Returns
+    -------
+    ExperimentResult
+        ``tables``: ``rlasa`` (one row per shape x demonstration x method x
+        protocol x seed), ``rlasa_profiles`` (tangent coordinates at the goal of
+        the demonstrations and reproductions on SDS-RM's 101 samples);
+        ``summary``: ``rlasa_table`` (the README table), ``rlasa_per_shape``
+        (published per-shape errors beside ours), ``rlasa_sdsrm`` (SDS-RM's
+        table) and ``rlasa_times``.
+    """
+    settings = settings or Settings.default()
+    methods = _check_methods(methods)
+    shapes = _choice(shapes, data.SHAPES, "shapes", QUICK_SHAPES if quick else data.SHAPES)
+    protocols = _choice(protocols, PROTOCOLS, "protocols", PROTOCOLS)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed; found none")
+    trials = [
+        Trial(f"rlasa/{shape}/{method}", seed, _rlasa_trial,
+              {"shape": shape, "method": method, "protocols": protocols,
+               "settings": settings, "seed": seed})
+        for shape in shapes for method in methods for seed in seeds
+    ]
+    tic = time.perf_counter()
+    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
+                         progress=progress)
+    wall = time.perf_counter() - tic
+    rows = _tidy([r["rows"] for r in results])
+    out = ExperimentResult("rlasa")
+    out.tables["rlasa"] = rows
+    out.tables["rlasa_profiles"] = pd.concat(
+        [_demo_profiles(shapes)] + [r["profiles"] for r in results if len(r["profiles"])],
+        ignore_index=True,
+    )
+    per_shape = _per_shape(rows, methods, shapes)
+    sdsrm = _sdsrm_table(rows, methods)
+    out.summary["rlasa_table"] = _table(rows, per_shape, sdsrm, methods)
+    out.notes["rlasa_table"] = (
+        f"{len(shapes)} shape(s), {len(seeds)} seed(s); mean_log_euclidean and wins "
+        "(shapes where ours < published): RiemannianFlow's protocol, published numbers: "
+        f"{PUBLISHED_SOURCE}; sdsrm_*: SDS-RM's protocol (RMSE in LASA units = 100 x "
+        f"Log-Euclidean) on the first 26 shapes; held_out: learned from 3 demos, scored on "
+        f"the 4th; train_s: fit on 4 demos, seconds ({wall:.1f} s wall for the run, "
+        f"n_jobs={n_jobs})"
+    )
+    if "riemannianflow" in protocols:
+        out.summary["rlasa_per_shape"] = per_shape
+        out.notes["rlasa_per_shape"] = (
+            "RiemannianFlow's protocol per shape: mean and max Log-Euclidean error over "
+            "4 x 1000 paired samples; published_*: RiemannianFlow's own errors"
+        )
+    if len(sdsrm):
+        out.summary["rlasa_sdsrm"] = sdsrm
+        out.notes["rlasa_sdsrm"] = (
+            "SDS-RM's protocol: RMSE over 101 samples of the tangent error in LASA units, "
+            "statistics over shapes x demos (std with 1/(N-1), as MATLAB), convergence: "
+            "final error < 10 % / 5 % of the initial distance to the goal, training time "
+            "per shape (4 demos, 1000 samples each)"
+        )
+    out.summary["rlasa_times"] = _times(rows, methods)
+    out.notes["rlasa_times"] = (
+        f"wall seconds per call measured inside the trials (n_jobs={n_jobs}, so with "
+        "n_jobs > 1 beside the other trials); reproduce: one rollout of 1000 samples "
+        "(state-driven: up to 1000 steps)"
+    )
+    return out
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_arguments(group: Any) -> None:
+    """``--shapes`` and ``--protocol`` of ``spd-eval rlasa``."""
+    group.add_argument("--shapes", nargs="+", metavar="SHAPE",
+                       help="R-LASA shapes (default: all 30; with --quick: "
+                       + " ".join(QUICK_SHAPES) + ")")
+    group.add_argument("--protocol", nargs="+", choices=PROTOCOLS, metavar="PROTOCOL",
+                       help="riemannianflow, sdsrm and/or held-out (default: all)")
+
+
+def options(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword options of :func:`rlasa` from the parsed command line.
+
+    Raises
+    ------
+    ValueError
+        On an unknown or repeated shape or protocol.
+    """
+    shapes = getattr(args, "shapes", None)
+    protocols = getattr(args, "protocol", None)
+    if shapes is not None:
+        _choice(shapes, data.SHAPES, "--shapes", data.SHAPES)
+    if protocols is not None:
+        _choice(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
+    return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False))}

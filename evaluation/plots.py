@@ -262,3 +262,15 @@ def write_figures(
         fig.savefig(path, dpi=120)
         written.append(path)
     return written
+
+
+def _rlasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
+    from evaluation import plots_rlasa
+
+    return getattr(plots_rlasa, name)(tables)
+
+
+FIGURES["rlasa"] = [
+    ("rlasa_summary", lambda tables: _rlasa_figure("figure_rlasa_summary", tables), False),
+    ("rlasa_shapes", lambda tables: _rlasa_figure("figure_rlasa_shapes", tables), False),
+]

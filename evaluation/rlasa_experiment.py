@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import re
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -113,10 +114,14 @@ def _default_methods() -> list[str]:
 def _label(spec: str) -> str:
     registry = _registry()
     if registry is not None:
-        return str(registry.label(spec))
+        try:
+            return str(registry.label(spec))
+        except (KeyError, ValueError):
+            return spec
     if spec == "spd-dmp":
         return "SPD-DMP"
-    return f"GMM/GMR, {spec.split('-')[1]} states"
+    match = re.fullmatch(r"gmr-(\d+)", spec)
+    return f"GMM/GMR, {match.group(1)} states" if match else spec
 
 
 def _make(spec: str, settings: Settings, random_state: int) -> Any:

@@ -15,13 +15,17 @@ call at a time. The settings live in :mod:`evaluation.settings`.
 3. :func:`compare`: SPD-DMP against the Riemannian GMM/GMR with 1, 4, 7 and 10
    states: errors, learning and reproduction times beside the paper's Table I
    (Fig. 5).
+
+Each takes ``methods=``, a list of method specs of the registry
+(:func:`methods.parse_spec`: ``"spd-dmp"``, ``"gmr-4"``, any registered
+name); the defaults are the paper's. A method that cannot run an experiment
+(goal switching without ``supports_goal_switching``) gets rows whose
+``status`` says so, with no errors.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,47 +34,26 @@ import pandas as pd
 from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
 from evaluation.timing import time_call
-from spd_envs import manifold
+from methods import registry
+from spd_envs import demos, manifold
 
 __all__ = [
-    "EXPERIMENTS",
-    "ExperimentResult",
     "compare",
+    "DEFAULT_METHODS",
+    "check_methods",
     "demonstration",
     "demonstration_seed",
     "goal_switch",
     "make_policy",
     "method_names",
+    "policy_params",
     "reproduce",
     "rotate_goal",
-    "run_experiment",
+    "table_one",
 ]
-
-
-@dataclass
-class ExperimentResult:
-    """What one experiment returns.
-
-    Attributes
-    ----------
-    name : str
-        ``"reproduce"``, ``"goal-switch"`` or ``"compare"``.
-    tables : dict of str to pandas.DataFrame
-        Tidy tables, written as ``<name>.csv`` (one row per method x setting x
-        seed for the summaries, per sample for ``*_per_time`` and ``*_profiles``).
-    summary : dict of str to pandas.DataFrame
-        The tables printed by ``spd-eval`` (means over seeds), also written as
-        Markdown and LaTeX.
-    notes : dict of str to str
-        One line per summary table saying how it was measured.
-    """
-
-    name: str
-    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    summary: dict[str, pd.DataFrame] = field(default_factory=dict)
-    notes: dict[str, str] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- building blocks
@@ -100,12 +83,11 @@ def demonstration(settings: Settings, seed: int) -> Any:
     ``settings.demo_params`` sets its own ``seed``), with the other arguments
     from ``settings.demo_params``.
     """
-    from spd_envs import demos
-
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
 
 
-_GMR = re.compile(r"gmr-(\d+)$")
+#: Methods of :func:`reproduce` and :func:`goal_switch` by default.
+DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp",)
 
 
 def method_names(settings: Settings) -> list[str]:
@@ -113,29 +95,58 @@ def method_names(settings: Settings) -> list[str]:
     return [f"gmr-{k}" for k in settings.gmr_states] + ["spd-dmp"]
 
 
-def make_policy(method: str, settings: Settings, random_state: int | None = None) -> Any:
-    """An unfitted policy: ``"spd-dmp"`` or ``"gmr-<n_states>"``.
+def policy_params(
+    spec: str, settings: Settings, random_state: int | None = None
+) -> dict[str, Any]:
+    """Keyword arguments of :func:`methods.make` for ``spec`` under ``settings``.
+
+    ``random_state`` (where the method takes one), then the method's
+    hyper-parameters in ``settings`` (``dmp_params``, ``gmr_params`` or
+    ``method_params[name]``), then the spec's own (``n_states=4`` of ``"gmr-4"``).
+    """
+    name, spec_params = registry.parse_spec(spec)
+    params: dict[str, Any] = {}
+    if random_state is not None and registry.accepts(name, "random_state"):
+        params["random_state"] = random_state
+    params.update(settings.params_of(name))
+    params.update(spec_params)
+    return params
+
+
+def make_policy(spec: str, settings: Settings, random_state: int | None = None) -> Any:
+    """An unfitted policy of the method ``spec`` (``"spd-dmp"``, ``"gmr-4"``, ...).
 
     Parameters
     ----------
-    method : str
+    spec : str
+        A method spec of :func:`methods.parse_spec`.
     settings : Settings
-        ``dmp_params`` / ``gmr_params`` hold the hyper-parameters.
+        Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
     random_state : int, optional
-        Seed of the GMM's initialization (from the trial's stream).
+        Seed from the trial's stream, for methods that draw random numbers.
     """
-    if method == "spd-dmp":
-        from methods import SPDDMP
+    name, _ = registry.parse_spec(spec)
+    return registry.make(name, **policy_params(spec, settings, random_state))
 
-        return SPDDMP(**settings.dmp_params)
-    match = _GMR.match(method)
-    if match is None:
-        raise ValueError(f"method must be 'spd-dmp' or 'gmr-<n_states>'; found {method!r}")
-    from methods import RiemannianGMR
 
-    params = {"n_states": int(match.group(1)), "random_state": random_state,
-              **settings.gmr_params}
-    return RiemannianGMR(**params)
+def check_methods(specs: Sequence[str] | str | None, default: Sequence[str]) -> list[str]:
+    """Validated method specs: ``default`` when None, else distinct registered specs.
+
+    Raises
+    ------
+    ValueError
+        On an empty list, a repeated spec or one no registered method matches.
+    """
+    if specs is None:
+        return list(default)
+    values = [specs] if isinstance(specs, str) else list(specs)
+    if not values or len(set(values)) != len(values):
+        raise ValueError(
+            f"methods must be a non-empty list of distinct method specs; found {values!r}"
+        )
+    for spec in values:
+        registry.parse_spec(spec)
+    return values
 
 
 def rotate_goal(goal: np.ndarray, angle: float) -> np.ndarray:
@@ -175,8 +186,6 @@ def _episode(
     reward is minus the Log-Euclidean distance to it; ``settings.env_params``
     override.
     """
-    from spd_envs import demos
-
     recording = _demo_kwargs(settings, seed)
     params = {
         "force": recording.get("force", demos.DEFAULT_FORCE),
@@ -205,24 +214,31 @@ def _mean_over_seeds(df: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
     grouped = df.groupby(list(keys), sort=False, dropna=False)
     out = grouped[numeric].mean()
     for c in flags:
-        out[c] = grouped[c].all()
+        out[c] = grouped[c].agg(lambda v: bool(v.all()) if v.notna().any() else pd.NA)
+        out[c] = out[c].astype("boolean")
     out.insert(0, "seeds", grouped["seed"].count())
     return out.reset_index()
+
+
+def _labels(specs: Sequence[str]) -> str:
+    return ", ".join(registry.label(spec) for spec in specs)
 
 
 # --------------------------------------------------------------------------- 1. reproduce
 
 
-def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: int) -> dict:
+def _reproduce_trial(
+    ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
+) -> dict:
     demo = demonstration(settings, seed)
-    policy = make_policy("spd-dmp", settings).fit(demo)
+    policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     X_hat = policy.reproduce()
     episode = _episode(policy, demo, settings, seed)
     X_ep = _stiffness(episode, demo.dim)
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
         err = error_table(demo.X, X, t=demo.t)
-        row = {"method": "spd-dmp", "setting": setting, "seed": seed, **err.summary.iloc[0]}
+        row = {"method": method, "setting": setting, "seed": seed, **err.summary.iloc[0]}
         if setting == "episode":
             row["act_vs_reproduce_log_euclidean_max"] = float(
                 manifold.log_euclidean(X_ep, X_hat).max()
@@ -234,7 +250,7 @@ def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: in
                 )
             row["energy_injected_total"] = float(episode["energy_injected"].sum())
         summaries.append(row)
-        per_time.append(_tag(err.per_time, method="spd-dmp", setting=setting, seed=seed))
+        per_time.append(_tag(err.per_time, method=method, setting=setting, seed=seed))
     positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
     profiles = pd.concat([
         _profile_frame("demonstration", demo.t, demo.X, demo.positions),
@@ -244,18 +260,24 @@ def _reproduce_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: in
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, seed=seed),
-        "episode": _tag(episode, method="spd-dmp", seed=seed),
+        "profiles": _tag(profiles, method=method, seed=seed),
+        "episode": _tag(episode, method=method, seed=seed),
     }
 
 
-def _collect(name: str, results: list[dict], keys: Sequence[str]) -> ExperimentResult:
+def _collect(
+    name: str, results: list[dict], keys: Sequence[str], flags: Sequence[str] = ()
+) -> ExperimentResult:
     out = ExperimentResult(name)
     stem = name.replace("-", "_")
     for part in results[0]:
-        out.tables[stem if part == "summary" else f"{stem}_{part}"] = pd.concat(
-            [r[part] for r in results], ignore_index=True
+        frames = [r[part] for r in results if not r[part].empty]
+        out.tables[stem if part == "summary" else f"{stem}_{part}"] = (
+            pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
         )
+    for flag in flags:  # missing where a method was not run: True, False or <NA>
+        if flag in out.tables[stem]:
+            out.tables[stem][flag] = out.tables[stem][flag].astype("boolean")
     out.summary[f"{stem}_summary"] = _mean_over_seeds(out.tables[stem], keys)
     return out
 
@@ -263,6 +285,7 @@ def _collect(name: str, results: list[dict], keys: Sequence[str]) -> ExperimentR
 def reproduce(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -271,10 +294,11 @@ def reproduce(
 ) -> ExperimentResult:
     """Experiment 1: learn and reproduce the demonstration; distances over time.
 
-    Per seed, SPD-DMP (default hyper-parameters) is fitted on the
-    demonstration, reproduced on its time grid (``setting="reproduce"``) and
-    run in the environment through :func:`evaluation.episode.run_episode`
-    under the demonstration's force profile (``setting="episode"``).
+    Per method and seed, the method (SPD-DMP by default, with the
+    hyper-parameters of ``settings``) is fitted on the demonstration,
+    reproduced on its time grid (``setting="reproduce"``) and run in the
+    environment through :func:`evaluation.episode.run_episode` under the
+    demonstration's force profile (``setting="episode"``).
 
     Returns
     -------
@@ -286,13 +310,15 @@ def reproduce(
         ``summary``: ``reproduce_summary``.
     """
     settings = settings or Settings.default()
-    trials = [Trial("reproduce/spd-dmp", s, _reproduce_trial, {"settings": settings, "seed": s})
-              for s in seeds]
+    specs = check_methods(methods, DEFAULT_METHODS)
+    trials = [Trial(f"reproduce/{m}", s, _reproduce_trial,
+                    {"settings": settings, "seed": s, "method": m})
+              for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
     out = _collect("reproduce", results, ("method", "setting"))
     out.notes["reproduce_summary"] = (
-        "SPD-DMP vs the demonstration; errors are means over samples, then over "
+        f"{_labels(specs)} vs the demonstration; errors are means over samples, then over "
         f"{len(seeds)} seed(s); 'episode' = the policy run in the environment"
     )
     return out
@@ -311,10 +337,17 @@ def _switch(demo: Any, settings: Settings) -> tuple[int, float, np.ndarray]:
     return index, float(demo.t[index]), rotate_goal(demo.X[-1], settings.switch_angle)
 
 
-def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: int) -> dict:
+def _goal_switch_trial(
+    ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
+) -> dict:
     demo = demonstration(settings, seed)
     index, t_switch, new_goal = _switch(demo, settings)
-    policy = make_policy("spd-dmp", settings).fit(demo)
+    policy = make_policy(method, settings, random_state=_seed_int(ss))
+    if not policy.supports_goal_switching:
+        return _not_supported(method, seed, t_switch, demo, new_goal,
+                              f"not run: {type(policy).__name__} has no goal to switch "
+                              "(supports_goal_switching is False)")
+    policy.fit(demo)
     X_hat = policy.reproduce(goal_switch=(t_switch, new_goal))
     episode = _episode(policy, demo, settings, seed, goal_switch=(t_switch, new_goal))
     X_ep = _stiffness(episode, demo.dim)
@@ -323,7 +356,8 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
         d1 = error_table(demo.X[:index], X[:index], t=demo.t[:index])
         d2 = error_table(new_goal, X[index:], t=demo.t[index:])
-        row = {"method": "spd-dmp", "setting": setting, "seed": seed, "t_switch": t_switch}
+        row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
+               "t_switch": t_switch}
         row.update({f"d1_{k}": v for k, v in d1.summary.iloc[0].items() if not k.endswith("final")})
         row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items() if k.endswith("final")})
         row["max_step_ratio"] = float(manifold.log_euclidean(X[1:], X[:-1]).max()) / demo_step
@@ -338,7 +372,7 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
         for phase, err in (("d1", d1), ("d2", d2)):
             frame = err.per_time.copy()
             frame["step"] += 0 if phase == "d1" else index
-            per_time.append(_tag(frame, method="spd-dmp", setting=setting, seed=seed,
+            per_time.append(_tag(frame, method=method, setting=setting, seed=seed,
                                  distance=phase))
     positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
     profiles = pd.concat([
@@ -350,13 +384,31 @@ def _goal_switch_trial(ss: np.random.SeedSequence, *, settings: Settings, seed: 
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, seed=seed, t_switch=t_switch),
+        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
+    }
+
+
+def _not_supported(
+    method: str, seed: int, t_switch: float, demo: Any, new_goal: np.ndarray, status: str
+) -> dict:
+    """The goal-switch rows of a method that cannot switch goals: ``status`` says why."""
+    rows = [{"method": method, "setting": setting, "seed": seed, "status": status,
+             "t_switch": t_switch} for setting in ("reproduce", "episode")]
+    profiles = pd.concat([
+        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
+        _profile_frame("new_goal", demo.t[-1:], new_goal[None], None),
+    ], ignore_index=True)
+    return {
+        "summary": pd.DataFrame(rows),
+        "per_time": pd.DataFrame(),
+        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
     }
 
 
 def goal_switch(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -371,7 +423,8 @@ def goal_switch(
     switch, d2 the distance to the new goal from the switch on.
     ``max_step_ratio`` is the largest Log-Euclidean step of the profile over
     the demonstration's largest step (smoothness); ``goal_reached`` says
-    whether the final d2 is within ``settings.goal_tolerance``.
+    whether the final d2 is within ``settings.goal_tolerance``. A method
+    without goal switching gets rows with only ``status`` (why it was not run).
 
     Returns
     -------
@@ -381,11 +434,14 @@ def goal_switch(
         ``summary``: ``goal_switch_summary``.
     """
     settings = settings or Settings.default()
-    trials = [Trial("goal-switch/spd-dmp", s, _goal_switch_trial,
-                    {"settings": settings, "seed": s}) for s in seeds]
+    specs = check_methods(methods, DEFAULT_METHODS)
+    trials = [Trial(f"goal-switch/{m}", s, _goal_switch_trial,
+                    {"settings": settings, "seed": s, "method": m})
+              for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
-    out = _collect("goal-switch", results, ("method", "setting"))
+    out = _collect("goal-switch", results, ("method", "setting", "status"),
+                   flags=("goal_reached",))
     out.notes["goal_switch_summary"] = (
         f"goal rotated by {np.degrees(settings.switch_angle):g} degrees at "
         f"{settings.switch_fraction:g} of the movement; d1 to the demonstration before the "
@@ -403,27 +459,27 @@ def _compare_trial(
     demo = demonstration(settings, seed)
     policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     err = error_table(demo.X, policy.reproduce(), t=demo.t)
-    match = _GMR.match(method)
+    name, spec_params = registry.parse_spec(method)
     row = {
         "method": method,
-        "model": "SPD-DMP" if match is None else "GMM/GMR",
-        "n_states": int(match.group(1)) if match else None,
+        "model": registry.label(name),
+        "n_states": spec_params.get("n_states"),
         "seed": seed,
         **err.summary.iloc[0],
         "goal_switching": bool(policy.supports_goal_switching),
     }
     summary = pd.DataFrame([row])
-    summary["n_states"] = summary["n_states"].astype("Int64")  # blank for SPD-DMP
+    summary["n_states"] = summary["n_states"].astype("Int64")  # blank but for GMR
     return {
         "summary": summary,
         "per_time": _tag(err.per_time, method=method, seed=seed),
     }
 
 
-def _timings(settings: Settings, seed: int) -> pd.DataFrame:
+def _timings(settings: Settings, seed: int, specs: Sequence[str]) -> pd.DataFrame:
     demo = demonstration(settings, seed)
     rows = []
-    for method in method_names(settings):
+    for method in specs:
         random_state = _seed_int(trial_seed_sequence(f"compare/{method}", seed))
         learn = time_call(lambda: make_policy(method, settings, random_state).fit(demo),
                           repeat=settings.timing_repeat, warmup=settings.timing_warmup)
@@ -435,8 +491,23 @@ def _timings(settings: Settings, seed: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
-    """Our medians beside the paper's Table I, with speed-ups and ratios to SPD-DMP."""
+def table_one(timing: pd.DataFrame) -> pd.DataFrame:
+    """Our median times beside the paper's Table I, with speed-ups and ratios to SPD-DMP.
+
+    Parameters
+    ----------
+    timing : pandas.DataFrame
+        One row per method spec: ``method``, ``learning_s_median`` and
+        ``reproduction_s_median`` (seconds per call).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``learning_s`` and ``reproduction_s`` (ours), ``paper_*_s`` (the paper's,
+        NaN for a method it does not report), ``*_speedup_vs_paper`` = paper /
+        ours, and ``*_vs_spd_dmp`` = time / SPD-DMP's time, ours and the
+        paper's (NaN without ``"spd-dmp"`` among the methods).
+    """
     table = pd.DataFrame({
         "method": timing["method"],
         "learning_s": timing["learning_s_median"],
@@ -451,9 +522,8 @@ def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
     dmp = table["method"] == "spd-dmp"
     for what in ("learning", "reproduction"):
         for col in (f"{what}_s", f"paper_{what}_s"):
-            table[col.replace("_s", "") + "_vs_spd_dmp"] = (
-                table[col] / table.loc[dmp, col].iloc[0]
-            )
+            reference = table.loc[dmp, col].iloc[0] if dmp.any() else np.nan
+            table[col.replace("_s", "") + "_vs_spd_dmp"] = table[col] / reference
     order = ["method", "learning_s", "paper_learning_s", "learning_speedup_vs_paper",
              "reproduction_s", "paper_reproduction_s", "reproduction_speedup_vs_paper",
              "learning_vs_spd_dmp", "paper_learning_vs_spd_dmp",
@@ -464,6 +534,7 @@ def _table_one(timing: pd.DataFrame) -> pd.DataFrame:
 def compare(
     settings: Settings | None = None,
     *,
+    methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEFAULT_SEEDS,
     n_jobs: int = 1,
     backend: str = "loky",
@@ -473,7 +544,11 @@ def compare(
 ) -> ExperimentResult:
     """Experiment 3: SPD-DMP against the Riemannian GMM/GMR on one demonstration.
 
-    Errors per method and seed run as parallel trials. Learning (``fit``) and
+    ``methods`` defaults to :func:`method_names` (GMR with each number of
+    states of ``settings.gmr_states``, then SPD-DMP); the paper's Table I
+    has no times for other methods (NaN), and the ``*_vs_spd_dmp`` ratios
+    need ``"spd-dmp"`` among them. Errors per method and seed run as parallel
+    trials. Learning (``fit``) and
     reproduction (``reproduce`` on the demonstration's 400-sample grid) times
     are then measured in this process, one call at a time, with
     :func:`evaluation.timing.time_call` (``settings.timing_repeat`` repeats after
@@ -489,10 +564,11 @@ def compare(
         MATLAB times and the times relative to SPD-DMP in both).
     """
     settings = settings or Settings.default()
+    specs = check_methods(methods, method_names(settings))
     trials = [
         Trial(f"compare/{method}", s, _compare_trial,
               {"settings": settings, "seed": s, "method": method})
-        for method in method_names(settings) for s in seeds
+        for method in specs for s in seeds
     ]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
@@ -501,9 +577,9 @@ def compare(
         f"errors against the demonstration, means over samples then {len(seeds)} seed(s)"
     )
     if timing:
-        times = _timings(settings, seeds[0])
+        times = _timings(settings, seeds[0], specs)
         out.tables["compare_timing"] = times
-        out.summary["compare_table_i"] = _table_one(times)
+        out.summary["compare_table_i"] = table_one(times)
         out.notes["compare_table_i"] = (
             f"times in seconds, medians of {settings.timing_repeat} repeats after "
             f"{settings.timing_warmup} warm-up call(s), measured one job at a time "
@@ -513,26 +589,15 @@ def compare(
     return out
 
 
-def lasa(settings: Settings | None = None, **kwargs: Any) -> ExperimentResult:
-    """LASA handwriting skills: :func:`evaluation.lasa_experiment.lasa` (spd-dmp[lasa])."""
-    from evaluation.lasa_experiment import lasa as run
-
-    return run(settings, **kwargs)
-
-
-#: Experiments by their command-line name, in the order ``all`` runs them.
-EXPERIMENTS: dict[str, Callable[..., ExperimentResult]] = {
-    "reproduce": reproduce,
-    "goal-switch": goal_switch,
-    "compare": compare,
-    "lasa": lasa,
-}
-
-
-def run_experiment(name: str, settings: Settings | None = None, **kwargs: Any) -> ExperimentResult:
-    """Run one experiment by its command-line name (see :data:`EXPERIMENTS`)."""
-    try:
-        fn = EXPERIMENTS[name]
-    except KeyError:
-        raise ValueError(f"experiment must be one of {list(EXPERIMENTS)}; found {name!r}") from None
-    return fn(settings, **kwargs)
+register_experiment(
+    "reproduce", reproduce, in_all=True,
+    help="learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
+)
+register_experiment(
+    "goal-switch", goal_switch, in_all=True,
+    help="switch the goal by 90 degrees at the middle of the movement (Figs. 3, 4)",
+)
+register_experiment(
+    "compare", compare, in_all=True,
+    help="SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
+)

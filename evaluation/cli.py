@@ -43,6 +43,7 @@ from typing import Any, TextIO
 
 import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
+import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa
 from evaluation import registry
 from spd_envs import __version__
 

@@ -483,7 +483,7 @@ def _rlasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
     return getattr(plots_rlasa, name)(tables)
 
 
-FIGURES["rlasa"] = [
+register_figures("rlasa", [
     ("rlasa_summary", lambda tables: _rlasa_figure("figure_rlasa_summary", tables), False),
     ("rlasa_shapes", lambda tables: _rlasa_figure("figure_rlasa_shapes", tables), False),
-]
+])

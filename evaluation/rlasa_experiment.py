@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import inspect
-import re
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -48,7 +47,9 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import rlasa as data
+from evaluation.experiments import check_methods, make_policy
 from evaluation.parallel import Trial, run_trials
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.rlasa_protocols import (
     PROTOCOLS,
     PUBLISHED_SOURCE,
@@ -63,27 +64,21 @@ from evaluation.rlasa_protocols import (
     wins,
 )
 from evaluation.settings import Settings
+from methods import registry
 from spd_envs import Demonstration, manifold
-
-try:
-    from evaluation.registry import ExperimentResult
-except ImportError:
-    from evaluation.experiments import ExperimentResult
 
 __all__ = [
     "CONVERGENCE_TOL",
-    "DEFAULT_METHODS",
     "MAX_STEPS",
     "QUICK_SHAPES",
     "add_arguments",
+    "default_methods",
     "is_autonomous",
     "options",
     "rlasa",
     "rollout",
 ]
 
-#: Methods run when the method registry is not available.
-DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp", "gmr-10")
 #: Shapes of ``quick=True``: a smooth S, loops, and several patterns from several starts.
 QUICK_SHAPES: tuple[str, ...] = ("Sshape", "heee", "Multi_Models_1")
 #: Largest number of steps of a state-driven rollout.
@@ -97,51 +92,28 @@ PUBLISHED_LABEL = "RiemannianFlow (published)"
 # --------------------------------------------------------------------------- methods
 
 
-def _registry() -> Any:
-    """The method registry module, or None before it exists."""
-    try:
-        from methods import registry
-    except ImportError:
-        return None
-    return registry
-
-
-def _default_methods() -> list[str]:
-    registry = _registry()
-    return list(registry.available()) if registry is not None else list(DEFAULT_METHODS)
+def default_methods() -> list[str]:
+    """Every registered method, as a spec: a family's default made explicit (``gmr-10``)."""
+    specs = []
+    for name in registry.available():
+        param = registry.entry(name).spec_param
+        if param is None:
+            specs.append(name)
+        else:
+            specs.append(f"{name}-{registry.make(name).get_params()[param]}")
+    return specs
 
 
 def _label(spec: str) -> str:
-    registry = _registry()
-    if registry is not None:
-        try:
-            return str(registry.label(spec))
-        except (KeyError, ValueError):
-            return spec
-    if spec == "spd-dmp":
-        return "SPD-DMP"
-    match = re.fullmatch(r"gmr-(\d+)", spec)
-    return f"GMM/GMR, {match.group(1)} states" if match else spec
+    try:
+        return str(registry.label(spec))
+    except (KeyError, ValueError):
+        return spec
 
 
 def _make(spec: str, settings: Settings, random_state: int) -> Any:
-    """An unfitted policy for ``spec``, with the settings' hyper-parameters.
-
-    SPD-DMP takes ``settings.dmp_params`` and the GMR family
-    ``settings.gmr_params``; any method with a ``random_state`` parameter left
-    at None gets the trial's seed.
-    """
-    registry = _registry()
-    if registry is None:
-        from evaluation.experiments import make_policy
-
-        return make_policy(spec, settings, random_state)
-    name = registry.parse_spec(spec)[0]
-    params = {"spd-dmp": settings.dmp_params, "gmr": settings.gmr_params}.get(name, {})
-    policy = registry.make(spec, **params)
-    if policy.get_params().get("random_state", 0) is None:
-        policy = registry.make(spec, **{**params, "random_state": random_state})
-    return policy
+    """An unfitted policy for ``spec`` with the settings' hyper-parameters and the trial's seed."""
+    return make_policy(spec, settings, random_state)
 
 
 def is_autonomous(policy: Any) -> bool:
@@ -410,16 +382,10 @@ def _choice(values: Sequence[str] | None, allowed: Sequence[str], name: str,
 
 
 def _check_methods(methods: Sequence[str] | None) -> list[str]:
-    if methods is None:
-        return _default_methods()
-    if isinstance(methods, str):
-        raise ValueError(f"methods must be a sequence of specs, not the string {methods!r}")
-    methods = list(methods)
-    if not methods or len(set(methods)) != len(methods):
-        raise ValueError(f"methods must be distinct method specs; found {methods!r}")
-    for spec in methods:
-        _make(spec, Settings.default(), 0)  # raises ValueError on an unknown spec
-    return methods
+    specs = check_methods(methods, default_methods())
+    for spec in specs:
+        registry.make(spec)  # a spec of an unregistered method raises ValueError here
+    return specs
 
 
 def rlasa(
@@ -434,6 +400,7 @@ def rlasa(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     quick: bool = False,
+    first_seed_only: bool = False,
 ) -> ExperimentResult:
     """R-LASA SPD under RiemannianFlow's, SDS-RM's and the held-out protocol.
 
@@ -444,7 +411,7 @@ def rlasa(
         hyper-parameters (their defaults when empty).
     methods : sequence of str, optional
         Method specs (``"spd-dmp"``, ``"gmr-10"``, ...); every registered
-        method by default (``DEFAULT_METHODS`` without the method registry).
+        method by default (:func:`default_methods`).
     shapes : sequence of str, optional
         From :data:`evaluation.datasets.rlasa.SHAPES`; all 30 by default,
         :data:`QUICK_SHAPES` with ``quick``.
@@ -458,6 +425,10 @@ def rlasa(
         As :func:`evaluation.parallel.run_trials`.
     quick : bool
         3 shapes instead of 30 (when ``shapes`` is not given).
+    first_seed_only : bool
+        Run ``seeds[0]`` only: ``spd-eval rlasa`` sets it when ``--seeds`` is
+        not given, since the data are fixed and a seed only reaches the
+        random initializations of some methods (none by default).
 
     Returns
     -------
@@ -476,6 +447,8 @@ def rlasa(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must hold at least one seed; found none")
+    if first_seed_only:
+        seeds = seeds[:1]
     trials = [
         Trial(f"rlasa/{shape}/{method}", seed, _rlasa_trial,
               {"shape": shape, "method": method, "protocols": protocols,
@@ -532,9 +505,12 @@ def rlasa(
 
 def add_arguments(group: Any) -> None:
     """``--shapes`` and ``--protocol`` of ``spd-eval rlasa``."""
-    group.add_argument("--shapes", nargs="+", metavar="SHAPE",
-                       help="R-LASA shapes (default: all 30; with --quick: "
-                       + " ".join(QUICK_SHAPES) + ")")
+    try:
+        group.add_argument("--shapes", nargs="+", metavar="SHAPE",
+                           help="R-LASA shapes (default: all 30; with --quick: "
+                           + " ".join(QUICK_SHAPES) + ")")
+    except argparse.ArgumentError:
+        pass  # lasa defines --shapes too, over the same 30 LASA names: one option serves both
     group.add_argument("--protocol", nargs="+", choices=PROTOCOLS, metavar="PROTOCOL",
                        help="riemannianflow, sdsrm and/or held-out (default: all)")
 
@@ -553,4 +529,12 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
         _choice(shapes, data.SHAPES, "--shapes", data.SHAPES)
     if protocols is not None:
         _choice(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
-    return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False))}
+    return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False)),
+            "first_seed_only": getattr(args, "seeds", None) is None}
+
+
+register_experiment(
+    "rlasa", rlasa, add_arguments=add_arguments, options=options,
+    help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
+    "published errors beside ours (needs spd-dmp[lasa]; not run by all)",
+)

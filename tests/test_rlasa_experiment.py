@@ -178,3 +178,16 @@ def test_figures(tmp_path):
         figure_rlasa_shape(result.tables, "Angle")
     assert rx.default_methods()[:2] == ["spd-dmp", "gmr-10"]
     assert isinstance(result.tables["rlasa_profiles"], pd.DataFrame)
+
+
+def test_spd_eval_rlasa(tmp_path, capsys, monkeypatch):
+    from evaluation import cli
+
+    monkeypatch.setattr(rx, "default_methods", lambda: ["spd-dmp"])
+    out = tmp_path / "r"
+    argv = ["rlasa", "--shapes", "Line", "--protocol", "sdsrm", "--no-plots", "--out", str(out)]
+    assert cli.main(argv) == 0
+    table = pd.read_csv(out / "rlasa_sdsrm.csv")
+    assert table["method"].tolist() == ["spd-dmp"] and table["n_rollouts"].iloc[0] == 4
+    assert "rlasa_sdsrm" in capsys.readouterr().out
+    assert cli.main(["rlasa", "--shapes", "Bump", "--out", str(tmp_path / "x")]) == 2

@@ -173,11 +173,39 @@ def _fit(spec: str, train: list[Demonstration], settings: Settings, seed: int) -
 # --------------------------------------------------------------------------- one trial
 
 
+def _non_spd(X: np.ndarray) -> int:
+    """Samples that are not symmetric positive definite (non-finite, or an eigenvalue <= 0)."""
+    finite = np.all(np.isfinite(X), axis=(-2, -1))
+    low = np.full(X.shape[0], -np.inf)
+    if finite.any():
+        low[finite] = np.linalg.eigvalsh(0.5 * (X[finite] + np.swapaxes(X[finite], -1, -2)))[:, 0]
+    return int(np.sum(low <= 0))
+
+
+def _tangent_or_nan(X: np.ndarray) -> np.ndarray:
+    """:func:`~evaluation.datasets.rlasa.tangent`, NaN for the samples outside the SPD cone."""
+    out = np.full(X.shape[:-2] + (3,), np.nan)
+    finite = np.all(np.isfinite(X), axis=(-2, -1))
+    ok = finite.copy()
+    ok[finite] = np.linalg.eigvalsh(X[finite])[:, 0] > 0
+    if ok.any():
+        out[ok] = data.tangent(X[ok])
+    return out
+
+
 def _score(
     demo: Demonstration, out: dict, center: np.ndarray, scale: np.ndarray, protocols: set
 ) -> dict[str, dict]:
+    """The protocols' scores; NaN where the reproduction left the SPD cone (then counted)."""
     v = demo.meta["tangent"]
-    scores = {}
+    bad = max(_non_spd(out["paired"]), _non_spd(out["grid"]))
+    scores: dict[str, dict] = {"common": {"non_spd_samples": bad}}
+    if bad:
+        scores["riemannianflow"] = {"mean_log_euclidean": np.nan, "max_log_euclidean": np.nan,
+                                    "n_generated": int(out["paired"].shape[0])}
+        scores["sdsrm"] = {k: np.nan for k in ("rmse", "final_error", "initial_distance",
+                                                "converged_10", "converged_5")}
+        return scores
     if protocols & {"riemannianflow", "held-out"}:
         scores["riemannianflow"] = riemannianflow_score(
             demo.X, out["paired"], v, data.tangent(out["paired"]), center, scale
@@ -213,11 +241,13 @@ def _rlasa_trial(
             scores = _score(demo, out, center, scale, set(fit_protocols))
             common = {**base, "demo": k, "train_demos": "0 1 2 3", "train_s": train_s,
                       "reproduce_s": repro_s, "n_steps": out["n_steps"],
-                      "state_converged": out["converged"]}
+                      "state_converged": out["converged"], **scores["common"]}
             for protocol in fit_protocols:
                 rows.append({**common, "protocol": protocol, **scores[protocol]})
             idx = sdsrm_indices(demo.n_samples)
-            profiles.append(_profile(shape, method, k, demo.t[idx], data.tangent(out["grid"][idx])))
+            profiles.append(
+                _profile(shape, method, k, demo.t[idx], _tangent_or_nan(out["grid"][idx]))
+            )
     if "held-out" in chosen:
         for train, k in held_out_splits(len(demos)):
             policy, train_s = _fit(method, [demos[j] for j in train], settings, random_state)
@@ -228,6 +258,7 @@ def _rlasa_trial(
             rows.append({**base, "demo": k, "train_demos": " ".join(map(str, train)),
                          "train_s": train_s, "reproduce_s": repro_s, "n_steps": out["n_steps"],
                          "state_converged": out["converged"], "protocol": "held-out",
+                         **scores["common"],
                          **scores["riemannianflow"], **scores["sdsrm"]})
     return {"rows": pd.DataFrame(rows), "profiles": pd.concat(profiles, ignore_index=True)
             if profiles else pd.DataFrame()}
@@ -243,7 +274,7 @@ def _profile(shape: str, source: str, demo: int, t: np.ndarray, v: np.ndarray) -
 _COLUMNS = ["shape", "demo", "method", "protocol", "seed", "train_demos",
             "mean_log_euclidean", "max_log_euclidean", "n_generated", "rmse", "final_error",
             "initial_distance", "converged_10", "converged_5", "train_s", "reproduce_s",
-            "n_steps", "state_converged"]
+            "n_steps", "state_converged", "non_spd_samples"]
 
 
 def _tidy(frames: list[pd.DataFrame]) -> pd.DataFrame:
@@ -262,8 +293,9 @@ def _per_shape(rows: pd.DataFrame, methods: list[str], shapes: list[str]) -> pd.
     published = published_riemannianflow().set_index("shape").loc[shapes]
     rf = rows[rows["protocol"] == "riemannianflow"]
     by = rf.groupby(["shape", "method"])
-    mean = by["mean_log_euclidean"].mean().unstack("method")
-    peak = by["max_log_euclidean"].max().unstack("method")
+    # skipna=False: a shape with a rollout that left the cone has no score, not a better one
+    mean = by["mean_log_euclidean"].agg(lambda x: x.mean(skipna=False)).unstack("method")
+    peak = by["max_log_euclidean"].agg(lambda x: x.max(skipna=False)).unstack("method")
     table = pd.DataFrame({"shape": shapes, "published_mean": published["avg_log_euclidean"].values})
     for m in methods:
         table[f"{m}_mean"] = mean[m].reindex(shapes).to_numpy() if m in mean else np.nan
@@ -286,8 +318,8 @@ def _sdsrm_table(rows: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
             "method": m, "label": _label(m), "n_shapes": group["shape"].nunique(),
             "n_rollouts": len(group),
             **{f"rmse_{k}": v for k, v in rmse.items()},
-            "convergence_10": float(group["converged_10"].astype(float).mean()),
-            "convergence_5": float(group["converged_5"].astype(float).mean()),
+            "convergence_10": float(group["converged_10"].fillna(False).astype(float).mean()),
+            "convergence_5": float(group["converged_5"].fillna(False).astype(float).mean()),
             **{f"train_s_{k}": v for k, v in train.items()},
         })
     return pd.DataFrame(out)
@@ -324,9 +356,9 @@ def _table(rows: pd.DataFrame, per_shape: pd.DataFrame, sdsrm: pd.DataFrame,
         held = group[group["protocol"] == "held-out"]
         row: dict[str, Any] = {"method": m, "label": _label(m)}
         col = f"{m}_mean"
-        if len(rf) and per_shape[col].notna().any():
+        if len(rf):
             ok = per_shape[col].notna()
-            row["mean_log_euclidean"] = float(per_shape.loc[ok, col].mean())
+            row["mean_log_euclidean"] = float(per_shape[col].mean(skipna=False))
             row["wins"] = wins(per_shape.loc[ok, col], per_shape.loc[ok, "published_mean"])
             row["n_shapes"] = int(ok.sum())
         s = sdsrm[sdsrm["method"] == m] if len(sdsrm) else sdsrm
@@ -335,15 +367,17 @@ def _table(rows: pd.DataFrame, per_shape: pd.DataFrame, sdsrm: pd.DataFrame,
             row["sdsrm_convergence_10"] = float(s["convergence_10"].iloc[0])
             row["sdsrm_convergence_5"] = float(s["convergence_5"].iloc[0])
         if len(held):
-            row["held_out_mean_log_euclidean"] = float(
-                held.groupby("shape")["mean_log_euclidean"].mean().mean())
+            row["held_out_mean_log_euclidean"] = float(held.groupby("shape")[
+                "mean_log_euclidean"].agg(lambda x: x.mean(skipna=False)).mean(skipna=False))
+        rollouts = group.drop_duplicates(["shape", "seed", "demo", "train_demos"])
+        row["non_spd_rollouts"] = int((rollouts["non_spd_samples"] > 0).sum())
         fits = group[group["protocol"] != "held-out"].drop_duplicates(["shape", "seed"])
         if len(fits):
             row["train_s_mean"] = float(fits["train_s"].mean())
         out.append(row)
     order = ["method", "label", "mean_log_euclidean", "wins", "n_shapes", "sdsrm_rmse",
              "sdsrm_convergence_10", "sdsrm_convergence_5", "held_out_mean_log_euclidean",
-             "train_s_mean"]
+             "train_s_mean", "non_spd_rollouts"]
     table = pd.DataFrame(out)
     for col in order:
         if col not in table:
@@ -475,7 +509,8 @@ def rlasa(
         f"{PUBLISHED_SOURCE}; sdsrm_*: SDS-RM's protocol (RMSE in LASA units = 100 x "
         f"Log-Euclidean) on the first 26 shapes; held_out: learned from 3 demos, scored on "
         f"the 4th; train_s: fit on 4 demos, seconds ({wall:.1f} s wall for the run, "
-        f"n_jobs={n_jobs})"
+        f"n_jobs={n_jobs}); non_spd_rollouts: reproductions with a sample outside the SPD cone "
+        "(scored NaN, so their shape has no score and no win)"
     )
     if "riemannianflow" in protocols:
         out.summary["rlasa_per_shape"] = per_shape

@@ -58,13 +58,23 @@ class MeanReplay(Policy):
         raise NotImplementedError
 
 
+class Indefinite(MeanReplay):
+    """MeanReplay with one sample negated: a reproduction that leaves the SPD cone."""
+
+    def reproduce(self, t=None, *, goal=None, goal_switch=None):
+        X = self.X_.copy()
+        X[500] = -X[500]
+        return X
+
+
 @pytest.fixture
 def standin_methods():
     registry.register("decay", GeodesicDecay, label="geodesic decay")
     registry.register("mean", MeanReplay, label="pointwise mean")
+    registry.register("indefinite", Indefinite)
     yield
-    registry.unregister("decay")
-    registry.unregister("mean")
+    for name in ("decay", "mean", "indefinite"):
+        registry.unregister(name)
 
 
 def test_state_driven_rollout_stops_at_convergence_and_is_held():
@@ -110,6 +120,22 @@ def test_rows_per_protocol_and_the_published_table_beside():
         published.loc[["Angle", "Multi_Models_2"], "avg_log_euclidean"].mean())
     sdsrm = result.summary["rlasa_sdsrm"].set_index("method")
     assert sdsrm.loc["spd-dmp", "n_rollouts"] == 4 and sdsrm.loc["decay", "convergence_10"] == 1
+
+
+@pytest.mark.usefixtures("standin_methods")
+def test_a_reproduction_off_the_cone_is_counted_not_scored():
+    result = rx.rlasa(methods=["indefinite", "mean"], shapes=["Angle"])
+    rows = result.tables["rlasa"]
+    bad = rows[rows["method"] == "indefinite"]
+    assert np.all(bad["non_spd_samples"] == 1) and bad["mean_log_euclidean"].isna().all()
+    assert bad["rmse"].isna().all()
+    table = result.summary["rlasa_table"].set_index("method")
+    assert table.loc["indefinite", "non_spd_rollouts"] == 8  # 4 fitted + 4 held out
+    assert np.isnan(table.loc["indefinite", "mean_log_euclidean"])
+    assert table.loc["indefinite", "wins"] == 0 and table.loc["indefinite", "n_shapes"] == 0
+    assert table.loc["mean", "non_spd_rollouts"] == 0
+    assert result.summary["rlasa_sdsrm"].set_index("method").loc["indefinite",
+                                                                 "convergence_10"] == 0
 
 
 def test_spd_dmp_on_angle_matches_an_independent_computation():

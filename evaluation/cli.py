@@ -1,8 +1,14 @@
 """The ``spd-eval`` command line.
 
-``spd-eval [EXPERIMENT ...] [--out DIR] [--seeds 0 1 2 ...] [--n-jobs N]
-[--backend loky|dask] [--scheduler ADDRESS] [--format csv markdown latex]
-[--no-plots] [--quick]``
+``spd-eval [EXPERIMENT ...] [--methods SPEC ...] [--out DIR] [--seeds 0 1 2 ...]
+[--n-jobs N] [--backend loky|dask] [--scheduler ADDRESS]
+[--format csv markdown latex] [--no-plots] [--quick] [experiment options]``;
+``spd-eval --methods`` lists the registered methods; ``spd-eval bench ...`` runs
+the benchmark study (:mod:`evaluation.bench.study`).
+
+The experiments are those of :mod:`evaluation.registry` (each one's own
+options come from its ``add_arguments`` hook), the methods those of
+:mod:`methods.registry`.
 
 Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
@@ -41,11 +47,21 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa
-from evaluation import registry
+from evaluation import experiments as exp
+from evaluation import parallel, registry
 from evaluation.bench import study as bench_study
+from evaluation.parallel import MissingExtraError
+from evaluation.plots import write_figures
+from evaluation.report import (
+    MANIFEST,
+    OutputFolder,
+    format_table,
+    write_manifest,
+    write_tables,
+)
+from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
 from methods import registry as method_registry
 from spd_envs import __version__
 
@@ -82,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     known = registry.experiments()
     experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
     in_all = [k for k, e in known.items() if e.in_all]
+    specs = []
+    for name in method_registry.available():
+        entry = method_registry.entry(name)
+        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
+        specs.append(f"  {spec:<16} {entry.label_for({})}")
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -89,7 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
             "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
             "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
             f"experiments:\n{experiments}\n  {'all':<12} {', '.join(in_all)} (the default)\n"
-            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)"
+            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)\n\n"
+            "methods (--methods SPEC ...; spd-eval --methods lists them in full):\n"
+            + "\n".join(specs)
         ),
         epilog=(
             "Writes, under --out: tidy CSV tables (one row per method x setting x seed, "
@@ -146,9 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(spd-dmp; compare: gmr-1 gmr-4 gmr-7 gmr-10 spd-dmp; lasa: spd-dmp gmr-4 gmr-7 "
         "gmr-10). Without SPEC: list the registered methods and exit",
     )
-    for name, exp in known.items():
-        if exp.add_arguments is not None:
-            exp.add_arguments(parser.add_argument_group(f"{name} experiment"))
+    for name, entry in known.items():
+        if entry.add_arguments is not None:
+            entry.add_arguments(parser.add_argument_group(f"{name} experiment"))
     return parser
 
 
@@ -205,8 +228,6 @@ def methods_text() -> str:
 
 
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
-    from evaluation.report import format_table
-
     stdout.write(f"\n## {name}\n\n")
     if note:
         stdout.write(f"{note}\n\n")
@@ -239,11 +260,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.error(f"--methods: {exc}")
         if args.methods is not None and len(set(args.methods)) != len(args.methods):
             parser.error(f"--methods must be distinct; found {args.methods}")
-        from evaluation.parallel import MissingExtraError, check_backend
-        from evaluation.report import OutputFolder
-
         try:
-            check_backend(args.backend, args.scheduler)
+            parallel.check_backend(args.backend, args.scheduler)
         except (ValueError, MissingExtraError) as exc:
             parser.error(str(exc))
         args.options = {}
@@ -267,12 +285,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
          stderr: TextIO) -> int:
-    from evaluation import experiments as exp
-    from evaluation.parallel import MissingExtraError
-    from evaluation.plots import write_figures
-    from evaluation.report import MANIFEST, write_manifest, write_tables
-    from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
-
     settings = Settings.quick() if args.quick else Settings.default()
     seeds = list(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
     progress = Progress(stderr)

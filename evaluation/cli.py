@@ -51,6 +51,7 @@ from typing import Any, TextIO
 
 import evaluation.generalize  # noqa: F401 - registers generalize
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
+import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa
 from evaluation import experiments as exp
 from evaluation import parallel, registry
 from evaluation.bench import study as bench_study

@@ -493,3 +493,15 @@ register_figures("generalize", [
     ("generalize_non_spd",
      lambda tables: _generalize_figure("figure_generalize_non_spd", tables), False),
 ])
+
+
+def _rlasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
+    from evaluation import plots_rlasa
+
+    return getattr(plots_rlasa, name)(tables)
+
+
+register_figures("rlasa", [
+    ("rlasa_summary", lambda tables: _rlasa_figure("figure_rlasa_summary", tables), False),
+    ("rlasa_shapes", lambda tables: _rlasa_figure("figure_rlasa_shapes", tables), False),
+])

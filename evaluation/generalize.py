@@ -100,10 +100,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation import plots_generalize
 from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.experiments import _demo_kwargs, demonstration, policy_params
 from evaluation.metrics import log_det, min_eigenvalues
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, Settings
 from methods import registry
@@ -638,3 +640,7 @@ register_experiment(
     help="the four DMPs to 100 new goals, starts and mid-movement switches per seed, with "
     "the paper's 20 I case: non-SPD fraction, swelling, shape kept (not run by all)",
 )
+register_figures("generalize", [
+    ("generalize_ellipses", plots_generalize.figure_generalize_ellipses, True),
+    ("generalize_non_spd", plots_generalize.figure_generalize_non_spd, False),
+])

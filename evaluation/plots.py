@@ -479,29 +479,3 @@ def write_figures(
         fig.savefig(path, dpi=120)
         written.append(path)
     return written
-
-
-def _generalize_figure(name: str, tables: dict[str, pd.DataFrame], *args: Any) -> Any:
-    from evaluation import plots_generalize
-
-    return getattr(plots_generalize, name)(tables, *args)
-
-
-register_figures("generalize", [
-    ("generalize_ellipses",
-     lambda tables, every: _generalize_figure("figure_generalize_ellipses", tables, every), True),
-    ("generalize_non_spd",
-     lambda tables: _generalize_figure("figure_generalize_non_spd", tables), False),
-])
-
-
-def _rlasa_figure(name: str, tables: dict[str, pd.DataFrame]) -> Any:
-    from evaluation import plots_rlasa
-
-    return getattr(plots_rlasa, name)(tables)
-
-
-register_figures("rlasa", [
-    ("rlasa_summary", lambda tables: _rlasa_figure("figure_rlasa_summary", tables), False),
-    ("rlasa_shapes", lambda tables: _rlasa_figure("figure_rlasa_shapes", tables), False),
-])

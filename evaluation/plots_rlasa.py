@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation.plots import require_matplotlib
+
 __all__ = ["figure_rlasa_shape", "figure_rlasa_shapes", "figure_rlasa_summary"]
 
 _DEMO_STYLE = {"color": "0.35", "lw": 1.4, "ls": "--"}
@@ -25,8 +27,6 @@ _COORDINATES = (("v11", "$V_{11}$"), ("v22", "$V_{22}$"), ("v12_sqrt2", "$\\sqrt
 
 
 def _figure_class() -> Any:
-    from evaluation.plots import require_matplotlib
-
     return require_matplotlib()
 
 

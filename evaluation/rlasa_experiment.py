@@ -46,9 +46,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation import plots_rlasa
 from evaluation.datasets import rlasa as data
 from evaluation.experiments import check_methods, make_policy
 from evaluation.parallel import Trial, run_trials
+from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.rlasa_protocols import (
     PROTOCOLS,
@@ -573,3 +575,7 @@ register_experiment(
     help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
     "published errors beside ours (needs spd-dmp[lasa]; not run by all)",
 )
+register_figures("rlasa", [
+    ("rlasa_summary", plots_rlasa.figure_rlasa_summary, False),
+    ("rlasa_shapes", plots_rlasa.figure_rlasa_shapes, False),
+])

@@ -45,6 +45,7 @@ from scipy.special import logsumexp
 
 from methods._validation import positive_float, positive_int
 from spd_envs.manifold import (
+    ConvergenceError,
     ConvergenceWarning,
     _apply,
     _congruence,
@@ -298,7 +299,7 @@ def m_step(
     resp: NDArray[np.float64],
     *,
     reg: float,
-    mean_max_iter: int = 20,
+    mean_max_iter: int = 100,
     mean_tol: float = 1e-9,
     previous: tuple[GMMParams, NDArray[np.float64]] | None = None,
 ) -> tuple[GMMParams, NDArray[np.bool_], NDArray[np.float64]]:
@@ -313,8 +314,8 @@ def m_step(
 
     with :math:`u_{kn}` the tangent coordinates at the new mean
     (:func:`tangent_coordinates`) and :math:`M_k` from
-    :func:`spd_envs.manifold.frechet_mean` (Gauss-Newton, all components in one
-    batched call). ``reg`` loads the diagonal, as ``reg_covar`` in
+    :func:`spd_envs.manifold.frechet_mean` (line-searched Gauss-Newton, all
+    components in one batched call). ``reg`` loads the diagonal, as ``reg_covar`` in
     scikit-learn: in s² on the time entry and in squared affine-invariant units
     (dimensionless, whitened coordinates) on the SPD entries.
 
@@ -345,8 +346,11 @@ def m_step(
     reg : float
         Diagonal loading, >= 0.
     mean_max_iter, mean_tol
-        Settings of :func:`spd_envs.manifold.frechet_mean`; an inexact mean is
-        accepted (generalized EM).
+        Settings of :func:`spd_envs.manifold.frechet_mean` (a line-searched
+        Gauss-Newton descent). With ``previous``, a mean that has not reached
+        ``mean_tol`` is still a descent step of the Fréchet cost and the
+        safeguard below keeps the expected log-likelihood from decreasing
+        (generalized EM); without ``previous`` it raises.
     previous : (GMMParams, ndarray of shape (K, N, d)), optional
         Enables the safeguard above.
 
@@ -372,10 +376,18 @@ def m_step(
         resp, nk = resp[:, kept], nk[kept]
     weights = resp.T / nk[:, None]
     means_t = weights @ t
-    with warnings.catch_warnings():
-        # an inexact inner mean is fine in generalized EM; do not warn at every iteration
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        means_X = frechet_mean(X, weights, max_iter=mean_max_iter, tol=mean_tol)
+    means_X, info = frechet_mean(
+        X, weights, max_iter=mean_max_iter, tol=mean_tol, return_info=True
+    )
+    if previous is None and not np.all(info.converged):
+        # without previous parameters nothing safeguards an inexact mean
+        bad = np.flatnonzero(~info.converged).tolist()
+        raise ConvergenceError(
+            f"the Fréchet means of mixture components {bad} did not converge in "
+            f"mean_max_iter={mean_max_iter} iterations (relative gradient norm "
+            f"{float(np.max(info.grad_norm / np.maximum(1.0, info.rms_distance))):.3g} > "
+            f"mean_tol={mean_tol:g}); increase mean_max_iter or mean_tol"
+        )
     u = tangent_coordinates(t, X, means_t, means_X)
     covariances = _scatter(weights, u, reg)
     if previous is not None:
@@ -487,7 +499,7 @@ def fit_gmm(
     reg: float = 1e-6,
     init: str = "time",
     random_state: int | None = None,
-    mean_max_iter: int = 20,
+    mean_max_iter: int = 100,
     mean_tol: float = 1e-9,
 ) -> GMMFit:
     """Expectation-maximization for the mixture on :math:`\\mathbb{R} \\times \\mathcal{S}_{++}^m`.

@@ -16,15 +16,16 @@ otherwise) and the results are symmetrized.
 
 from __future__ import annotations
 
-import warnings
 from functools import lru_cache
-from typing import Callable, Literal
+from typing import Callable, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ConvergenceWarning",
+    "ConvergenceError",
+    "FrechetMeanInfo",
     "sqrtm",
     "invsqrtm",
     "logm",
@@ -70,12 +71,28 @@ def _batch_index(flat_index: int, batch_shape: tuple[int, ...]) -> tuple[int, ..
     return int(index[0]) if len(index) == 1 else tuple(int(i) for i in index)
 
 
+def _real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Return ``x`` as a float64 array, refusing complex values rather than dropping
+    their imaginary part (numpy's cast would keep only the real part)."""
+    try:
+        raw = np.asarray(x)
+        if np.iscomplexobj(raw) or (
+            raw.dtype == object and any(isinstance(v, complex) for v in raw.flat)
+        ):
+            raise ValueError(
+                f"{name} must be real; found dtype {raw.dtype} (complex values are not "
+                "supported: pass the real matrix, e.g. x.real if the imaginary part is zero)"
+            )
+        return np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        if "must be real" in str(exc):
+            raise
+        raise ValueError(f"{name} must be a real numeric array; {exc}") from None
+
+
 def _as_square(x: ArrayLike, name: str) -> NDArray[np.float64]:
     """Return ``x`` as a float64 array of shape ``(..., m, m)`` with finite values."""
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real array of shape (..., m, m); {exc}") from None
+    arr = _real_array(x, name)
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(
             f"{name} must have shape (..., m, m) with m >= 1; found shape {arr.shape}"
@@ -197,7 +214,7 @@ def is_spd(x: ArrayLike, *, rtol: float = SYMMETRY_RTOL) -> NDArray[np.bool_] | 
     -------
     bool or ndarray of bool, shape (...)
     """
-    arr = np.asarray(x, dtype=np.float64)
+    arr = _real_array(x, "x")
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(f"x must have shape (..., m, m); found shape {arr.shape}")
     finite = np.all(np.isfinite(arr), axis=(-2, -1))
@@ -744,23 +761,75 @@ def distance(a: ArrayLike, b: ArrayLike, metric: Metric = "log_euclidean") -> ND
 # ---------------------------------------------------------------------------
 
 
+class FrechetMeanInfo(NamedTuple):
+    """Convergence report of :func:`frechet_mean` (with ``return_info=True``).
+
+    Attributes
+    ----------
+    converged : ndarray of bool, shape (...)
+        Whether each mean reached the tolerance.
+    n_iter : int
+        Iterations run (step trials, accepted or not).
+    grad_norm : ndarray, shape (...)
+        Final :math:`\\|\\sum_i w_i \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\|_F`
+        of each mean (half the Riemannian gradient norm of the cost).
+    rms_distance : ndarray, shape (...)
+        Final :math:`(\\sum_i w_i d_{AI}^2(M, X_i))^{1/2}`.
+    """
+
+    converged: NDArray[np.bool_]
+    n_iter: int
+    grad_norm: NDArray[np.float64]
+    rms_distance: NDArray[np.float64]
+
+
+class ConvergenceError(RuntimeError):
+    """An iterative geometric algorithm stopped at ``max_iter`` before ``tol``."""
+
+
+#: Sufficient-decrease constant of the backtracking line search (Armijo).
+_ARMIJO = 1e-4
+_TINY = np.finfo(float).tiny
+_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
+
+
+def _frechet_terms(
+    x: NDArray[np.float64], w: NDArray[np.float64], mean: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], ...]:
+    """Square roots of ``mean``, the step ``J`` and the cost of :func:`frechet_mean`."""
+    root, inv_root = _sqrt_invsqrt(mean, "mean")
+    logs = _apply(_congruence(inv_root[:, None], x[None]), np.log, name="x")
+    step = np.einsum("kn,knij->kij", w, logs)
+    cost = np.einsum("kn,kn->k", w, np.sum(logs * logs, axis=(-2, -1)))
+    return root, step, cost
+
+
 def frechet_mean(
     x: ArrayLike,
     weights: ArrayLike | None = None,
     *,
-    max_iter: int = 50,
+    max_iter: int = 100,
     tol: float = 1e-10,
-) -> NDArray[np.float64]:
+    return_info: bool = False,
+) -> NDArray[np.float64] | tuple[NDArray[np.float64], FrechetMeanInfo]:
     """Weighted Fréchet (Karcher) mean under the affine-invariant metric.
 
-    Gauss-Newton iterations (Pennec et al. 2006), started at the weighted
-    Log-Euclidean mean:
+    Minimizes :math:`f(M) = \\sum_i w_i\\, d_{AI}^2(M, X_i)` by Riemannian
+    gradient descent with the Gauss-Newton direction (Pennec et al. 2006) and
+    a backtracking line search, started at the weighted Log-Euclidean mean:
 
-    .. math:: M \\leftarrow M^{1/2} \\mathrm{expm}\\Big(\\sum_i w_i\\,
-              \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\Big) M^{1/2},
+    .. math:: J = \\sum_i w_i\\, \\mathrm{logm}(M^{-1/2} X_i M^{-1/2}),\\qquad
+              M \\leftarrow M^{1/2} \\mathrm{expm}(t J) M^{1/2},
 
-    until the Riemannian norm of the step, :math:`\\|\\sum_i w_i
-    \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\|_F`, is below ``tol``.
+    where :math:`-2 M^{1/2} J M^{1/2}` is the Riemannian gradient of ``f``.
+    The step ``t`` starts at 1 (the plain Gauss-Newton step) and is halved
+    until the Armijo condition :math:`f(M_t) \\le f(M) - 2 \\cdot 10^{-4}\\, t
+    \\|J\\|_F^2` holds (up to the round-off of ``f``); after an accepted step
+    it doubles again, up to 1. The unit step alone diverges on spread
+    samples; with the line search ``f`` decreases at every accepted step.
+    Iterations stop when :math:`\\|J\\|_F \\le \\mathrm{tol}\\,
+    \\max(1, \\sqrt{f(M)})`, a tolerance relative to the root-mean-square
+    distance of the samples (see "Fréchet mean" in docs/conventions.md).
 
     Parameters
     ----------
@@ -771,27 +840,36 @@ def frechet_mean(
         row of a ``(..., N)`` array gives one mean (one per mixture component,
         say), all computed in one batched iteration. Uniform by default.
     max_iter : int
-        Largest number of Gauss-Newton iterations.
+        Largest number of iterations (step trials), >= 1.
     tol : float
-        Tolerance on the Riemannian norm of the step.
+        Relative tolerance on :math:`\\|J\\|_F`, > 0.
+    return_info : bool
+        Return a :class:`FrechetMeanInfo` beside the mean instead of raising
+        when a mean does not converge; the caller then checks
+        ``info.converged``.
 
     Returns
     -------
-    ndarray, shape (m, m) or (..., m, m)
+    mean : ndarray, shape (m, m) or (..., m, m)
+    info : FrechetMeanInfo
+        Only with ``return_info=True``.
 
-    Warns
-    -----
-    ConvergenceWarning
-        If ``tol`` is not reached within ``max_iter`` iterations.
+    Raises
+    ------
+    ConvergenceError
+        Without ``return_info``, if a mean does not reach ``tol`` within
+        ``max_iter`` iterations.
+    ValueError
+        On invalid samples, weights or settings.
     """
     x = check_spd(x, "x")
     if x.ndim != 3 or x.shape[0] == 0:
         raise ValueError(f"x must have shape (N, m, m) with N >= 1; found {x.shape}")
-    n = x.shape[0]
+    n, m = x.shape[0], x.shape[-1]
     if weights is None:
         w = np.full(n, 1.0 / n)
     else:
-        w = np.asarray(weights, dtype=np.float64)
+        w = _real_array(weights, "weights")
         if w.ndim == 0 or w.shape[-1] != n:
             raise ValueError(
                 f"weights must have shape (N,) or (..., N) with N = {n}; found {w.shape}"
@@ -802,25 +880,56 @@ def frechet_mean(
         if np.any(total <= 0):
             raise ValueError("weights must have a positive sum along the last axis")
         w = w / total
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1; found {max_iter!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1; found {max_iter!r}")
     _positive_scalar(tol, "tol")
 
+    batch = w.shape[:-1]
+    w = w.reshape(-1, n)
     logs = _apply(x, np.log)
-    mean = _apply(np.einsum("...n,nij->...ij", w, logs), np.exp, positive=False)
-    for _ in range(int(max_iter)):
-        root, inv_root = _sqrt_invsqrt(mean, "mean")
-        whitened = _congruence(inv_root[..., None, :, :], x)
-        step = np.einsum("...n,...nij->...ij", w, _apply(whitened, np.log))
-        mean = _congruence(root, _apply(step, np.exp, positive=False))
-        if np.max(np.linalg.norm(step, axis=(-2, -1))) < tol:
-            return mean
-    warnings.warn(
-        f"frechet_mean did not reach tol={tol:g} in max_iter={max_iter} iterations; "
-        "increase max_iter or tol",
-        ConvergenceWarning,
-        stacklevel=2,
+    mean = _apply(np.einsum("kn,nij->kij", w, logs), np.exp, positive=False)
+    root, step, cost = _frechet_terms(x, w, mean)
+    gnorm = np.linalg.norm(step, axis=(-2, -1))
+    t = np.ones(w.shape[0])
+    done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    n_iter = 0
+    while not np.all(done) and n_iter < max_iter:
+        n_iter += 1
+        k = np.flatnonzero(~done)
+        trial = _congruence(root[k], _apply(t[k, None, None] * step[k], np.exp, positive=False))
+        t_root, t_step, t_cost = _frechet_terms(x, w[k], trial)
+        t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
+        # Near the mean f is flat to its round-off (which grows with the
+        # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):
+        # within sqrt(eps) of f, a smaller gradient norm decides.
+        slack = _SQRT_EPS * cost[k]
+        accept = (t_cost <= cost[k] - 2.0 * _ARMIJO * t[k] * gnorm[k] ** 2) | (
+            (t_cost <= cost[k] + slack) & (t_gnorm < gnorm[k])
+        )
+        # Curvature along J from the change of the gradient: J_t ~ (1 - t h) J,
+        # so 1 / h is the step that zeroes the linear model.
+        rho = np.einsum("kij,kij->k", t_step, step[k]) / np.maximum(gnorm[k] ** 2, _TINY)
+        newton = t[k] / np.maximum(1.0 - rho, 0.25)
+        a = k[accept]
+        mean[a], root[a], step[a] = trial[accept], t_root[accept], t_step[accept]
+        cost[a], gnorm[a] = t_cost[accept], t_gnorm[accept]
+        t[a] = np.minimum(1.0, newton[accept])
+        r = k[~accept]
+        t[r] = np.clip(newton[~accept], 0.1 * t[r], 0.5 * t[r])
+        done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    mean = mean.reshape(batch + (m, m))
+    info = FrechetMeanInfo(
+        done.reshape(batch), n_iter, gnorm.reshape(batch), np.sqrt(cost).reshape(batch)
     )
+    if return_info:
+        return mean, info
+    if not np.all(done):
+        worst = float(np.max(gnorm / np.maximum(1.0, np.sqrt(cost))))
+        raise ConvergenceError(
+            f"frechet_mean did not reach tol={tol:g} in max_iter={max_iter} iterations "
+            f"(relative gradient norm {worst:.3g}); increase max_iter or tol, or pass "
+            "return_info=True to accept the inexact mean"
+        )
     return mean
 
 

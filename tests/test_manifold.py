@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 try:  # pyRiemann >= 0.12 moved the geometry to pyriemann.geometry
@@ -293,10 +295,74 @@ def test_frechet_mean_many_weight_rows_in_one_call():
         np.testing.assert_allclose(means[k], mf.frechet_mean(x, weights[k]), rtol=1e-9)
 
 
-def test_frechet_mean_warns_when_not_converged():
+def _independent_gradient(x, w, mean):
+    """||sum_i w_i logm(M^-1/2 X_i M^-1/2)||_F by scipy's generalized eigh (X_i, M)."""
+    root = scipy.linalg.sqrtm(mean).real
+    total = np.zeros_like(mean)
+    for wi, xi in zip(w, x):
+        lam, v = scipy.linalg.eigh(xi, mean)  # v^T M v = I, so root @ v is orthogonal
+        u = root @ v
+        total += wi * (u * np.log(lam)) @ u.T
+    return np.linalg.norm(total)
+
+
+def test_frechet_mean_reproducer_converges_where_the_unit_step_diverged():
+    x = mf.random_spd(2, 30, rng=np.random.default_rng(2), cond=1e3)
+    mean, info = mf.frechet_mean(x, return_info=True)
+    assert info.converged and info.grad_norm <= 1e-10 * max(1.0, info.rms_distance)
+    assert _independent_gradient(x, np.full(30, 1 / 30), mean) < 1e-9
+    reference = mean_riemann(x, tol=1e-12, maxiter=500)
+    assert mf.affine_invariant(mean, reference) < 1e-8
+
+
+@given(
+    st.sampled_from(SIZES),
+    st.sampled_from([1.0, 1e2, 1e4, 1e6]),
+    st.sampled_from([2, 7, 40, 1000]),
+    st.booleans(),
+    st.integers(0, 2**31 - 1),
+)
+@settings(max_examples=12)
+def test_frechet_mean_converges_and_agrees_with_pyriemann(m, cond, n, weighted, seed):
+    rng = np.random.default_rng(seed)
+    x = mf.random_spd(m, n, rng=rng, cond=cond)
+    w = rng.uniform(0.1, 1.0, n) if weighted else np.ones(n)
+    w = w / w.sum()
+    mean, info = mf.frechet_mean(x, w, return_info=True)
+    assert info.converged
+    tol = 1e-10 * max(1.0, float(info.rms_distance))
+    assert info.grad_norm <= tol
+    assert _independent_gradient(x, w, mean) <= 10 * tol
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reference = mean_riemann(x, tol=1e-13, maxiter=2000, sample_weight=w)
+    # pyRiemann stops when its step size decays too; compare only where it converged
+    if _independent_gradient(x, w, reference) <= tol:
+        assert mf.affine_invariant(mean, reference) < 1e-8
+
+
+def test_frechet_mean_batched_weights_match_one_call_per_row():
+    x = mf.random_spd(2, 50, rng=3, cond=1e4)
+    weights = np.random.default_rng(4).uniform(size=(2, 3, 50))
+    means, info = mf.frechet_mean(x, weights, return_info=True)
+    assert means.shape == (2, 3, 2, 2) and info.converged.shape == (2, 3)
+    assert np.all(info.converged)
+    for index in np.ndindex(2, 3):
+        assert mf.affine_invariant(means[index], mf.frechet_mean(x, weights[index])) < 1e-9
+
+
+def test_frechet_mean_raises_or_flags_when_not_converged():
     x = mf.random_spd(2, 5, rng=0, cond=100.0)
-    with pytest.warns(mf.ConvergenceWarning, match="max_iter"):
+    with pytest.raises(mf.ConvergenceError, match="max_iter=1"):
         mf.frechet_mean(x, max_iter=1)
+    mean, info = mf.frechet_mean(x, max_iter=1, return_info=True)
+    assert not info.converged and info.n_iter == 1 and mf.is_spd(mean)
+
+
+@pytest.mark.parametrize("max_iter", ["x", 0, 2.5, True])
+def test_frechet_mean_rejects_bad_max_iter(max_iter):
+    with pytest.raises(ValueError, match="max_iter must be an integer"):
+        mf.frechet_mean(spd(2, (3,)), max_iter=max_iter)
 
 
 @pytest.mark.parametrize(

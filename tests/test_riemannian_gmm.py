@@ -13,6 +13,7 @@ from sklearn.mixture import GaussianMixture
 from methods import _riemannian_gmm as g
 from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
 from spd_envs.manifold import (
+    ConvergenceError,
     affine_invariant,
     geodesic,
     invsqrtm,
@@ -488,3 +489,23 @@ def test_gmr_fixed_point_and_covariance_with_public_geometry():
     delta = np.einsum("k,ki->i", h, np.array(us))
     assert np.linalg.norm(delta) < 1e-8  # the mean is the fixed point of the iteration
     np.testing.assert_allclose(cov[0], total - np.outer(delta, delta), rtol=1e-8, atol=1e-14)
+
+
+def test_m_step_means_are_converged_frechet_means_on_spread_data():
+    # cond 1e3 samples: the unit Gauss-Newton step diverged here
+    x = random_spd(2, 30, rng=np.random.default_rng(2), cond=1e3)
+    t = np.linspace(0.0, 1.0, 30)
+    resp = np.random.default_rng(0).dirichlet(np.ones(3), size=30)
+    params, _, _ = g.m_step(t, x, resp, reg=1e-6)
+    weights = (resp / resp.sum(axis=0)).T
+    for k in range(3):
+        gradient = np.einsum("n,nij->ij", weights[k], log_map(params.means_X[k], x))
+        root_inv = invsqrtm(params.means_X[k])
+        assert np.linalg.norm(root_inv @ gradient @ root_inv) < 1e-8
+
+
+def test_initial_m_step_raises_on_an_unconverged_mean():
+    x = random_spd(2, 30, rng=np.random.default_rng(2), cond=1e3)
+    resp = np.ones((30, 1))
+    with pytest.raises(ConvergenceError, match="mean_max_iter=1"):
+        g.m_step(np.linspace(0.0, 1.0, 30), x, resp, reg=1e-6, mean_max_iter=1)

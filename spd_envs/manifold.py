@@ -22,6 +22,8 @@ from typing import Callable, Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs import _spd2
+
 __all__ = [
     "ConvergenceWarning",
     "ConvergenceError",
@@ -265,12 +267,10 @@ def _positive_scalar(value: float, name: str) -> float:
 # ---------------------------------------------------------------------------
 
 
-def _eigvalsh(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Eigenvalues in ascending order; closed form ``mean -+ r`` for 2x2."""
+def _eigvalsh(x: NDArray[np.float64], det: _spd2.Det | None = None) -> NDArray[np.float64]:
+    """Eigenvalues in ascending order; the accurate closed form of :mod:`_spd2` for 2x2."""
     if x.shape[-1] == 2:
-        mean = 0.5 * (x[..., 0, 0] + x[..., 1, 1])
-        r = np.hypot(0.5 * (x[..., 0, 0] - x[..., 1, 1]), 0.5 * (x[..., 0, 1] + x[..., 1, 0]))
-        return np.stack([mean - r, mean + r], axis=-1)
+        return _spd2.eigvalsh(x, det)
     return np.linalg.eigvalsh(x)
 
 
@@ -280,99 +280,103 @@ def _from_eig(w: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.floa
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
+def _apply_many(
+    x: NDArray[np.float64],
+    fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...],
+    *,
+    name: str = "x",
+    positive: bool = True,
+    det: _spd2.Det | None = None,
+) -> list[NDArray[np.float64]]:
+    """Scalar functions of the eigenvalues of symmetric matrices, one decomposition.
+
+    With ``positive``, raise the positive-definiteness error for ``name`` when
+    an eigenvalue is ``<= 0``. For 2x2 the closed form of :mod:`_spd2`
+    (``det``: the determinants, when known more accurately than from the
+    entries, as for a whitened matrix), :func:`numpy.linalg.eigh` otherwise.
+    """
+    if x.shape[-1] == 2:
+        lo, hi, c2, s2, cs = _spd2.eig(x, det)
+        if positive:
+            _raise_not_pd(name, lo[..., None], x.shape[:-2])
+        return [_spd2.assemble(fn(lo), fn(hi), c2, s2, cs) for fn in fns]
+    w, v = np.linalg.eigh(x)
+    if positive:
+        _raise_not_pd(name, w, x.shape[:-2])
+    return [_from_eig(fn(w), v) for fn in fns]
+
+
 def _apply(
     x: NDArray[np.float64],
     fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     *,
     name: str = "x",
     positive: bool = True,
+    det: _spd2.Det | None = None,
 ) -> NDArray[np.float64]:
-    """Apply a scalar function to the eigenvalues of symmetric matrices.
-
-    With ``positive``, raise the positive-definiteness error for ``name`` when
-    an eigenvalue is ``<= 0``.
-    """
-    if x.shape[-1] == 2:
-        return _apply2(x, fn, name=name, positive=positive)
-    w, v = np.linalg.eigh(x)
-    if positive:
-        _raise_not_pd(name, w, x.shape[:-2])
-    return _from_eig(fn(w), v)
+    """:func:`_apply_many` of one function."""
+    return _apply_many(x, (fn,), name=name, positive=positive, det=det)[0]
 
 
-def _apply2(
-    x: NDArray[np.float64],
-    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-    *,
-    name: str,
-    positive: bool,
-) -> NDArray[np.float64]:
-    """Closed form of :func:`_apply` for 2x2 matrices, without eigenvectors.
-
-    With eigenvalues ``mean -+ r`` and ``cos 2 theta = (a - d) / (2 r)``,
-    ``sin 2 theta = b / r``, the spectral formula ``f(X) = V f(L) V^T`` becomes
-    ``[[h + k cos, k sin], [k sin, h - k cos]]`` with ``h = (f_+ + f_-) / 2``
-    and ``k = (f_+ - f_-) / 2``: elementwise arithmetic, no trigonometry.
-    """
-    a = x[..., 0, 0]
-    b = 0.5 * (x[..., 0, 1] + x[..., 1, 0])
-    d = x[..., 1, 1]
-    half_diff = 0.5 * (a - d)
-    r = np.hypot(half_diff, b)
-    mean = 0.5 * (a + d)
-    if positive:
-        _raise_not_pd(name, (mean - r)[..., None], x.shape[:-2])
-    f_hi, f_lo = fn(mean + r), fn(mean - r)
-    h = 0.5 * (f_hi + f_lo)
-    k = 0.5 * (f_hi - f_lo)
-    safe_r = np.where(r > 0, r, 1.0)
-    cos2 = np.where(r > 0, half_diff / safe_r, 1.0)
-    sin2 = np.where(r > 0, b / safe_r, 0.0)
-    out = np.empty(x.shape, dtype=np.float64)
-    out[..., 0, 0] = h + k * cos2
-    out[..., 1, 1] = h - k * cos2
-    out[..., 0, 1] = out[..., 1, 0] = k * sin2
-    return out
+def _inv_sqrt(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    return 1.0 / np.sqrt(w)
 
 
 def _sqrt_invsqrt(
     x: NDArray[np.float64], name: str
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Square root and inverse square root from one eigendecomposition."""
-    if x.shape[-1] == 2:
-        root = _apply2(x, np.sqrt, name=name, positive=True)
-        return root, _apply2(x, lambda w: 1.0 / np.sqrt(w), name=name, positive=False)
-    w, v = np.linalg.eigh(x)
-    _raise_not_pd(name, w, x.shape[:-2])
-    root = np.sqrt(w)
-    return _from_eig(root, v), _from_eig(1.0 / root, v)
+    root, inv_root = _apply_many(x, (np.sqrt, _inv_sqrt), name=name)
+    return root, inv_root
 
 
 def _congruence(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return the symmetric matrix ``a x a^T`` for symmetric ``x``."""
     if a.shape[-1] == 2:
-        return _congruence2(a, x)
+        return _spd2.congruence(a, x)
     out = a @ x @ np.swapaxes(a, -1, -2)
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
-def _congruence2(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x a^T`` for 2x2 matrices by elementwise arithmetic.
+def _whiten(
+    inv_root: NDArray[np.float64], point: NDArray[np.float64], det_base: _spd2.Det | None
+) -> tuple[NDArray[np.float64], _spd2.Det | None]:
+    """``F^{-1} point F^{-T}`` for ``inv_root`` :math:`= F^{-1}` with :math:`F F^T` = base,
+    and, for 2x2, its determinant ``det point / det base``.
 
-    numpy's batched matmul is slow on 2x2 blocks; with ``u = a x`` the three
-    distinct entries of ``u a^T`` cost a few vector operations.
+    The determinant from the inputs keeps the whitened matrix's smaller
+    eigenvalue positive and accurate where its rounded entries would not.
     """
-    p, q, r, s = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
-    x11, x12, x22 = x[..., 0, 0], x[..., 0, 1], x[..., 1, 1]
-    u11, u12 = p * x11 + q * x12, p * x12 + q * x22
-    u21, u22 = r * x11 + s * x12, r * x12 + s * x22
-    o11 = u11 * p + u12 * q
-    o12 = u11 * r + u12 * s
-    o22 = u21 * r + u22 * s
-    out = np.empty(o11.shape + (2, 2), dtype=np.float64)
-    out[..., 0, 0] = o11
-    out[..., 1, 1] = o22
-    out[..., 0, 1] = out[..., 1, 0] = o12
+    whitened = _congruence(inv_root, point)
+    if point.shape[-1] != 2 or det_base is None:
+        return whitened, None
+    return whitened, _spd2.det_ratio(_spd2.det(point), det_base)
+
+
+def _det(x: NDArray[np.float64]) -> _spd2.Det | None:
+    """Determinant for :func:`_whiten` (2x2 only)."""
+    return _spd2.det(x) if x.shape[-1] == 2 else None
+
+
+def _exponent(x: NDArray[np.float64]) -> NDArray[np.int_]:
+    """Even ``e`` per matrix with ``max |x 2^-e|`` in ``[1/4, 1)`` (exact rescaling)."""
+    top = np.max(np.abs(x), axis=(-2, -1))
+    e = np.frexp(np.where(top > 0, top, 1.0))[1]
+    return e + (e % 2)
+
+
+def _rescale(x: NDArray[np.float64], e: NDArray[np.int_]) -> NDArray[np.float64]:
+    """``x 2^e`` per matrix (exact)."""
+    return np.ldexp(x, np.asarray(e)[..., None, None])
+
+
+def _finite_result(out: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    """``out``, or the ValueError that ``what`` overflows (never inf or NaN returned)."""
+    if not np.all(np.isfinite(out)):
+        raise ValueError(
+            f"{what} overflows: the result has entries beyond the float64 range "
+            f"(about 1.8e308); rescale the input"
+        )
     return out
 
 
@@ -381,8 +385,51 @@ def _congruence2(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.f
 # ---------------------------------------------------------------------------
 
 
+_LN2 = float(np.log(2.0))
+_LOG_MAX = float(np.log(np.finfo(float).max))
+_LOG_TINY = float(np.log(np.finfo(float).tiny))
+
+
+def _per_matrix(v: NDArray, m: int) -> NDArray:
+    """A per-matrix scalar shaped for the eigenvalue arrays of :func:`_apply` (``(...)``
+    for the 2x2 closed form, ``(..., m)`` for ``eigh``)."""
+    v = np.asarray(v, dtype=np.float64)
+    return v if m == 2 else v[..., None]
+
+
+def _checked_exp(what: str) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """``exp`` of eigenvalues that raises instead of overflowing to inf or underflowing to 0."""
+
+    def fn(w: NDArray[np.float64]) -> NDArray[np.float64]:
+        if np.any(w > _LOG_MAX) or np.any(w < _LOG_TINY):
+            worst = float(np.max(w)) if np.any(w > _LOG_MAX) else float(np.min(w))
+            raise ValueError(
+                f"{what} overflows: an eigenvalue of the result would be exp({worst:.6g}), "
+                f"outside the float64 range (exponents in [{_LOG_TINY:.1f}, {_LOG_MAX:.1f}]); "
+                "scale the input down"
+            )
+        return np.exp(w)
+
+    return fn
+
+
+def _finite_exponent(p: float, name: str) -> float:
+    if isinstance(p, bool) or not np.isscalar(p) or np.iscomplexobj(p):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}")
+    try:
+        value = float(p)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}") from None
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}")
+    return value
+
+
 def sqrtm(x: ArrayLike) -> NDArray[np.float64]:
     """Principal square root of SPD matrices, :math:`V \\Lambda^{1/2} V^T`.
+
+    Computed on ``x 2^{-e}`` (an exact rescaling by an even power of two) and
+    multiplied back by ``2^{e/2}``, so no intermediate overflows.
 
     Parameters
     ----------
@@ -392,17 +439,32 @@ def sqrtm(x: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
     """
-    return _apply(check_symmetric(x, "x"), np.sqrt)
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    return _rescale(_apply(_rescale(x, -e), np.sqrt), e // 2)
 
 
 def invsqrtm(x: ArrayLike) -> NDArray[np.float64]:
-    """Inverse principal square root of SPD matrices, :math:`V \\Lambda^{-1/2} V^T`."""
-    return _apply(check_symmetric(x, "x"), lambda w: 1.0 / np.sqrt(w))
+    """Inverse principal square root of SPD matrices, :math:`V \\Lambda^{-1/2} V^T`.
+
+    Rescaled as :func:`sqrtm`; raises a ``ValueError`` if the result overflows
+    (eigenvalues below about ``1e-308``).
+    """
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    return _finite_result(_rescale(_apply(_rescale(x, -e), _inv_sqrt), -(e // 2)), "invsqrtm")
 
 
 def logm(x: ArrayLike) -> NDArray[np.float64]:
-    """Principal logarithm of SPD matrices, :math:`V \\log(\\Lambda) V^T`."""
-    return _apply(check_symmetric(x, "x"), np.log)
+    """Principal logarithm of SPD matrices, :math:`V \\log(\\Lambda) V^T`.
+
+    Computed as :math:`\\mathrm{logm}(x 2^{-e}) + e \\log 2\\, I` (exact rescaling).
+    """
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    out = _apply(_rescale(x, -e), np.log)
+    out += (e * _LN2)[..., None, None] * np.eye(x.shape[-1])
+    return out
 
 
 def expm(x: ArrayLike) -> NDArray[np.float64]:
@@ -417,13 +479,94 @@ def expm(x: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
         SPD matrices.
+
+    Raises
+    ------
+    ValueError
+        If an eigenvalue of the result overflows (an eigenvalue of ``x`` above
+        about 709.78) or underflows to zero (below about -708.4).
     """
-    return _apply(check_symmetric(x, "x"), np.exp, positive=False)
+    x = check_symmetric(x, "x")
+    return _finite_result(_apply(x, _checked_exp("expm"), positive=False), "expm")
 
 
 def powm(x: ArrayLike, p: float) -> NDArray[np.float64]:
-    """Real power of SPD matrices, :math:`V \\Lambda^{p} V^T`."""
-    return _apply(check_symmetric(x, "x"), lambda w: w**p)
+    """Real power of SPD matrices, :math:`V \\Lambda^{p} V^T`.
+
+    Evaluated as :math:`V \\exp(p \\log \\Lambda) V^T` on ``x 2^{-e}`` with the
+    scale put back in the exponent, so a finite result never overflows on the way.
+
+    Raises
+    ------
+    ValueError
+        If ``p`` is not a finite real number, or the result overflows.
+    """
+    p = _finite_exponent(p, "p")
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    offset = _per_matrix(p * e * _LN2, x.shape[-1])
+    exp = _checked_exp("powm")
+    out = _apply(_rescale(x, -e), lambda w: exp(p * np.log(w) + offset))
+    return _finite_result(out, "powm")
+
+
+# ---------------------------------------------------------------------------
+# Whitened matrices
+# ---------------------------------------------------------------------------
+
+
+def _whitened_apply(
+    inv_root: NDArray[np.float64],
+    det_base: _spd2.Det | None,
+    point: NDArray[np.float64],
+    fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...],
+    name: str,
+    root_point: NDArray[np.float64] | None = None,
+) -> list[NDArray[np.float64]]:
+    """Spectral functions of :math:`M = B^{-1/2} P B^{-1/2}` for SPD ``B``, ``P``.
+
+    ``M`` is SPD, but for ill-conditioned pairs its rounded entries need not
+    be. The 2x2 closed form takes ``det M = det P / det B`` from the inputs;
+    for ``m >= 3`` the matrices whose ``eigh`` finds an eigenvalue ``<= 0`` are
+    redone from the SVD of :math:`C = B^{-1/2} P^{1/2}` (:math:`M = C C^T`,
+    so the eigenvalues are the squared singular values, never negative, with
+    half the relative error).
+    """
+    m = point.shape[-1]
+    whitened, det = _whiten(inv_root, point, det_base)
+    if m == 2:
+        return _apply_many(whitened, fns, name=name, det=det)
+    w, v = np.linalg.eigh(whitened)
+    bad = w[..., 0] <= 0
+    if np.any(bad):
+        if root_point is None:
+            root_point = _apply(point, np.sqrt, name=name)
+        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ np.broadcast_to(
+            root_point, whitened.shape
+        )[bad]
+        u, sigma, _ = np.linalg.svd(c)
+        w[bad], v[bad] = (sigma**2)[..., ::-1], u[..., ::-1]
+        _raise_not_pd(name, w, whitened.shape[:-2])
+    return [_from_eig(fn(w), v) for fn in fns]
+
+
+def _whitened_eigvalsh(
+    inv_root: NDArray[np.float64],
+    det_base: _spd2.Det | None,
+    point: NDArray[np.float64],
+    name: str,
+) -> NDArray[np.float64]:
+    """Eigenvalues of :math:`B^{-1/2} P B^{-1/2}` as in :func:`_whitened_apply`."""
+    whitened, det = _whiten(inv_root, point, det_base)
+    w = _eigvalsh(whitened, det)
+    bad = w[..., 0] <= 0
+    if point.shape[-1] != 2 and np.any(bad):
+        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ _apply(
+            np.broadcast_to(point, whitened.shape)[bad], np.sqrt, name=name
+        )
+        w[bad] = np.sort(np.linalg.svd(c, compute_uv=False) ** 2, axis=-1)
+    _raise_not_pd(name, w, whitened.shape[:-2])
+    return w
 
 
 # ---------------------------------------------------------------------------
@@ -436,6 +579,11 @@ def log_map(base: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
 
     .. math:: \\mathrm{Log}_{\\Gamma}(Q) = \\Gamma^{1/2}
               \\mathrm{logm}(\\Gamma^{-1/2} Q \\Gamma^{-1/2}) \\Gamma^{1/2}
+
+    Both arguments are first rescaled by powers of two,
+    :math:`\\Gamma = 2^{a} \\Gamma'`, :math:`Q = 2^{b} Q'`, and
+    :math:`\\mathrm{Log}_{\\Gamma}(Q) = 2^{a} (\\mathrm{Log}_{\\Gamma'}(Q') + (b - a) \\log 2\\;
+    \\Gamma')`, so no intermediate overflows.
 
     Parameters
     ----------
@@ -452,9 +600,12 @@ def log_map(base: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
     base = check_symmetric(base, "base")
     point = check_symmetric(point, "point")
     _check_same_m(base, point, "base", "point")
+    ea, eb = _exponent(base), _exponent(point)
+    base, point = _rescale(base, -ea), _rescale(point, -eb)
     root, inv_root = _sqrt_invsqrt(base, "base")
-    inner = _apply(_congruence(inv_root, point), np.log, name="point")
-    return _congruence(root, inner)
+    (inner,) = _whitened_apply(inv_root, _det(base), point, (np.log,), "point")
+    out = _congruence(root, inner) + ((eb - ea) * _LN2)[..., None, None] * base
+    return _finite_result(_rescale(out, ea), "log_map")
 
 
 def exp_map(base: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
@@ -474,22 +625,34 @@ def exp_map(base: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
         SPD matrices.
+
+    Raises
+    ------
+    ValueError
+        If the result overflows (or its smallest eigenvalue underflows to 0).
     """
     base = check_symmetric(base, "base")
     tangent = check_symmetric(tangent, "tangent")
     _check_same_m(base, tangent, "base", "tangent")
     root, inv_root = _sqrt_invsqrt(base, "base")
-    inner = _apply(_congruence(inv_root, tangent), np.exp, positive=False)
-    return _congruence(root, inner)
+    inner = _apply(_congruence(inv_root, tangent), _checked_exp("exp_map"), positive=False)
+    return _finite_result(_congruence(root, inner), "exp_map")
 
 
 def transport(start: ArrayLike, end: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
     """Parallel transport of tangent vectors along the geodesic ``start -> end``.
 
     Eq. (8) of the paper, :math:`B_{G \\to Q}(V) = C V C^T` with
-    :math:`C = (Q G^{-1})^{1/2}`, computed without a non-symmetric square root as
+    :math:`C = (Q G^{-1})^{1/2}`. In whitened coordinates the transport is a
+    rotation: :math:`Q^{-1/2} C G^{1/2} = R`, the orthogonal polar factor of
+    :math:`Q^{1/2} G^{-1/2}`, so it is computed as
 
-    .. math:: C = G^{1/2} (G^{-1/2} Q G^{-1/2})^{1/2} G^{-1/2}.
+    .. math:: B_{G \\to Q}(V) = Q^{1/2} R\\, (G^{-1/2} V G^{-1/2})\\, R^T Q^{1/2},
+
+    an isometry up to the rounding of the square roots however ill-conditioned
+    ``G`` and ``Q`` are (``R`` in closed form for 2x2, from an SVD otherwise).
+    The arguments are rescaled by powers of two first
+    (:math:`B_{2^a G \\to 2^b Q}(V) = 2^{b - a} B_{G \\to Q}(V)`).
 
     Parameters
     ----------
@@ -510,10 +673,61 @@ def transport(start: ArrayLike, end: ArrayLike, tangent: ArrayLike) -> NDArray[n
     tangent = check_symmetric(tangent, "tangent")
     _check_same_m(start, end, "start", "end")
     _check_same_m(start, tangent, "start", "tangent")
+    ea, eb = _exponent(start), _exponent(end)
+    start, end = _rescale(start, -ea), _rescale(end, -eb)
+    inv_root = _apply(start, _inv_sqrt, name="start")
+    root_end = _apply(end, np.sqrt, name="end")
+    f = root_end @ inv_root
+    if f.shape[-1] == 2:
+        rotation = _spd2.polar_rotation(f)
+    else:
+        u, _, vt = np.linalg.svd(f)
+        rotation = u @ vt
+    whitened = _congruence(inv_root, tangent)
+    out = _congruence(root_end @ rotation, whitened)
+    return _finite_result(_rescale(out, eb - ea), "transport")
+
+
+def _geodesic_factors(
+    start: NDArray[np.float64], end: NDArray[np.float64], name: str = "end"
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """:math:`A^{1/2}` and the eigendecomposition of :math:`A^{-1/2} B A^{-1/2}`.
+
+    For validated SPD ``start`` (A) and ``end`` (B); with them
+    :func:`_geodesic_at` evaluates points of the geodesic without decomposing
+    again (the goal filter of the DMP calls it at every step).
+    """
     root, inv_root = _sqrt_invsqrt(start, "start")
-    middle = _apply(_congruence(inv_root, end), np.sqrt, name="end")
-    c = root @ middle @ inv_root
-    return _congruence(c, tangent)
+    whitened, det = _whiten(inv_root, end, _det(start))
+    if end.shape[-1] == 2:
+        lo, hi, c2, s2, cs = _spd2.eig(whitened, det)
+        _raise_not_pd(name, lo[..., None], whitened.shape[:-2])
+        return root, [np.log(lo), np.log(hi), c2, s2, cs]
+    w, v = np.linalg.eigh(whitened)
+    if np.any(w[..., 0] <= 0):
+        (log_m,) = _whitened_apply(inv_root, None, end, (np.log,), name)
+        w, v = np.linalg.eigh(log_m)
+        return root, [w, v]
+    return root, [np.log(w), v]
+
+
+def _geodesic_at(
+    factors: tuple[NDArray[np.float64], list[NDArray[np.float64]]], t: ArrayLike
+) -> NDArray[np.float64]:
+    """:math:`\\gamma(t) = A^{1/2} \\exp(t \\log M) A^{1/2}` from :func:`_geodesic_factors`.
+
+    ``t`` broadcasts against the batch shape of the end points (a leading
+    axis of times gives a ``(K, ..., m, m)`` result).
+    """
+    root, parts = factors
+    t = np.asarray(t, dtype=np.float64)
+    if len(parts) == 5:
+        log_lo, log_hi, c2, s2, cs = parts
+        inner = _spd2.assemble(np.exp(t * log_lo), np.exp(t * log_hi), c2, s2, cs)
+    else:
+        log_w, v = parts
+        inner = _from_eig(np.exp(t[..., None] * log_w), v)
+    return _congruence(root, inner)
 
 
 def geodesic(start: ArrayLike, end: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
@@ -533,18 +747,21 @@ def geodesic(start: ArrayLike, end: ArrayLike, t: ArrayLike) -> NDArray[np.float
     Returns
     -------
     ndarray, shape (..., m, m)
+
+    Raises
+    ------
+    ValueError
+        On invalid input, or if the (extrapolated) point overflows.
     """
     start = check_symmetric(start, "start")
     end = check_symmetric(end, "end")
     _check_same_m(start, end, "start", "end")
-    t = np.asarray(t, dtype=np.float64)
+    t = _real_array(t, "t")
     if not np.all(np.isfinite(t)):
         raise ValueError("t must be finite")
-    root, inv_root = _sqrt_invsqrt(start, "start")
-    w, v = np.linalg.eigh(_congruence(inv_root, end))
-    _raise_not_pd("end", w, end.shape[:-2])
-    inner = _from_eig(np.exp(t[..., None] * np.log(w)), v)
-    return _congruence(root, inner)
+    with np.errstate(over="ignore"):
+        out = _geodesic_at(_geodesic_factors(start, end), t)
+    return _finite_result(out, "geodesic")
 
 
 def _check_same_m(a: NDArray, b: NDArray, name_a: str, name_b: str) -> None:
@@ -699,7 +916,7 @@ def jbld(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     _raise_not_pd("b", _eigvalsh(b), b.shape[:-2])
     logdet_a = np.linalg.slogdet(a)[1]
     logdet_b = np.linalg.slogdet(b)[1]
-    value = np.linalg.slogdet(0.5 * (a + b))[1] - 0.5 * (logdet_a + logdet_b)
+    value = np.linalg.slogdet(0.5 * a + 0.5 * b)[1] - 0.5 * (logdet_a + logdet_b)
     return np.maximum(value, 0.0)
 
 
@@ -708,6 +925,11 @@ def affine_invariant(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
 
     .. math:: d_{AI}(A, B) = \\| \\mathrm{logm}(A^{-1/2} B A^{-1/2}) \\|_F
               = \\Big(\\sum_i \\log^2 \\lambda_i(A^{-1} B)\\Big)^{1/2}
+
+    The generalized eigenvalues :math:`\\lambda_i(A^{-1} B)` are taken on
+    :math:`2^{-a} A` and :math:`2^{-b} B` (exact rescalings) and shifted by
+    :math:`(b - a) \\log 2` in the logarithm, so the distance stays finite
+    for any finite SPD pair (``d(1e-300 I, 1e300 I)`` is 1953.8 for 2x2).
 
     Parameters
     ----------
@@ -719,10 +941,12 @@ def affine_invariant(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     ndarray, shape (...)
     """
     a, b = _pair(a, b)
-    _, inv_root = _sqrt_invsqrt(a, "a")
-    w = _eigvalsh(_congruence(inv_root, b))
-    _raise_not_pd("b", w, b.shape[:-2])
-    return np.sqrt(np.sum(np.log(w) ** 2, axis=-1))
+    ea, eb = _exponent(a), _exponent(b)
+    a, b = _rescale(a, -ea), _rescale(b, -eb)
+    inv_root = _apply(a, _inv_sqrt, name="a")
+    w = _whitened_eigvalsh(inv_root, _det(a), b, "b")
+    shift = ((eb - ea) * _LN2)[..., None]
+    return np.sqrt(np.sum((np.log(w) + shift) ** 2, axis=-1))
 
 
 _DISTANCES: dict[str, Callable[[ArrayLike, ArrayLike], NDArray[np.float64]]] = {
@@ -794,14 +1018,24 @@ _SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
 
 
 def _frechet_terms(
-    x: NDArray[np.float64], w: NDArray[np.float64], mean: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], ...]:
-    """Square roots of ``mean``, the step ``J`` and the cost of :func:`frechet_mean`."""
-    root, inv_root = _sqrt_invsqrt(mean, "mean")
-    logs = _apply(_congruence(inv_root[:, None], x[None]), np.log, name="x")
+    x: NDArray[np.float64],
+    w: NDArray[np.float64],
+    factor: NDArray[np.float64],
+    log_det: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The step ``J`` and the cost of :func:`frechet_mean` at :math:`M = F F^T`.
+
+    ``factor`` is ``F`` and ``log_det`` is :math:`\\log\\det F`. Whitening by
+    ``F`` instead of :math:`M^{1/2}` rotates ``J`` (:math:`F = M^{1/2} Q`,
+    ``Q`` orthogonal) but changes neither its norm nor the cost, and the iterate
+    stays positive definite by construction however ill-conditioned it is.
+    """
+    inv_f = np.linalg.inv(factor)[:, None]
+    det = _spd2.det_from_log(2.0 * log_det[:, None]) if x.shape[-1] == 2 else None
+    (logs,) = _whitened_apply(inv_f, det, x[None], (np.log,), "x")
     step = np.einsum("kn,knij->kij", w, logs)
     cost = np.einsum("kn,kn->k", w, np.sum(logs * logs, axis=(-2, -1)))
-    return root, step, cost
+    return step, cost
 
 
 def frechet_mean(
@@ -886,9 +1120,10 @@ def frechet_mean(
 
     batch = w.shape[:-1]
     w = w.reshape(-1, n)
-    logs = _apply(x, np.log)
-    mean = _apply(np.einsum("kn,nij->kij", w, logs), np.exp, positive=False)
-    root, step, cost = _frechet_terms(x, w, mean)
+    mean_log = np.einsum("kn,nij->kij", w, _apply(x, np.log))
+    factor = _apply(0.5 * mean_log, np.exp, positive=False)
+    log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
+    step, cost = _frechet_terms(x, w, factor, log_det)
     gnorm = np.linalg.norm(step, axis=(-2, -1))
     t = np.ones(w.shape[0])
     done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
@@ -896,8 +1131,11 @@ def frechet_mean(
     while not np.all(done) and n_iter < max_iter:
         n_iter += 1
         k = np.flatnonzero(~done)
-        trial = _congruence(root[k], _apply(t[k, None, None] * step[k], np.exp, positive=False))
-        t_root, t_step, t_cost = _frechet_terms(x, w[k], trial)
+        # Exp_M(t F J F^T) = F expm(t J) F^T: the new factor is F expm(t J / 2)
+        half = 0.5 * t[k, None, None] * step[k]
+        t_factor = factor[k] @ _apply(half, np.exp, positive=False)
+        t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
+        t_step, t_cost = _frechet_terms(x, w[k], t_factor, t_log_det)
         t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
         # Near the mean f is flat to its round-off (which grows with the
         # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):
@@ -911,13 +1149,13 @@ def frechet_mean(
         rho = np.einsum("kij,kij->k", t_step, step[k]) / np.maximum(gnorm[k] ** 2, _TINY)
         newton = t[k] / np.maximum(1.0 - rho, 0.25)
         a = k[accept]
-        mean[a], root[a], step[a] = trial[accept], t_root[accept], t_step[accept]
+        factor[a], log_det[a], step[a] = t_factor[accept], t_log_det[accept], t_step[accept]
         cost[a], gnorm[a] = t_cost[accept], t_gnorm[accept]
         t[a] = np.minimum(1.0, newton[accept])
         r = k[~accept]
         t[r] = np.clip(newton[~accept], 0.1 * t[r], 0.5 * t[r])
         done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
-    mean = mean.reshape(batch + (m, m))
+    mean = _congruence(factor, np.eye(m)).reshape(batch + (m, m))
     info = FrechetMeanInfo(
         done.reshape(batch), n_iter, gnorm.reshape(batch), np.sqrt(cost).reshape(batch)
     )

@@ -1,0 +1,288 @@
+"""Closed forms for symmetric 2x2 matrices: the kernels of every 2x2 fast path.
+
+numpy's batched ``eigh`` and ``matmul`` are slow on 2x2 blocks, so the 2x2
+paths of :mod:`spd_envs.manifold`, the DMP and GMM numerics, the action space
+and the wrappers use the formulas of this module instead. Nothing here
+validates its input.
+
+Accuracy
+--------
+A symmetric ``X = [[a, b], [b, d]]`` has eigenvalues ``mean -+ r`` with
+``mean = (a + d) / 2`` and ``r = hypot((a - d) / 2, b)``. Computed that way
+the smaller one loses all accuracy once ``X`` is ill-conditioned
+(``mean - r`` cancels), and products of such matrices are no longer positive
+definite in floating point. Here
+
+- the entries are first scaled by a power of two (exact), so nothing
+  overflows on the way;
+- the eigenvalue of larger magnitude is ``mean -+ r`` (no cancellation) and
+  the other one is ``det / big``, with ``det = a d - b^2`` evaluated with an
+  error-free product (Dekker's splitting), so it is accurate to a few ulps
+  even when ``a d`` and ``b^2`` agree in every digit;
+- the spectral projectors are formed without ``1 - cos`` cancellation;
+- the determinant of a whitened matrix ``P^{-1/2} Q P^{-1/2}`` is passed in
+  as ``det Q / det P`` (exact up to rounding) instead of being recomputed from
+  its rounded entries: its smaller eigenvalue stays positive and accurate even
+  when ``cond`` reaches ``1e20``, so a pair that passed the SPD check is never
+  refused later.
+
+See "Numerical range" in docs/conventions.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+#: A determinant ``mantissa * 2**exponent`` (the exponent keeps it from
+#: overflowing or underflowing).
+Det = tuple[Array, Array]
+
+_SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitting constant
+
+
+# ---------------------------------------------------------------------------
+# Entries, scaling and the determinant
+# ---------------------------------------------------------------------------
+
+
+def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array]:
+    """``a, b, d`` divided by ``2**e`` with ``e`` such that ``max |.| < 1``, and ``e``."""
+    a = x[..., 0, 0]
+    b = 0.5 * x[..., 0, 1] + 0.5 * x[..., 1, 0]
+    d = x[..., 1, 1]
+    top = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(d))
+    e = np.frexp(np.where(top > 0, top, 1.0))[1]
+    return np.ldexp(a, -e), np.ldexp(b, -e), np.ldexp(d, -e), e
+
+
+def _product_error(x: Array, y: Array, p: Array) -> Array:
+    """The rounding error ``x y - fl(x y)``, exactly (Dekker 1971), for ``|x|, |y| < 1``."""
+    t = _SPLIT * x
+    xh = t - (t - x)
+    xl = x - xh
+    t = _SPLIT * y
+    yh = t - (t - y)
+    yl = y - yh
+    return ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+
+
+def _det_scaled(a: Array, b: Array, d: Array) -> Array:
+    """``a d - b^2`` to a few ulps (error-free products, then one rounding)."""
+    p = a * d
+    q = b * b
+    return (p - q) + (_product_error(a, d, p) - _product_error(b, b, q))
+
+
+def det(x: Array) -> Det:
+    """Determinant of symmetric 2x2 matrices as ``(mantissa, exponent)``.
+
+    ``det x = mantissa * 2**exponent`` with a relative error of a few ulps.
+    """
+    a, b, d, e = _scaled_entries(x)
+    return _det_scaled(a, b, d), 2 * e
+
+
+def det_from_log(log_det: Array) -> Det:
+    """The :func:`det` form of ``exp(log_det)`` (no overflow or underflow)."""
+    e = np.floor(log_det / math.log(2.0))
+    return np.exp(log_det - e * math.log(2.0)), e.astype(np.int64)
+
+
+def det_ratio(num: Det, den: Det) -> Det:
+    """``num / den`` of two determinants of :func:`det`."""
+    return num[0] / den[0], num[1] - den[1]
+
+
+# ---------------------------------------------------------------------------
+# Eigendecomposition and spectral functions
+# ---------------------------------------------------------------------------
+
+
+def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array, Array]:
+    """Eigenvalues and the spectral projector of the larger one.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., 2, 2)
+        Symmetric matrices (the off-diagonal entries are averaged).
+    det_x : (ndarray, ndarray), optional
+        Their determinants as from :func:`det`, when known more accurately
+        than from the entries (a whitened matrix).
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (...)
+        Eigenvalues, ``lo <= hi``.
+    c2, s2, cs : ndarray, shape (...)
+        :math:`\\cos^2\\theta, \\sin^2\\theta, \\sin\\theta\\cos\\theta` of the
+        eigenvector ``(cos theta, sin theta)`` of ``hi``: the projector onto it
+        is ``[[c2, cs], [cs, s2]]``, the one of ``lo`` is ``[[s2, -cs], [-cs, c2]]``.
+    """
+    a, b, d, e = _scaled_entries(x)
+    half = 0.5 * (a - d)
+    mean = 0.5 * (a + d)
+    r = np.hypot(half, b)
+    if det_x is None:
+        dm = _det_scaled(a, b, d)
+    else:
+        dm = np.ldexp(det_x[0], det_x[1] - 2 * e)
+    upper = mean >= 0
+    big = np.where(upper, mean + r, mean - r)
+    safe_big = np.where(big != 0, big, 1.0)
+    small = np.where(big != 0, dm / safe_big, 0.0)
+    lo = np.ldexp(np.where(upper, small, big), e)
+    hi = np.ldexp(np.where(upper, big, small), e)
+    positive = r > 0
+    two_r = np.where(positive, 2.0 * r, 1.0)
+    along = (r + np.abs(half)) / two_r
+    across = b * b / (two_r * (r + np.abs(half)) + (~positive))
+    c2 = np.where(positive, np.where(half >= 0, along, across), 1.0)
+    s2 = np.where(positive, np.where(half >= 0, across, along), 0.0)
+    cs = np.where(positive, b / two_r, 0.0)
+    return lo, hi, c2, s2, cs
+
+
+def eigvalsh(x: Array, det_x: Det | None = None) -> Array:
+    """Eigenvalues in ascending order, shape ``(..., 2)`` (see :func:`eig`)."""
+    lo, hi = eig(x, det_x)[:2]
+    return np.stack([lo, hi], axis=-1)
+
+
+def assemble(f_lo: Array, f_hi: Array, c2: Array, s2: Array, cs: Array) -> Array:
+    """``f_hi P_hi + f_lo P_lo`` from the projector of :func:`eig`."""
+    out = np.empty(np.broadcast_shapes(np.shape(f_lo), np.shape(c2)) + (2, 2))
+    out[..., 0, 0] = f_hi * c2 + f_lo * s2
+    out[..., 1, 1] = f_hi * s2 + f_lo * c2
+    out[..., 0, 1] = out[..., 1, 0] = (f_hi - f_lo) * cs
+    return out
+
+
+def apply(
+    x: Array, fns: Sequence[Callable[[Array], Array]], det_x: Det | None = None
+) -> tuple[Array, list[Array]]:
+    """Spectral functions :math:`f(X) = f(\\lambda_{hi}) P_{hi} + f(\\lambda_{lo}) P_{lo}`.
+
+    One eigendecomposition serves every function of ``fns``; a positive ``f``
+    gives an SPD result (both terms are positive semi-definite).
+
+    Returns
+    -------
+    lo : ndarray, shape (...)
+        The smaller eigenvalue (for the caller's positivity check).
+    values : list of ndarray, shape (..., 2, 2)
+        ``f(x)`` for each ``f`` of ``fns``.
+    """
+    lo, hi, c2, s2, cs = eig(x, det_x)
+    return lo, [assemble(fn(lo), fn(hi), c2, s2, cs) for fn in fns]
+
+
+def congruence(a: Array, x: Array) -> Array:
+    """The symmetric ``a x a^T`` for symmetric ``x``, by elementwise arithmetic.
+
+    With ``u = a x`` the three distinct entries of ``u a^T`` cost a few
+    vector operations (numpy's batched matmul is slow on 2x2 blocks).
+    """
+    p, q, r, s = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
+    x11, x12, x22 = x[..., 0, 0], x[..., 0, 1], x[..., 1, 1]
+    u11, u12 = p * x11 + q * x12, p * x12 + q * x22
+    u21, u22 = r * x11 + s * x12, r * x12 + s * x22
+    o11 = u11 * p + u12 * q
+    o12 = u11 * r + u12 * s
+    o22 = u21 * r + u22 * s
+    out = np.empty(o11.shape + (2, 2))
+    out[..., 0, 0] = o11
+    out[..., 1, 1] = o22
+    out[..., 0, 1] = out[..., 1, 0] = o12
+    return out
+
+
+def polar_rotation(f: Array) -> Array:
+    """Orthogonal polar factor of 2x2 matrices with a positive determinant.
+
+    For ``F = [[p, q], [r, s]]``, ``F = U H`` with ``H`` SPD has the rotation
+    ``U = [[c, -t], [t, c]] / hypot(c, t)``, ``c = p + s``, ``t = r - q``:
+    exactly orthogonal up to the final rounding, however ill-conditioned ``F``.
+    """
+    c = f[..., 0, 0] + f[..., 1, 1]
+    t = f[..., 1, 0] - f[..., 0, 1]
+    norm = np.hypot(c, t)
+    c, t = c / norm, t / norm
+    out = np.empty(f.shape)
+    out[..., 0, 0] = out[..., 1, 1] = c
+    out[..., 0, 1] = -t
+    out[..., 1, 0] = t
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Scalar kernels (one matrix on Python floats: numpy's per-call overhead
+# dominates on a single 2x2)
+# ---------------------------------------------------------------------------
+
+
+def _split_error(x: float, y: float, p: float) -> float:
+    t = _SPLIT * x
+    xh = t - (t - x)
+    xl = x - xh
+    t = _SPLIT * y
+    yh = t - (t - y)
+    yl = y - yh
+    return ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+
+
+def eigh_scalar(a: float, b: float, d: float) -> tuple[float, float, float, float]:
+    """Eigenvalues ``lo <= hi`` and the unit eigenvector ``(c, s)`` of ``hi``.
+
+    The scalar form of :func:`eig` for finite entries of moderate size
+    (no scaling: ``|entries|`` below ``1e150``), the smaller eigenvalue as
+    ``det / big`` with an error-free determinant.
+    """
+    half = 0.5 * (a - d)
+    mean = 0.5 * (a + d)
+    r = math.hypot(half, b)
+    p, q = a * d, b * b
+    dm = (p - q) + (_split_error(a, d, p) - _split_error(b, b, q))
+    if mean >= 0.0:
+        hi = mean + r
+        lo = dm / hi if hi != 0.0 else 0.0
+    else:
+        lo = mean - r
+        hi = dm / lo
+    theta = 0.5 * math.atan2(b, half)
+    return lo, hi, math.cos(theta), math.sin(theta)
+
+
+def expm_scalar(w11: float, w12: float, w22: float) -> tuple[float, float, float]:
+    """Entries ``(e11, e12, e22)`` of the exponential of a symmetric 2x2.
+
+    :math:`\\exp(W) = e^{\\mu} (\\cosh r\\, I + \\tfrac{\\sinh r}{r} (W - \\mu I))`,
+    :math:`\\mu = \\mathrm{tr} W / 2`, :math:`r = \\sqrt{((w_{11} - w_{22}) / 2)^2
+    + w_{12}^2}`; raises ``OverflowError`` when the result overflows.
+    """
+    mu = 0.5 * (w11 + w22)
+    half = 0.5 * (w11 - w22)
+    r = math.hypot(half, w12)
+    if r < 1.0:
+        scale = math.exp(mu)
+        ch = scale * math.cosh(r)
+        sh = scale * (math.sinh(r) / r if r > 0.0 else 1.0)
+    else:
+        # e^(mu +- r) separately: finite whenever the result is
+        big, small = math.exp(mu + r), math.exp(mu - r)
+        ch = 0.5 * (big + small)
+        sh = 0.5 * (big - small) / r
+    return ch + sh * half, sh * w12, ch - sh * half
+
+
+def congruence_scalar(
+    p: float, q: float, t: float, e11: float, e12: float, e22: float
+) -> tuple[float, float, float]:
+    """Entries ``(k11, k12, k22)`` of ``R E R`` for symmetric ``R = [[p, q], [q, t]]``."""
+    u11, u12 = p * e11 + q * e12, p * e12 + q * e22
+    u21, u22 = q * e11 + t * e12, q * e12 + t * e22
+    return u11 * p + u12 * q, u11 * q + u12 * t, u21 * q + u22 * t

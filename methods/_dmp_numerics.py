@@ -39,7 +39,17 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.manifold import _apply, _congruence, _from_eig, _mat, _sqrt_invsqrt, _vec
+from spd_envs import _spd2
+from spd_envs.manifold import (
+    _apply,
+    _congruence,
+    _geodesic_at,
+    _geodesic_factors,
+    _mat,
+    _sqrt_invsqrt,
+    _vec,
+    congruence_matrix,
+)
 
 __all__ = [
     "phase",
@@ -246,27 +256,11 @@ def from_frame(y: NDArray[np.float64], root_base: NDArray[np.float64]) -> NDArra
     return _congruence(root_base, y)
 
 
-def frame_coordinates_matrix(root_base: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Matrix taking whitened Mandel coordinates to the paper's ones.
-
-    A tangent vector :math:`V` at the base :math:`X_1` has paper coordinates
-    :math:`vec(V)` and whitened coordinates (E7)
-    :math:`vec(X_1^{-1/2} V X_1^{-1/2})`; this returns the ``(n, n)`` matrix
-    ``A`` with ``vec(V) = A @ vec(X_1^{-1/2} V X_1^{-1/2})``.
-
-    Parameters
-    ----------
-    root_base : ndarray, shape (m, m)
-        :math:`X_1^{1/2}`.
-
-    Returns
-    -------
-    ndarray, shape (n, n)
-    """
-    m = root_base.shape[-1]
-    n = m * (m + 1) // 2
-    unit = _mat(np.eye(n), m)
-    return _vec(_congruence(root_base, unit)).T
+#: Matrix taking whitened Mandel coordinates at the base to the paper's:
+#: ``vec(V) = A @ vec(X_1^{-1/2} V X_1^{-1/2})`` for ``A = frame_coordinates_matrix(X_1^{1/2})``
+#: (the congruence matrix of :math:`X_1^{1/2}`; see "Whitened tangent
+#: coordinates" in docs/conventions.md).
+frame_coordinates_matrix = congruence_matrix
 
 
 def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
@@ -276,15 +270,15 @@ def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
 def _whitened_log2(y: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
     """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for batches of 2x2 SPD matrices.
 
-    The arithmetic of the 2x2 kernel :func:`_whitened_log_pauli`, on arrays:
+    The arithmetic of the 2x2 kernel :func:`spd_envs._spd2.whitened_log_pauli`, on arrays:
     about a third of the numpy calls of an inverse square root, a congruence
     and a logarithm by :mod:`spd_envs.manifold`.
     """
-    yc, gc = _pauli(y), _pauli(g)
-    (h, lz, lx), _ = _whitened_log_pauli(
-        (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), _ArrayOps
+    yc, gc = _spd2.pauli(y), _spd2.pauli(g)
+    (h, lz, lx), _ = _spd2.whitened_log_pauli(
+        (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), _spd2.ArrayOps
     )
-    return _from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1))
+    return _spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1))
 
 
 def _whitened_logs(
@@ -445,127 +439,20 @@ def integration_step(
     return _congruence(root, step), z_next
 
 
-def _pauli(sym: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Coordinates ``(c0, cz, cx)`` of ``[[c0 + cz, cx], [cx, c0 - cz]]``."""
-    a, b, d = sym[..., 0, 0], sym[..., 0, 1], sym[..., 1, 1]
-    return np.stack([0.5 * (a + d), 0.5 * (a - d), b], axis=-1)
-
-
-def _from_pauli(c: NDArray[np.float64]) -> NDArray[np.float64]:
-    out = np.empty(c.shape[:-1] + (2, 2))
-    out[..., 0, 0] = c[..., 0] + c[..., 1]
-    out[..., 1, 1] = c[..., 0] - c[..., 1]
-    out[..., 0, 1] = out[..., 1, 0] = c[..., 2]
-    return out
-
-
-#: Pauli coordinates of ``mat(v)`` for a 2x2 Mandel vector ``v`` (row-vector map).
-_MANDEL_TO_PAULI = np.array([[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0 / _SQRT2]])
-_PAULI_TO_MANDEL = np.linalg.inv(_MANDEL_TO_PAULI)
-
-
-class _ScalarOps:
-    """Elementary functions of the 2x2 kernels on Python floats (the fast path
-    for one rollout: numpy's per-call overhead dominates on one 2x2 matrix)."""
-
-    sqrt, log, exp, hypot = math.sqrt, math.log, math.exp, math.hypot
-
-    @staticmethod
-    def unit(yz: float, yx: float, r: float) -> tuple[float, float]:
-        return (yz / r, yx / r) if r > 0.0 else (1.0, 0.0)
-
-    @staticmethod
-    def check(det: float, y0: float) -> None:
-        if not det > 0.0 or not y0 > 0.0:
-            raise _diverged()
-
-    @staticmethod
-    def atanh_ratio(rm: float, m0: float) -> float:
-        return math.atanh(rm / m0) / rm if rm > 0.0 else 1.0 / m0
-
-    @staticmethod
-    def sinh_ratio(xh: float, xl: float, re: float) -> float:
-        return 0.5 * (xh - xl) / re if re > 0.0 else xh
-
-
-class _ArrayOps:
-    """The same functions on numpy arrays (a batch of 2x2 rollouts); a state
-    that is no longer SPD shows as NaN, checked by the caller."""
-
-    sqrt, log, exp, hypot = np.sqrt, np.log, np.exp, np.hypot
-
-    @staticmethod
-    def unit(yz: NDArray, yx: NDArray, r: NDArray) -> tuple[NDArray, NDArray]:
-        positive = r > 0.0
-        safe = np.where(positive, r, 1.0)
-        return np.where(positive, yz / safe, 1.0), np.where(positive, yx / safe, 0.0)
-
-    @staticmethod
-    def check(det: NDArray, y0: NDArray) -> None:
-        pass
-
-    @staticmethod
-    def atanh_ratio(rm: NDArray, m0: NDArray) -> NDArray:
-        positive = rm > 0.0
-        return np.where(positive, np.arctanh(rm / m0) / np.where(positive, rm, 1.0), 1.0 / m0)
-
-    @staticmethod
-    def sinh_ratio(xh: NDArray, xl: NDArray, re: NDArray) -> NDArray:
-        positive = re > 0.0
-        return np.where(positive, 0.5 * (xh - xl) / np.where(positive, re, 1.0), xh)
-
-
-def _whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
-    """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` in the coordinates of :func:`_rollout2`.
-
-    Returns its coordinates ``(h, lz, lx)`` and the structure
-    ``(r, cu, su, sqrt(det Y))`` of ``Y``, which the Exp step reuses.
-    """
-    y0, yz, yx = y
-    g0, gz, gx = g
-    # eigen-structure of Y: eigenvalues y0 -+ r along the unit u = (cu, su)
-    r = ops.hypot(yz, yx)
-    cu, su = ops.unit(yz, yx, r)
-    det = (y0 + r) * (y0 - r)
-    ops.check(det, y0)
-    sq = ops.sqrt(det)
-    # M = Y^{-1/2} G Y^{-1/2}
-    ug = cu * gz + su * gx
-    inv_det = 1.0 / det
-    m0 = (y0 * g0 - r * ug) * inv_det
-    tm = ((y0 - sq) * ug - r * g0) * inv_det
-    mz = gz / sq + tm * cu
-    mx = gx / sq + tm * su
-    # logm(M) = h I + kr (mz, mx).s
-    rm = ops.hypot(mz, mx)
-    h = 0.5 * (ops.log(m0 + rm) + ops.log(m0 - rm))
-    kr = ops.atanh_ratio(rm, m0)
-    return (h, kr * mz, kr * mx), (r, cu, su, sq)
-
-
 def _step_pauli(
     y: tuple, z: tuple, g: tuple, f: tuple, sl: float, az: float, azbz: float, ops: type
 ) -> tuple[tuple, tuple]:
     """One step of :func:`integration_step` in the coordinates of :func:`_rollout2`."""
-    (h, lz, lx), (r, cu, su, sq) = _whitened_log_pauli(y, g, ops)
+    (h, lz, lx), (r, cu, su, sq) = _spd2.whitened_log_pauli(y, g, ops)
     z0, zz, zx = z
     f0, fz, fx = f
     # transformation system
     z0 = z0 + sl * (azbz * h - az * z0 + f0)
     zz = zz + sl * (azbz * lz - az * zz + fz)
     zx = zx + sl * (azbz * lx - az * zx + fx)
-    # E = expm(s mat(z)) = e0 I + (ez, ex).s
-    ez, ex = sl * zz, sl * zx
-    re = ops.hypot(ez, ex)
-    xh, xl = ops.exp(sl * z0 + re), ops.exp(sl * z0 - re)
-    e0 = 0.5 * (xh + xl)
-    ke = ops.sinh_ratio(xh, xl, re)
-    ez, ex = ke * ez, ke * ex
-    # Y' = Y^{1/2} E Y^{1/2}
-    y0 = y[0]
-    ue = cu * ez + su * ex
-    tp = r * e0 + (y0 - sq) * ue
-    return (y0 * e0 + r * ue, sq * ez + tp * cu, sq * ex + tp * su), (z0, zz, zx)
+    w = (sl * z0, sl * zz, sl * zx)
+    y_next = _spd2.sqrt_congruence_exp_pauli(y[0], (r, cu, su, sq), w, ops)
+    return y_next, (z0, zz, zx)
 
 
 def _rollout2(
@@ -604,7 +491,7 @@ def _rollout2(
     az, azbz = alpha_z, alpha_z * beta_z
     out = [y]
     for g, f, sl in zip(goals, forcing, s):
-        y, z = _step_pauli(y, z, g, f, sl, az, azbz, _ScalarOps)
+        y, z = _step_pauli(y, z, g, f, sl, az, azbz, _spd2.ScalarOps)
         out.append(y)
     return out, z
 
@@ -642,7 +529,7 @@ def _rollout2_batched(
     goal_per_step = goals.shape[0] == k
     for j in range(k):
         g = goals[j] if goal_per_step else goals[0]
-        y, z = _step_pauli(y, z, tuple(g.T), tuple(forcing[j]), s[j], az, azbz, _ArrayOps)
+        y, z = _step_pauli(y, z, tuple(g.T), tuple(forcing[j]), s[j], az, azbz, _spd2.ArrayOps)
         out[j + 1] = y
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
 
@@ -681,20 +568,20 @@ def single_step(
         return ys[-1], z_next
     try:
         states, z_next = _rollout2(
-            tuple(_pauli(y).tolist()),
-            (tuple(_pauli(goal).tolist()),),
-            (tuple((forcing @ _MANDEL_TO_PAULI.T).tolist()),),
+            tuple(_spd2.pauli(y).tolist()),
+            (tuple(_spd2.pauli(goal).tolist()),),
+            (tuple((forcing @ _spd2.MANDEL_TO_PAULI.T).tolist()),),
             (s,),
             alpha_z,
             beta_z,
-            tuple((z @ _MANDEL_TO_PAULI.T).tolist()),
+            tuple((z @ _spd2.MANDEL_TO_PAULI.T).tolist()),
         )
-    except (OverflowError, ValueError):
+    except (OverflowError, ValueError, ZeroDivisionError):
         raise _diverged() from None
-    y_next = _from_pauli(np.array(states[-1]))
+    y_next = _spd2.from_pauli(np.array(states[-1]))
     if not np.all(np.isfinite(y_next)):
         raise _diverged()
-    return y_next, np.array(z_next) @ _PAULI_TO_MANDEL.T
+    return y_next, np.array(z_next) @ _spd2.PAULI_TO_MANDEL.T
 
 
 class StepSizeWarning(UserWarning):
@@ -798,36 +685,37 @@ def rollout(
         flat_goals = np.broadcast_to(goals, goals.shape[:1] + batch + (2, 2))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y, z = _rollout2_batched(
-                _pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),
-                _pauli(flat_goals.reshape(goals.shape[0], size, 2, 2)),
-                forcing @ _MANDEL_TO_PAULI.T,
+                _spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),
+                _spd2.pauli(flat_goals.reshape(goals.shape[0], size, 2, 2)),
+                forcing @ _spd2.MANDEL_TO_PAULI.T,
                 s,
                 alpha_z,
                 beta_z,
-                np.broadcast_to(z0, batch + (n,)).reshape(size, n) @ _MANDEL_TO_PAULI.T,
+                np.broadcast_to(z0, batch + (n,)).reshape(size, n) @ _spd2.MANDEL_TO_PAULI.T,
             )
-        out = _from_pauli(y).reshape(batch + (k + 1, 2, 2))
+        out = _spd2.from_pauli(y).reshape(batch + (k + 1, 2, 2))
         if not np.all(np.isfinite(out[..., -1, :, :])):
             raise _diverged()
-        return out, (z @ _PAULI_TO_MANDEL.T).reshape(batch + (n,))
+        return out, (z @ _spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))
     if m == 2 and batch == ():
-        goal_coords = _pauli(goals if goals.shape[0] == k else np.broadcast_to(goals, (k, 2, 2)))
+        per_step = goals if goals.shape[0] == k else np.broadcast_to(goals, (k, 2, 2))
+        goal_coords = _spd2.pauli(per_step)
         try:
             states, z_end = _rollout2(
-                tuple(_pauli(y0).tolist()),
+                tuple(_spd2.pauli(y0).tolist()),
                 goal_coords.tolist(),
-                (forcing @ _MANDEL_TO_PAULI.T).tolist(),
+                (forcing @ _spd2.MANDEL_TO_PAULI.T).tolist(),
                 s.tolist(),
                 alpha_z,
                 beta_z,
-                tuple((np.broadcast_to(z0, (3,)) @ _MANDEL_TO_PAULI.T).tolist()),
+                tuple((np.broadcast_to(z0, (3,)) @ _spd2.MANDEL_TO_PAULI.T).tolist()),
             )
-        except (OverflowError, ValueError):
+        except (OverflowError, ValueError, ZeroDivisionError):
             raise _diverged() from None
-        out = _from_pauli(np.array(states))
+        out = _spd2.from_pauli(np.array(states))
         if not np.all(np.isfinite(out[-1])):
             raise _diverged()
-        return out, np.array(z_end) @ _PAULI_TO_MANDEL.T
+        return out, np.array(z_end) @ _spd2.PAULI_TO_MANDEL.T
     out = np.empty(batch + (k + 1, m, m))
     y = np.broadcast_to(y0, batch + (m, m))
     z = np.broadcast_to(z0, batch + (n,))
@@ -855,25 +743,21 @@ def rollout(
 
 def geodesic_factors(
     start: NDArray[np.float64], end: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Factors of the geodesic ``start -> end`` for :func:`geodesic_at`.
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """Factors of the geodesics ``start -> end`` for :func:`geodesic_at`.
 
-    Returns :math:`A^{1/2}` and the eigendecomposition ``(w, v)`` of
-    :math:`A^{-1/2} B A^{-1/2}`, so that
-    :math:`\\gamma(u) = A^{1/2} v\\, \\mathrm{diag}(w^u)\\, v^T A^{1/2}`.
+    :math:`A^{1/2}` and the spectral decomposition of
+    :math:`\\log(A^{-1/2} B A^{-1/2})`, as :func:`spd_envs.manifold.geodesic`
+    computes them, so that :math:`\\gamma(u) = A^{1/2} (A^{-1/2} B A^{-1/2})^u
+    A^{1/2}` costs no decomposition per ``u``.
     """
-    root, inv_root = _sqrt_invsqrt(start, "goal")
-    w, v = np.linalg.eigh(_congruence(inv_root, end))
-    if np.any(w <= 0):
-        raise ValueError("goal must be symmetric positive definite")
-    return root, w, v
+    return _geodesic_factors(start, end, "goal")
 
 
 def geodesic_at(
-    factors: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
-    u: ArrayLike,
+    factors: tuple[NDArray[np.float64], list[NDArray[np.float64]]], u: ArrayLike
 ) -> NDArray[np.float64]:
-    """Points :math:`\\gamma(u)` of a geodesic from :func:`geodesic_factors`.
+    """Points :math:`\\gamma(u)` of geodesics from :func:`geodesic_factors`.
 
     Parameters
     ----------
@@ -886,10 +770,9 @@ def geodesic_at(
     -------
     ndarray, shape (K, ..., m, m)
     """
-    root, w, v = factors
-    u = np.asarray(u, dtype=np.float64).reshape((-1,) + (1,) * (w.ndim))
-    inner = _from_eig(np.exp(u * np.log(w)), v)
-    return _congruence(root, inner)
+    batch_ndim = factors[0].ndim - 2
+    u = np.asarray(u, dtype=np.float64).reshape((-1,) + (1,) * batch_ndim)
+    return _geodesic_at(factors, u)
 
 
 def goal_filter_fractions(c: ArrayLike) -> NDArray[np.float64]:

@@ -36,7 +36,6 @@ The density of a component is the Gaussian of the tangent vector,
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -48,12 +47,14 @@ from spd_envs.manifold import (
     ConvergenceError,
     ConvergenceWarning,
     _apply,
+    _apply_many,
     _congruence,
-    _from_eig,
+    _inv_sqrt,
     _mat,
     _sqrt_invsqrt,
     _vec,
     check_spd,
+    congruence_matrix,
     frechet_mean,
 )
 
@@ -126,35 +127,6 @@ class GMMFit(NamedTuple):
     loglik: NDArray[np.float64]
     n_iter: int
     converged: bool
-
-
-def congruence_matrix(a: ArrayLike) -> NDArray[np.float64]:
-    """Matrix of the congruence :math:`S \\mapsto A S A^T` in Mandel coordinates.
-
-    .. math:: \\mathrm{vec}(A S A^T) = L(A)\\, \\mathrm{vec}(S)
-
-    Used to transport covariances (:math:`\\Sigma \\mapsto L \\Sigma L^T`) and
-    to convert whitened coordinates at :math:`M` to plain ones
-    (:math:`A = M^{1/2}`).
-
-    Parameters
-    ----------
-    a : array_like, shape (..., m, m)
-        Any square matrices.
-
-    Returns
-    -------
-    ndarray, shape (..., n, n)
-        With ``n = m (m + 1) / 2``; orthogonal when ``a`` is.
-    """
-    a = np.asarray(a, dtype=np.float64)
-    if a.ndim < 2 or a.shape[-1] != a.shape[-2]:
-        raise ValueError(f"a must have shape (..., m, m); found shape {a.shape}")
-    m = a.shape[-1]
-    n = m * (m + 1) // 2
-    basis = _mat(np.eye(n), m)  # (n, m, m): basis[j] = mat(e_j)
-    images = a[..., None, :, :] @ basis @ np.swapaxes(a, -1, -2)[..., None, :, :]
-    return np.swapaxes(_vec(images), -1, -2)
 
 
 # ---------------------------------------------------------------------------
@@ -614,45 +586,8 @@ def time_responsibilities(t: NDArray[np.float64], params: GMMParams) -> NDArray[
     return np.exp(log_h - logsumexp(log_h, axis=1, keepdims=True))
 
 
-def _apply_many(
-    x: NDArray[np.float64], fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...]
-) -> list[NDArray[np.float64]]:
-    """Several spectral functions :math:`V f(\\Lambda) V^T` of SPD matrices, one decomposition.
-
-    For 2x2 matrices the closed form of :mod:`spd_envs.manifold` (eigenvalues
-    ``mean -+ r``, no eigenvectors) is evaluated once for all ``fns``. Nothing
-    is validated: the inputs are symmetric (SPD for functions that need it) by
-    construction in this module.
-    """
-    if x.shape[-1] != 2:
-        w, v = np.linalg.eigh(x)
-        return [_from_eig(fn(w), v) for fn in fns]
-    a, b, d = x[..., 0, 0], x[..., 0, 1], x[..., 1, 1]
-    half_diff = 0.5 * (a - d)
-    r = np.hypot(half_diff, b)
-    mean = 0.5 * (a + d)
-    hi, lo = mean + r, mean - r
-    safe_r = np.where(r > 0, r, 1.0)
-    cos2 = np.where(r > 0, half_diff / safe_r, 1.0)
-    sin2 = np.where(r > 0, b / safe_r, 0.0)
-    out = []
-    for fn in fns:
-        f_hi, f_lo = fn(hi), fn(lo)
-        h, k = 0.5 * (f_hi + f_lo), 0.5 * (f_hi - f_lo)
-        res = np.empty(x.shape)
-        res[..., 0, 0] = h + k * cos2
-        res[..., 1, 1] = h - k * cos2
-        res[..., 0, 1] = res[..., 1, 0] = k * sin2
-        out.append(res)
-    return out
-
-
 def _neg_xlogx(w: NDArray[np.float64]) -> NDArray[np.float64]:
     return -w * np.log(w)
-
-
-def _inv_sqrt(w: NDArray[np.float64]) -> NDArray[np.float64]:
-    return 1.0 / np.sqrt(w)
 
 
 def _tangent_step(
@@ -681,7 +616,7 @@ def _tangent_step(
     """
     ti, ki = np.nonzero(h > _H_MIN)
     P = _congruence(inv_roots[ki], Q[ti])
-    towards, sqrt_p = _apply_many(P, (_neg_xlogx, np.sqrt))
+    towards, sqrt_p = _apply_many(P, (_neg_xlogx, np.sqrt), positive=False)
     slope = _congruence(sqrt_p, slopes[ki])
     inner = towards + c[ti, ki][:, None, None] * slope
     terms = h[ti, ki][:, None, None] * _congruence(roots[ki], inner)
@@ -770,9 +705,9 @@ def gmr(
             break
         Qa = Q[active]
         delta = _tangent_step(Qa, h[active], c[active], roots, inv_roots, slopes)
-        root_q, inv_root_q = _apply_many(Qa, (np.sqrt, _inv_sqrt))
+        root_q, inv_root_q = _apply_many(Qa, (np.sqrt, _inv_sqrt), positive=False)
         step = _congruence(inv_root_q, delta)
-        Q[active] = _congruence(root_q, _apply_many(step, (np.exp,))[0])
+        Q[active] = _congruence(root_q, _apply_many(step, (np.exp,), positive=False)[0])
         n_iter[active] += 1
         active = active[np.sqrt(np.sum(step * step, axis=(-2, -1))) >= tol]
     if active.size:
@@ -802,7 +737,7 @@ def _conditional_cov(
     cov = params.covariances
     root_q, inv_root_q = _sqrt_invsqrt(Q, "estimate")
     P = _congruence(inv_roots, Q[:, None])
-    sqrt_p, log_p = _apply_many(P, (np.sqrt, np.log))
+    sqrt_p, log_p = _apply_many(P, (np.sqrt, np.log), positive=False)
     R = inv_root_q[:, None] @ roots @ sqrt_p
     L = congruence_matrix(R)
     m = Q.shape[-1]

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -286,3 +287,132 @@ def congruence_scalar(
     u11, u12 = p * e11 + q * e12, p * e12 + q * e22
     u21, u22 = q * e11 + t * e12, q * e12 + t * e22
     return u11 * p + u12 * q, u11 * q + u12 * t, u21 * q + u22 * t
+
+
+# ---------------------------------------------------------------------------
+# Pauli coordinates (the DMP's 2x2 rollout kernels)
+#
+# A symmetric ``A = a0 I + az sz + ax sx`` (``sz = diag(1, -1)``,
+# ``sx = [[0, 1], [1, 0]]``) has eigenvalues ``a0 -+ |a|`` and
+# ``f(A) = (f_+ + f_-)/2 I + (f_+ - f_-)/(2 |a|) a.s``; two matrices
+# ``P = p0 I + p u.s`` and ``E = e0 I + e.s`` with a unit ``u`` give
+# ``P E P = ((p0^2 + p^2) e0 + 2 p0 p u.e) I + ((p0^2 - p^2) e + 2 p (p0 e0
+# + p u.e) u).s``, and for ``P = Y^{+-1/2}`` the scalars ``p0^2 +- p^2`` and
+# ``2 p0 p`` are rational in the eigenvalues of ``Y`` and ``sqrt(det Y)``.
+# The kernels take an ``ops`` class (:class:`ScalarOps` on floats,
+# :class:`ArrayOps` on arrays) so one arithmetic serves both. They form
+# ``det Y = (y0 + |y|)(y0 - |y|)`` directly: accurate while ``cond Y`` stays
+# well below ``1 / sqrt(eps)`` (about 1e8), the range of DMP states in the
+# base frame (see "Numerical range" in docs/conventions.md).
+# ---------------------------------------------------------------------------
+
+
+def pauli(sym: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Coordinates ``(c0, cz, cx)`` of ``[[c0 + cz, cx], [cx, c0 - cz]]``."""
+    a, b, d = sym[..., 0, 0], sym[..., 0, 1], sym[..., 1, 1]
+    return np.stack([0.5 * (a + d), 0.5 * (a - d), b], axis=-1)
+
+
+def from_pauli(c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of :func:`pauli`."""
+    out = np.empty(c.shape[:-1] + (2, 2))
+    out[..., 0, 0] = c[..., 0] + c[..., 1]
+    out[..., 1, 1] = c[..., 0] - c[..., 1]
+    out[..., 0, 1] = out[..., 1, 0] = c[..., 2]
+    return out
+
+
+#: Pauli coordinates of ``mat(v)`` for a 2x2 Mandel vector ``v`` (row-vector map).
+MANDEL_TO_PAULI = np.array([[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0 / math.sqrt(2.0)]])
+PAULI_TO_MANDEL = np.linalg.inv(MANDEL_TO_PAULI)
+
+
+class ScalarOps:
+    """Elementary functions of the 2x2 kernels on Python floats (the fast path
+    for one rollout: numpy's per-call overhead dominates on one 2x2 matrix)."""
+
+    sqrt, log, exp, hypot = math.sqrt, math.log, math.exp, math.hypot
+
+    @staticmethod
+    def unit(yz: float, yx: float, r: float) -> tuple[float, float]:
+        return (yz / r, yx / r) if r > 0.0 else (1.0, 0.0)
+
+    @staticmethod
+    def atanh_ratio(rm: float, m0: float) -> float:
+        return math.atanh(rm / m0) / rm if rm > 0.0 else 1.0 / m0
+
+    @staticmethod
+    def sinh_ratio(xh: float, xl: float, re: float) -> float:
+        return 0.5 * (xh - xl) / re if re > 0.0 else xh
+
+
+class ArrayOps:
+    """The same functions on numpy arrays (a batch of 2x2 matrices); a matrix
+    that is not SPD shows as NaN, checked by the caller (the scalar
+    functions raise ``ValueError`` or ``ZeroDivisionError`` instead)."""
+
+    sqrt, log, exp, hypot = np.sqrt, np.log, np.exp, np.hypot
+
+    @staticmethod
+    def unit(yz: NDArray, yx: NDArray, r: NDArray) -> tuple[NDArray, NDArray]:
+        positive = r > 0.0
+        safe = np.where(positive, r, 1.0)
+        return np.where(positive, yz / safe, 1.0), np.where(positive, yx / safe, 0.0)
+
+    @staticmethod
+    def atanh_ratio(rm: NDArray, m0: NDArray) -> NDArray:
+        positive = rm > 0.0
+        return np.where(positive, np.arctanh(rm / m0) / np.where(positive, rm, 1.0), 1.0 / m0)
+
+    @staticmethod
+    def sinh_ratio(xh: NDArray, xl: NDArray, re: NDArray) -> NDArray:
+        positive = re > 0.0
+        return np.where(positive, 0.5 * (xh - xl) / np.where(positive, re, 1.0), xh)
+
+
+def whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
+    """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` in Pauli coordinates.
+
+    Returns its coordinates ``(h, lz, lx)`` and the structure
+    ``(r, cu, su, sqrt(det Y))`` of ``Y``, which the Exp step reuses.
+    """
+    y0, yz, yx = y
+    g0, gz, gx = g
+    # eigen-structure of Y: eigenvalues y0 -+ r along the unit u = (cu, su)
+    r = ops.hypot(yz, yx)
+    cu, su = ops.unit(yz, yx, r)
+    det = (y0 + r) * (y0 - r)
+    sq = ops.sqrt(det)
+    # M = Y^{-1/2} G Y^{-1/2}
+    ug = cu * gz + su * gx
+    inv_det = 1.0 / det
+    m0 = (y0 * g0 - r * ug) * inv_det
+    tm = ((y0 - sq) * ug - r * g0) * inv_det
+    mz = gz / sq + tm * cu
+    mx = gx / sq + tm * su
+    # logm(M) = h I + kr (mz, mx).s
+    rm = ops.hypot(mz, mx)
+    h = 0.5 * (ops.log(m0 + rm) + ops.log(m0 - rm))
+    kr = ops.atanh_ratio(rm, m0)
+    return (h, kr * mz, kr * mx), (r, cu, su, sq)
+
+
+def sqrt_congruence_exp_pauli(y0: Any, structure: tuple, w: tuple, ops: type) -> tuple:
+    """:math:`Y^{1/2} \\mathrm{expm}(W) Y^{1/2}` in Pauli coordinates.
+
+    ``structure`` is the ``(r, cu, su, sqrt(det Y))`` of ``Y`` from
+    :func:`whitened_log_pauli` and ``y0`` its first coordinate; ``w`` the
+    coordinates of ``W``. With :math:`\\mathrm{expm}(W) = e_0 I + e \\cdot s`
+    (``e0 = e^{w0} cosh|w|``, ``e = e^{w0} sinh|w| / |w| w``), the product
+    formula of the section docstring gives the result.
+    """
+    r, cu, su, sq = structure
+    w0, wz, wx = w
+    re = ops.hypot(wz, wx)
+    xh, xl = ops.exp(w0 + re), ops.exp(w0 - re)
+    e0 = 0.5 * (xh + xl)
+    ke = ops.sinh_ratio(xh, xl, re)
+    ez, ex = ke * wz, ke * wx
+    ue = cu * ez + su * ex
+    tp = r * e0 + (y0 - sq) * ue
+    return (y0 * e0 + r * ue, sq * ez + tp * cu, sq * ex + tp * su)

@@ -39,6 +39,7 @@ __all__ = [
     "geodesic",
     "vec",
     "mat",
+    "congruence_matrix",
     "log_euclidean",
     "jbld",
     "affine_invariant",
@@ -859,6 +860,35 @@ def _mat(v: NDArray[np.float64], m: int) -> NDArray[np.float64]:
     out[..., row, col] = scaled
     out[..., col, row] = scaled
     return out
+
+
+def congruence_matrix(a: ArrayLike) -> NDArray[np.float64]:
+    """Matrix of the congruence :math:`S \\mapsto A S A^T` in Mandel coordinates.
+
+    .. math:: \\mathrm{vec}(A S A^T) = L(A)\\, \\mathrm{vec}(S)
+
+    With :math:`A = M^{1/2}` it takes the whitened coordinates of a tangent
+    vector at ``M``, :math:`\\mathrm{vec}(M^{-1/2} V M^{-1/2})`, to the plain
+    ones :math:`\\mathrm{vec}(V)` (see "Whitened tangent coordinates" in
+    docs/conventions.md); with an orthogonal ``A`` it transports covariances
+    (:math:`\\Sigma \\mapsto L \\Sigma L^T`).
+
+    Parameters
+    ----------
+    a : array_like, shape (..., m, m)
+        Any real square matrices.
+
+    Returns
+    -------
+    ndarray, shape (..., n, n)
+        With ``n = m (m + 1) / 2``; orthogonal when ``a`` is.
+    """
+    a = _as_square(a, "a")
+    m = a.shape[-1]
+    n = m * (m + 1) // 2
+    basis = _mat(np.eye(n), m)  # basis[j] = mat(e_j)
+    images = a[..., None, :, :] @ basis @ np.swapaxes(a, -1, -2)[..., None, :, :]
+    return np.swapaxes(_vec(images), -1, -2)
 
 
 # ---------------------------------------------------------------------------

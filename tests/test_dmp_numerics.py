@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from methods import _dmp_numerics as nx
+from spd_envs import _spd2
 from spd_envs import manifold as mf
 from spd_envs.demos import rotating_stiffness
 
@@ -369,8 +370,8 @@ def test_scalar_and_vectorized_kernels_agree_on_random_input(seed, m, cond, s):
 def test_batched_2x2_kernel_equals_the_scalar_kernel():
     """The array form of the 2x2 step gives each rollout of the scalar form."""
     rng = np.random.default_rng(12)
-    y0 = nx._pauli(mf.random_spd(2, 4, rng=rng, cond=3.0))
-    goals = nx._pauli(mf.random_spd(2, (30, 4), rng=rng, cond=3.0))
+    y0 = _spd2.pauli(mf.random_spd(2, 4, rng=rng, cond=3.0))
+    goals = _spd2.pauli(mf.random_spd(2, (30, 4), rng=rng, cond=3.0))
     forcing = rng.standard_normal((30, 3))
     z0 = rng.standard_normal((4, 3))
     s = np.full(30, 0.01)

@@ -258,6 +258,18 @@ def eigh_scalar(a: float, b: float, d: float) -> tuple[float, float, float, floa
     return lo, hi, math.cos(theta), math.sin(theta)
 
 
+def function_scalar(
+    f_lo: float, f_hi: float, c: float, s: float
+) -> tuple[float, float, float]:
+    """Entries ``(y11, y12, y22)`` of ``f(X) = f_hi u u^T + f_lo u' u'^T``.
+
+    For the eigenvector ``u = (c, s)`` of the larger eigenvalue from
+    :func:`eigh_scalar` (``u' = (-s, c)``).
+    """
+    c2, s2, cs = c * c, s * s, c * s
+    return f_hi * c2 + f_lo * s2, (f_hi - f_lo) * cs, f_hi * s2 + f_lo * c2
+
+
 def expm_scalar(w11: float, w12: float, w22: float) -> tuple[float, float, float]:
     """Entries ``(e11, e12, e22)`` of the exponential of a symmetric 2x2.
 

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.manifold import check_spd
+from spd_envs.manifold import _real_array, check_spd
 
 __all__ = ["Demonstration", "check_times"]
 
@@ -27,8 +27,10 @@ def check_times(t: ArrayLike, name: str = "t") -> NDArray[np.float64]:
         Naming ``name`` and the first offending sample.
     """
     try:
-        arr = np.asarray(t, dtype=np.float64)
-    except (TypeError, ValueError):
+        arr = _real_array(t, name)
+    except ValueError as exc:
+        if "must be real;" in str(exc):
+            raise
         raise ValueError(f"{name} must be a 1-d array of times; found {t!r}") from None
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"{name} must have shape (T,) with T >= 1; found shape {arr.shape}")
@@ -49,7 +51,7 @@ def _optional_series(
 ) -> NDArray[np.float64] | None:
     if value is None:
         return None
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _real_array(value, name)
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[0] != n_samples:
@@ -93,7 +95,7 @@ class Demonstration:
 
     def __post_init__(self) -> None:
         t = check_times(self.t, "t")
-        X = np.asarray(self.X, dtype=np.float64)
+        X = _real_array(self.X, "X")
         if X.ndim != 3:
             raise ValueError(f"X must have shape (T, m, m); found shape {X.shape}")
         if X.shape[0] != t.size:

@@ -14,9 +14,10 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._spd2 import function_scalar
 from spd_envs.demonstration import Demonstration
 from spd_envs.forces import ForceLike, make_force
-from spd_envs.manifold import _apply, check_spd
+from spd_envs.manifold import _apply, _real_array, check_spd
 from spd_envs.spaces import SPDSpace
 
 __all__ = [
@@ -195,7 +196,7 @@ def msd_step(
     m = k.shape[0]
     vectors = []
     for name, value in (("displacement", displacement), ("velocity", velocity), ("force", force)):
-        arr = np.asarray(value, dtype=np.float64)
+        arr = _real_array(value, name)
         if arr.shape != (m,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be a finite ({m},) array; found {value!r}")
         vectors.append(arr)
@@ -284,7 +285,7 @@ def _parse_damping(
         return None, None
     if np.isscalar(damping):
         return _non_negative(damping, "damping"), None
-    d = np.asarray(damping, dtype=np.float64)
+    d = _real_array(damping, "damping")
     if d.shape != (m, m) or not np.all(np.isfinite(d)):
         raise ValueError(
             f"damping must be None (tied to the stiffness), a number >= 0 or a finite "
@@ -471,7 +472,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         if rest_position is None:
             self.rest_position = np.zeros(m)
         else:
-            self.rest_position = np.array(rest_position, dtype=np.float64)
+            self.rest_position = np.array(_real_array(rest_position, "rest_position"))
             if self.rest_position.shape != (m,) or not np.all(np.isfinite(self.rest_position)):
                 raise ValueError(
                     f"rest_position must be a finite ({m},) array; found {rest_position!r}"
@@ -543,7 +544,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             )
         state = {}
         for key, default in (("position", self.rest_position), ("velocity", np.zeros(m))):
-            value = np.array(options.get(key, default), dtype=np.float64)
+            value = np.array(_real_array(options.get(key, default), f"options[{key!r}]"))
             if value.shape != (m,) or not np.all(np.isfinite(value)):
                 raise ValueError(f"options[{key!r}] must be a finite ({m},) array; found {value!r}")
             state[key] = value
@@ -611,18 +612,26 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         }
         reward = reward_impedance
         if self._reference_rows is not None:
-            log_w = [math.log(lam) for lam in w]
-            ref = self._reference_rows[k]
-            total = 0.0
-            for i in range(m):
-                for j in range(m):
-                    log_ij = sum(lw * u[i] * u[j] for lw, u in zip(log_w, vecs))
-                    total += (log_ij - ref[i * m + j]) ** 2
-            distance = math.sqrt(total)
+            distance = self._reference_distance(w, vecs, k)
             info["reference_distance"] = distance
             info["reward_reference"] = reward = -distance
         truncated = self._step >= self.horizon
         return self._get_obs(), reward, False, truncated, info
+
+    def _reference_distance(self, w: list[float], vecs: list[list[float]], k: int) -> float:
+        """Log-Euclidean distance :math:`\\|\\log K - \\log K^{ref}_k\\|_F` of the action.
+
+        From the action's eigendecomposition: the closed form of
+        :mod:`spd_envs._spd2` on floats for 2x2 (a step costs tens of
+        microseconds, numpy calls several each), ``V log(W) V^T`` otherwise.
+        """
+        if self.dim == 2:
+            (c, s) = vecs[1]
+            l11, l12, l22 = function_scalar(math.log(w[0]), math.log(w[1]), c, s)
+            r11, r12, _, r22 = self._reference_rows[k]
+            return math.sqrt((l11 - r11) ** 2 + 2.0 * (l12 - r12) ** 2 + (l22 - r22) ** 2)
+        log_k = _from_lists(np.log(w).tolist(), vecs)
+        return float(np.linalg.norm(log_k - self._reference_log[k]))
 
     def _get_obs(self) -> NDArray[np.float64]:
         return np.array(

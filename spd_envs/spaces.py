@@ -18,7 +18,8 @@ from gymnasium import spaces
 from gymnasium.spaces import utils as space_utils
 from numpy.typing import NDArray
 
-from spd_envs.manifold import SYMMETRY_RTOL, _mandel_indices
+from spd_envs._spd2 import eigh_scalar
+from spd_envs.manifold import SYMMETRY_RTOL, _mandel_indices, _real_array
 
 __all__ = ["SPDSpace"]
 
@@ -149,10 +150,7 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
             "(wrap the environment in spd_envs.wrappers.ProjectAction to project "
             "actions onto the space, or use spd_envs.wrappers.TangentAction)"
         )
-        try:
-            arr = np.asarray(x, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name} must be a real ({m}, {m}) array; {exc}") from None
+        arr = _real_array(x, name)
         if arr.shape != (m, m):
             raise ValueError(
                 f"{name} must be a ({m}, {m}) stiffness matrix; found shape {arr.shape}"
@@ -185,10 +183,8 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
     def eig_lists(self, x: Any, name: str = "action") -> tuple[list[float], list[list[float]]]:
         """:meth:`eig` as plain lists: ascending eigenvalues, eigenvectors as rows.
 
-        The environment's fast path: checks on plain floats, and a closed form
-        for ``m = 2`` (the eigenvalues
-        :math:`(a + d)/2 \\mp \\sqrt{((a - d)/2)^2 + b^2}`, the major axis at
-        angle :math:`\\tfrac12 \\operatorname{atan2}(b, (a - d)/2)`), and the
+        The environment's fast path: checks on plain floats, and the closed
+        form :func:`spd_envs._spd2.eigh_scalar` for ``m = 2``, and the
         detailed errors of :meth:`eig` for any invalid input.
         """
         m = self.m
@@ -215,13 +211,8 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
             return None
         if abs(k12 - k21) > SYMMETRY_RTOL * max(abs(k11), abs(k12), abs(k21), abs(k22)):
             return None
-        b = 0.5 * (k12 + k21)
-        half = 0.5 * (k11 - k22)
-        mean = 0.5 * (k11 + k22)
-        r = math.hypot(half, b)
-        theta = 0.5 * math.atan2(b, half)
-        c, s = math.cos(theta), math.sin(theta)
-        return [mean - r, mean + r], [[-s, c], [c, s]]
+        lo, hi, c, s = eigh_scalar(k11, 0.5 * (k12 + k21), k22)
+        return [lo, hi], [[-s, c], [c, s]]
 
     @staticmethod
     def _eig_any(x: NDArray[Any]) -> tuple[list[float], list[list[float]]] | None:
@@ -244,7 +235,8 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
         return self.eig(x, name)[0]
 
     def contains(self, x: Any) -> bool:
-        """Whether ``x`` is an ``(m, m)`` symmetric matrix with eigenvalues in bounds."""
+        """Whether ``x`` is a real ``(m, m)`` symmetric matrix with eigenvalues in bounds
+        (complex arrays are not contained, even with a zero imaginary part)."""
         try:
             self.eig(x)
         except ValueError:
@@ -267,7 +259,7 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
             On a wrong shape or non-finite entries (nothing to project).
         """
         m = self.m
-        arr = np.asarray(x, dtype=np.float64)
+        arr = _real_array(x, name)
         if arr.shape != (m, m):
             raise ValueError(f"{name} must have shape ({m}, {m}); found shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -306,13 +298,13 @@ def _flatdim_spd(space: SPDSpace) -> int:
 @space_utils.flatten.register(SPDSpace)
 def _flatten_spd(space: SPDSpace, x: NDArray[np.float64]) -> NDArray[np.float64]:
     row, col, weight = _mandel_indices(space.m)
-    return np.asarray(x, dtype=np.float64)[row, col] * weight
+    return _real_array(x, "x")[row, col] * weight
 
 
 @space_utils.unflatten.register(SPDSpace)
 def _unflatten_spd(space: SPDSpace, x: NDArray[Any]) -> NDArray[np.float64]:
     row, col, weight = _mandel_indices(space.m)
-    flat = np.asarray(x, dtype=np.float64)
+    flat = _real_array(x, "x")
     if flat.shape != (space.n,):
         raise ValueError(
             f"x must be a Mandel vector of shape ({space.n},) for {space!r}; found {flat.shape}"

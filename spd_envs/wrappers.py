@@ -18,10 +18,16 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.manifold import _apply, _congruence, _mandel_indices, check_spd
+from spd_envs._spd2 import congruence_scalar, expm_scalar
+from spd_envs.manifold import _apply, _congruence, _mandel_indices, _real_array, check_spd
 from spd_envs.spaces import SPDSpace
 
 __all__ = ["TangentAction", "ProjectAction", "safe_tangent_scale"]
+
+#: Round-off accepted beyond the Box, in ulps of 1: gymnasium's RescaleAction
+#: maps the bounds of its own Box onto ``[-1, 1]`` with an error of an ulp or two.
+_BOX_ULPS = 4
+_BOX_LIMIT = 1.0 + _BOX_ULPS * np.finfo(float).eps
 
 
 def _spd_action_space(env: gym.Env) -> SPDSpace:
@@ -83,7 +89,10 @@ class TangentAction(
     action a valid stiffness; with the default base, the geometric mean of
     the bounds times the identity, the corners of the Box reach the bounds.
     This is the action PPO or SAC can emit. Actions outside the Box raise a
-    ``ValueError`` (RL libraries clip to the Box before stepping).
+    ``ValueError`` (RL libraries clip to the Box before stepping), except for
+    a round-off of up to 4 ulps (``|a| <= 1 + 4 eps``, what rescaling
+    wrappers such as ``gymnasium.wrappers.RescaleAction`` produce), which is
+    taken as the Box boundary.
 
     Parameters
     ----------
@@ -139,7 +148,7 @@ class TangentAction(
         ValueError
             If ``a`` has the wrong shape, is not finite or leaves ``[-1, 1]``.
         """
-        a = np.asarray(action, dtype=np.float64)
+        a = _real_array(action, "action")
         n = self.action_space.shape[0]
         if a.shape != (n,):
             raise ValueError(f"action must have shape ({n},); found shape {a.shape}")
@@ -147,11 +156,15 @@ class TangentAction(
         if not all(map(math.isfinite, values)):
             raise ValueError(f"action must be finite; found {values!r}")
         largest = max(map(abs, values))
-        if largest > 1.0:
+        if largest > _BOX_LIMIT:
             raise ValueError(
-                f"action must lie in [-1, 1]; found max |a| = {largest:.6g} "
-                "(clip it to the Box, as RL libraries do)"
+                f"action must lie in [-1, 1] (up to {_BOX_ULPS} ulps of round-off); found "
+                f"max |a| = {largest!r} (clip it to the Box, as RL libraries do)"
             )
+        if largest > 1.0:
+            # round-off of a rescaling wrapper: the Box corner it was meant to be
+            values = [min(1.0, max(-1.0, v)) for v in values]
+            a = np.array(values)
         if self._m == 2:
             return self._action2(values)
         w = np.empty((self._m, self._m))
@@ -161,24 +174,12 @@ class TangentAction(
         return _congruence(self._root, _apply(w, np.exp, positive=False))
 
     def _action2(self, values: list[float]) -> NDArray[np.float64]:
-        """2x2 closed form: :math:`\\exp(W) = e^{\\mu} (\\cosh r\\, I +
-        \\tfrac{\\sinh r}{r} (W - \\mu I))`, :math:`\\mu = \\mathrm{tr} W / 2`,
-        :math:`r = \\sqrt{((w_{11} - w_{22}) / 2)^2 + w_{12}^2}`; then ``R E R``."""
+        """The 2x2 closed form of :meth:`action` on floats (:mod:`spd_envs._spd2`)."""
         s = self.scale
-        w11, w22, w12 = s * values[0], s * values[1], s * values[2] / math.sqrt(2.0)
-        mu = 0.5 * (w11 + w22)
-        half = 0.5 * (w11 - w22)
-        r = math.hypot(half, w12)
-        scale = math.exp(mu)
-        ch = scale * math.cosh(r)
-        sh = scale * (math.sinh(r) / r if r > 0.0 else 1.0)
-        e11, e22, e12 = ch + sh * half, ch - sh * half, sh * w12
+        e11, e12, e22 = expm_scalar(s * values[0], s * values[2] / math.sqrt(2.0), s * values[1])
         (p, q), (_, t) = self._root_rows
-        # R E R with R = [[p, q], [q, t]] symmetric.
-        u11, u12 = p * e11 + q * e12, p * e12 + q * e22
-        u21, u22 = q * e11 + t * e12, q * e12 + t * e22
-        k12 = u11 * q + u12 * t
-        return np.array([[u11 * p + u12 * q, k12], [k12, u21 * q + u22 * t]])
+        k11, k12, k22 = congruence_scalar(p, q, t, e11, e12, e22)
+        return np.array([[k11, k12], [k12, k22]])
 
     def reverse_action(self, action: ArrayLike) -> NDArray[np.float64]:
         """The Box coordinates of a stiffness (they may leave ``[-1, 1]``).
@@ -212,7 +213,7 @@ class ProjectAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: ArrayLike) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Step with the projected action; report the projection distance in ``info``."""
         projected = self._spd.project(action)
-        distance = float(np.linalg.norm(np.asarray(action, dtype=np.float64) - projected))
+        distance = float(np.linalg.norm(_real_array(action, "action") - projected))
         obs, reward, terminated, truncated, info = self.env.step(projected)
         info = dict(info)
         info["action_projection"] = distance

@@ -57,6 +57,11 @@ Metric = Literal["log_euclidean", "jbld", "affine_invariant"]
 #: Relative tolerance on ``|x - x^T|`` (scaled by ``max |x|``) for symmetry.
 SYMMETRY_RTOL = 1e-8
 
+#: Largest condition number :func:`random_spd` draws: every draw is then SPD
+#: (the rounding of ``Q diag(w) Q^T`` is ~``m eps cond`` relative to the
+#: smallest eigenvalue).
+MAX_RANDOM_COND = 1e14
+
 
 class ConvergenceWarning(UserWarning):
     """An iterative geometric algorithm stopped at ``max_iter`` before ``tol``."""
@@ -143,6 +148,7 @@ def check_symmetric(
     ValueError
         If ``x`` is not square, holds NaN or inf, or is not symmetric.
     """
+    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
     arr = _as_square(x, name)
     asym, scale = _asymmetry(arr)
     scale = np.maximum(scale, np.finfo(float).tiny)
@@ -217,6 +223,7 @@ def is_spd(x: ArrayLike, *, rtol: float = SYMMETRY_RTOL) -> NDArray[np.bool_] | 
     -------
     bool or ndarray of bool, shape (...)
     """
+    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
     arr = _real_array(x, "x")
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(f"x must have shape (..., m, m); found shape {arr.shape}")
@@ -257,10 +264,22 @@ def project_spd(x: ArrayLike, min_eig: float = 1e-8) -> NDArray[np.float64]:
     return _apply(sym, lambda w: np.maximum(w, min_eig), positive=False)
 
 
+def _real_scalar(value: float, name: str, *, lower: float, strict: bool) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite real > (>=) ``lower``."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+    if ok:
+        number = float(value)
+        ok = np.isfinite(number) and (number > lower if strict else number >= lower)
+    if not ok:
+        relation = ">" if strict else ">="
+        raise ValueError(f"{name} must be a finite number {relation} {lower:g}; found {value!r}")
+    return number
+
+
 def _positive_scalar(value: float, name: str) -> float:
-    if not np.isscalar(value) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
-    return float(value)
+    return _real_scalar(value, name, lower=0.0, strict=True)
 
 
 # ---------------------------------------------------------------------------
@@ -1229,19 +1248,31 @@ def random_spd(
     rng : numpy.random.Generator or int, optional
         Generator or seed; every draw comes from it.
     cond : float
-        Condition number, >= 1.
+        Condition number, in ``[1, 1e14]`` (:data:`MAX_RANDOM_COND`).
     scale : float
-        Smallest eigenvalue, > 0.
+        Smallest eigenvalue, > 0, with ``scale * cond`` finite.
 
     Returns
     -------
     ndarray, shape (*size, m, m)
     """
-    if not isinstance(m, (int, np.integer)) or m < 1:
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
         raise ValueError(f"m must be an integer >= 1; found {m!r}")
-    if not np.isfinite(cond) or cond < 1:
-        raise ValueError(f"cond must be a finite number >= 1; found {cond!r}")
+    cond_ok = isinstance(cond, (int, float, np.integer, np.floating)) and not isinstance(
+        cond, (bool, np.bool_)
+    )
+    if not cond_ok or not 1 <= float(cond) <= MAX_RANDOM_COND:
+        raise ValueError(
+            f"cond must be a number in [1, {MAX_RANDOM_COND:g}]; found {cond!r} (beyond about "
+            "1e15 the rounding of Q diag(w) Q^T loses the smallest eigenvalue and the draw "
+            "need not be positive definite)"
+        )
     _positive_scalar(scale, "scale")
+    if not np.isfinite(float(scale) * float(cond) * m):
+        raise ValueError(
+            f"scale * cond must stay below the float64 range; found scale={scale!r}, "
+            f"cond={cond!r}: the largest eigenvalue overflows (use a smaller scale)"
+        )
     gen = np.random.default_rng(rng)
     batch = () if size is None else (size,) if np.isscalar(size) else tuple(size)
     gauss = gen.standard_normal(batch + (m, m))

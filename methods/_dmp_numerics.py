@@ -2,8 +2,10 @@
 
 The canonical system, the radial basis functions, the forcing-term
 regression and one integration step of the transformation system of
-Section III of Abu-Dakka & Kyrki (ICRA 2020), with the conventions E1-E7 of
-``PAPER_NOTES.md``. :class:`methods.SPDDMP` only holds parameters and state
+Section III of Abu-Dakka & Kyrki (ICRA 2020), with the departures from the
+paper's text described in docs/conventions.md ("State velocity", "Forcing
+term scaling", "Goal filter", "Phase", "Discretization", "Whitened tangent
+coordinates"). :class:`methods.SPDDMP` only holds parameters and state
 and calls these functions.
 
 **The frame.** The paper expresses velocities, goal terms and forcing terms
@@ -21,7 +23,8 @@ the base is the identity. There the operations of the paper collapse to
 
 because :math:`B_{I \\to Y}(V) = Y^{1/2} V Y^{1/2}`. A tangent vector
 :math:`V` at :math:`X_1` appears in the frame as :math:`W V W`, whose Mandel
-vector is the whitened coordinate of E7. Every step therefore costs one
+vector is its whitened coordinate (see "Whitened tangent coordinates" in
+docs/conventions.md). Every step therefore costs one
 square root of the state and two spectral functions, and the result is the
 paper's step :math:`X \\leftarrow \\mathrm{Exp}_X(B_{X_1 \\to X}(mat(z))\\,
 \\delta t / \\tau)` exactly (checked against the public functions of
@@ -86,7 +89,8 @@ def phase(t: ArrayLike, *, tau: float, alpha_x: float, t0: float = 0.0) -> NDArr
     .. math:: \\tau \\dot x = -\\alpha_x x,\\quad x(t_0) = 1
               \\;\\Rightarrow\\; x(t) = \\exp(-\\alpha_x (t - t_0) / \\tau)
 
-    The same function serves fitting and reproduction (E5), so the forcing
+    The same function serves fitting and reproduction (see "Phase" in
+    docs/conventions.md), so the forcing
     term sees the same phase at the same time in both.
 
     Parameters
@@ -215,7 +219,7 @@ def ridge_weights(
     .. math:: W = (\\Phi^T \\Phi + \\lambda I)^{-1} \\Phi^T F
 
     With one design matrix for all coordinates the solution is linear in the
-    targets, so a linear change of tangent coordinates (the whitening of E7)
+    targets, so a linear change of tangent coordinates (the whitening)
     changes the weights by the same map and leaves the forcing term as a
     tangent vector unchanged.
 
@@ -344,9 +348,11 @@ def forcing_targets(
     alpha_z: float,
     beta_z: float,
 ) -> NDArray[np.float64]:
-    """Forcing-term targets consistent with :func:`integration_step` (E1, E6).
+    """Forcing-term targets consistent with :func:`integration_step`.
 
-    With the scaled velocity as state (E1) and the semi-implicit Euler step of
+    With the scaled velocity :math:`z = \\tau \\dot X` as state (see "State
+    velocity" and "Discretization" in docs/conventions.md) and the
+    semi-implicit Euler step of
     :func:`integration_step`, the demonstration is reproduced exactly when
 
     .. math::
@@ -408,7 +414,7 @@ def integration_step(
 
     with :math:`s = \\delta t / \\tau`: in the original coordinates,
     :math:`X' = \\mathrm{Exp}_X(B_{X_1 \\to X}(mat(z'))\\, \\delta t / \\tau)`
-    (eq. (15) with the state of E1). The square root of ``y`` serves both the
+    (eq. (15) with the scaled velocity as state). The square root of ``y`` serves both the
     goal term and the Exp map.
 
     Parameters
@@ -778,7 +784,7 @@ def geodesic_at(
 def goal_filter_fractions(c: ArrayLike) -> NDArray[np.float64]:
     """Fractions of the way to the new goal after each step of the goal filter.
 
-    The discrete goal filter of E3,
+    The discrete goal filter (see "Goal filter" in docs/conventions.md),
     :math:`g_{l+1} = \\mathrm{Exp}_{g_l}(c_l\\, \\mathrm{Log}_{g_l}(g_{new}))`
     with :math:`c_l = \\alpha_g \\delta t_l / \\tau`, keeps :math:`g` on the
     geodesic from the old goal to the new one; after steps

@@ -1,7 +1,7 @@
 """Demonstrations used by the paper's experiments.
 
 All the settings of the paper's demonstration live here, with their defaults;
-the paper gives none of them (see ``PAPER_NOTES.md``).
+the paper gives none of them, so each is a documented choice of this package.
 """
 
 from __future__ import annotations

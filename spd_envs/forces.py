@@ -6,8 +6,7 @@ same seed gives the same forces). The environment holds ``f(t_k)`` over the
 step ``[t_k, t_k + dt)`` (zero-order hold, as the stiffness).
 
 The paper excites the system with unspecified "external forces"; the default
-here is :class:`SmoothRandomForce` (see ``PAPER_NOTES.md``: the paper gives no
-force profile).
+here is :class:`SmoothRandomForce`, since the paper gives no force profile.
 """
 
 from __future__ import annotations

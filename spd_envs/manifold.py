@@ -10,8 +10,17 @@ Log/Exp maps and parallel transport use the affine-invariant metric
 ``log_map(base, point)`` is :math:`\\mathrm{Log}_{base}(point)`.
 
 Matrix functions of symmetric matrices are computed from one symmetric
-eigendecomposition (a closed form for ``m = 2``, :func:`numpy.linalg.eigh`
-otherwise) and the results are symmetrized.
+eigendecomposition (the closed forms of :mod:`spd_envs._spd2` for ``m = 2``,
+:func:`numpy.linalg.eigh` otherwise) and the results are symmetrized.
+
+Numerical range: every function accepts any finite input its validator
+accepts and returns finite values or raises a ``ValueError`` that says the
+result overflows (never NaN or inf). Inputs are rescaled by powers of two
+first (exact), so ``logm``, ``sqrtm``, ``log_map``, ``transport`` and the
+distances work across the whole float64 range; a whitened matrix
+:math:`A^{-1/2} B A^{-1/2}` of an SPD pair is never refused as indefinite,
+however ill-conditioned the pair (see "Numerical range" in
+docs/conventions.md). Complex input is refused, not cut to its real part.
 """
 
 from __future__ import annotations

@@ -53,12 +53,12 @@ _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitting constant
 
 def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array]:
     """``a, b, d`` divided by ``2**e`` with ``e`` such that ``max |.| < 1``, and ``e``."""
-    a = x[..., 0, 0]
-    b = 0.5 * x[..., 0, 1] + 0.5 * x[..., 1, 0]
-    d = x[..., 1, 1]
-    top = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(d))
+    a, b1, b2, d = x[..., 0, 0], x[..., 0, 1], x[..., 1, 0], x[..., 1, 1]
+    top = np.maximum(np.maximum(np.abs(a), np.abs(b1)), np.maximum(np.abs(b2), np.abs(d)))
     e = np.frexp(np.where(top > 0, top, 1.0))[1]
-    return np.ldexp(a, -e), np.ldexp(b, -e), np.ldexp(d, -e), e
+    # average after scaling: halving a subnormal entry would round it
+    b = 0.5 * (np.ldexp(b1, -e) + np.ldexp(b2, -e))
+    return np.ldexp(a, -e), b, np.ldexp(d, -e), e
 
 
 def _product_error(x: Array, y: Array, p: Array) -> Array:

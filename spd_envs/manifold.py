@@ -865,7 +865,7 @@ def mat(v: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
     """
-    arr = np.asarray(v, dtype=np.float64)
+    arr = _real_array(v, "v")
     if arr.ndim < 1:
         raise ValueError("v must have shape (..., n); found a scalar")
     n = arr.shape[-1]

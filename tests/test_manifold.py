@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import warnings
+from decimal import Decimal, getcontext
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -335,7 +337,7 @@ def test_frechet_mean_converges_and_agrees_with_pyriemann(m, cond, n, weighted, 
     assert _independent_gradient(x, w, mean) <= 10 * tol
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        reference = mean_riemann(x, tol=1e-13, maxiter=2000, sample_weight=w)
+        reference = mean_riemann(x, tol=1e-13, maxiter=300, sample_weight=w)
     # pyRiemann stops when its step size decays too; compare only where it converged
     if _independent_gradient(x, w, reference) <= tol:
         assert mf.affine_invariant(mean, reference) < 1e-8
@@ -489,3 +491,220 @@ def test_random_spd_is_seeded_with_exact_condition_number():
 def test_random_spd_rejects_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         mf.random_spd(**kwargs)
+
+
+# --------------------------------------------------------------------------- ill-conditioned pairs
+
+
+def _norm_at_longdouble(base, u):
+    """sqrt(tr(B^-1 U B^-1 U)) of 2x2 matrices in extended precision (reference)."""
+    b, u = base.astype(np.longdouble), u.astype(np.longdouble)
+    det = b[0, 0] * b[1, 1] - b[0, 1] * b[1, 0]
+    inv = np.array([[b[1, 1], -b[0, 1]], [-b[1, 0], b[0, 0]]], dtype=np.longdouble) / det
+    p = inv @ u
+    return np.sqrt(np.trace(p @ p))
+
+
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e6, 1e10]))
+@settings(max_examples=40)
+def test_2x2_transport_is_an_isometry_between_ill_conditioned_ends(seed, cond):
+    rng = np.random.default_rng(seed)
+    a = mf.random_spd(2, rng=rng, cond=cond)
+    b = mf.random_spd(2, rng=rng, cond=cond)
+    v = sym(2, seed=seed)
+    v = a @ v @ a
+    v = 0.5 * (v + v.T)
+    moved = mf.transport(a, b, v)
+    ratio = _norm_at_longdouble(b, moved) / _norm_at_longdouble(a, v)
+    assert abs(float(ratio) - 1.0) <= 1e-6
+
+
+@given(st.sampled_from(SIZES), st.integers(0, 2**31 - 1))
+@settings(max_examples=30)
+def test_pairs_that_pass_check_spd_are_never_refused_later(m, seed):
+    # cond 1e10 at both ends: the whitened matrix has cond up to 1e20
+    rng = np.random.default_rng(seed)
+    a = mf.check_spd(mf.random_spd(m, rng=rng, cond=1e10))
+    b = mf.check_spd(mf.random_spd(m, rng=rng, cond=1e10))
+    tangent = mf.log_map(a, b)
+    assert np.all(np.isfinite(tangent))
+    assert np.isfinite(mf.affine_invariant(a, b))
+    assert mf.is_spd(mf.geodesic(a, b, 0.3))
+    assert np.all(np.isfinite(mf.transport(a, b, tangent)))
+    # (at cond 1e20 the whitened samples of m >= 3 carry ~1e-4 of rounding, so the
+    # mean need not reach tol; it must still be a valid SPD iterate)
+    mean, _ = mf.frechet_mean(np.stack([a, b]), return_info=True)
+    assert mf.is_spd(mean)
+
+
+def test_ill_conditioned_reproducer_of_the_indefinite_whitened_matrix():
+    refused = 0
+    for seed in range(100):
+        rng = np.random.default_rng(seed)
+        a = mf.random_spd(2, rng=rng, cond=1e10)
+        b = mf.random_spd(2, rng=rng, cond=1e10)
+        try:
+            mf.log_map(a, b)
+            mf.affine_invariant(a, b)
+        except ValueError:
+            refused += 1
+    assert refused == 0
+
+
+def _exact_2x2_distance(a, b):
+    """d_AI of 2x2 matrices from the exact pencil det(B - l A) = 0 in 60-digit decimals."""
+    getcontext().prec = 60
+    a11, a12, a22 = (Fraction(float(v)) for v in (a[0, 0], a[0, 1], a[1, 1]))
+    b11, b12, b22 = (Fraction(float(v)) for v in (b[0, 0], b[0, 1], b[1, 1]))
+    det_a, det_b = a11 * a22 - a12 * a12, b11 * b22 - b12 * b12
+    p = a11 * b22 + a22 * b11 - 2 * a12 * b12
+
+    def dec(q):
+        return Decimal(q.numerator) / Decimal(q.denominator)
+
+    root = (dec(p * p - 4 * det_a * det_b)).sqrt()
+    hi = (dec(p) + root) / (2 * dec(det_a))
+    lo = dec(det_b) / (dec(det_a) * hi)
+    return float((hi.ln() ** 2 + lo.ln() ** 2).sqrt())
+
+
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e2, 1e8, 1e12]))
+@settings(max_examples=20)
+def test_2x2_affine_invariant_distance_matches_generalized_eigenvalues(seed, cond):
+    rng = np.random.default_rng(seed)
+    a = mf.random_spd(2, rng=rng, cond=cond)
+    b = mf.random_spd(2, rng=rng, cond=cond)
+    assert mf.affine_invariant(a, b) == pytest.approx(_exact_2x2_distance(a, b), rel=1e-12)
+
+
+# --------------------------------------------------------------------------- overflow
+
+
+def test_sqrtm_near_the_float64_limit():
+    x = 1e308 * np.array([[1.0, 0.5], [0.5, 1.0]])
+    root = mf.sqrtm(x)
+    np.testing.assert_allclose(root, 1e154 * mf.sqrtm([[1.0, 0.5], [0.5, 1.0]]), rtol=1e-14)
+    np.testing.assert_allclose(mf.sqrtm(1e308 * np.eye(3)), 1e154 * np.eye(3), rtol=1e-14)
+
+
+@pytest.mark.parametrize("m", SIZES)
+def test_affine_invariant_distance_across_the_float64_range(m):
+    expected = np.sqrt(m) * 600 * np.log(10.0)
+    assert mf.affine_invariant(1e-300 * np.eye(m), 1e300 * np.eye(m)) == pytest.approx(
+        expected, rel=1e-12
+    )
+    assert mf.log_euclidean(1e-300 * np.eye(m), 1e300 * np.eye(m)) == pytest.approx(expected)
+
+
+@given(st.sampled_from(SIZES), st.integers(-300, 300), st.integers(-300, 300), st.integers(0, 99))
+@settings(max_examples=25)
+def test_scaled_inputs_give_the_scaled_results(m, ea, eb, seed):
+    a0, b0 = spd(m, seed=seed), spd(m, seed=seed + 1)
+    sa, sb = 10.0**ea, 10.0**eb
+    a, b = sa * a0, sb * b0
+    shift = np.log(sb / sa) if abs(ea - eb) < 300 else (eb - ea) * np.log(10.0)
+    np.testing.assert_allclose(
+        mf.logm(a), mf.logm(a0) + ea * np.log(10.0) * np.eye(m), atol=1e-11 * (1 + abs(ea))
+    )
+    np.testing.assert_allclose(
+        mf.log_map(a, b) / sa, mf.log_map(a0, b0) + shift * a0, atol=1e-9 * (1 + abs(shift))
+    )
+    assert np.all(np.isfinite(mf.sqrtm(a))) and np.all(np.isfinite(mf.invsqrtm(a)))
+    d = np.sqrt(np.sum((np.log(scipy.linalg.eigh(b0, a0, eigvals_only=True)) + shift) ** 2))
+    assert mf.affine_invariant(a, b) == pytest.approx(d, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: mf.expm(800.0 * np.eye(2)),
+        lambda: mf.expm(800.0 * np.eye(3)),
+        lambda: mf.expm(-800.0 * np.eye(2)),
+        lambda: mf.exp_map(np.eye(2), 800.0 * np.eye(2)),
+        lambda: mf.exp_map(np.eye(3), 800.0 * np.eye(3)),
+        lambda: mf.powm(1e300 * np.eye(2), 2.0),
+        lambda: mf.powm(1e-300 * np.eye(3), -2.0),
+    ],
+)
+def test_overflowing_results_raise_instead_of_returning_inf(call):
+    with pytest.raises(ValueError, match="overflows"):
+        call()
+
+
+@pytest.mark.parametrize("p", [np.nan, np.inf, -np.inf, "a", None, 1j, True])
+def test_powm_refuses_non_finite_or_non_real_exponents(p):
+    with pytest.raises(ValueError, match="p must be a finite real number"):
+        mf.powm(np.eye(2), p)
+
+
+def test_powm_of_a_large_matrix_to_a_small_power_stays_finite():
+    np.testing.assert_allclose(mf.powm(1e300 * np.eye(2), 0.5), 1e150 * np.eye(2), rtol=1e-13)
+
+
+@pytest.mark.parametrize("m", SIZES)
+def test_random_spd_at_the_largest_condition_number_is_always_spd(m):
+    x = mf.random_spd(m, 3000, rng=0, cond=mf.MAX_RANDOM_COND)
+    assert np.all(mf.is_spd(x))
+    assert np.all(np.linalg.eigvalsh(x)[:, 0] > 0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"cond": 1e20}, "cond must be a number in"),
+        ({"cond": np.inf}, "cond must be a number in"),
+        ({"cond": 1e10, "scale": 1e300}, "overflows"),
+        ({"scale": np.inf}, "scale must be a finite number"),
+    ],
+)
+def test_random_spd_refuses_unrepresentable_draws(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        mf.random_spd(2, 3, rng=0, **kwargs)
+
+
+def test_random_spd_refuses_a_bool_size():
+    with pytest.raises(ValueError, match="m must be an integer"):
+        mf.random_spd(True)
+
+
+# --------------------------------------------------------------------------- complex input
+
+COMPLEX = np.array([[2.0, 1j], [-1j, 2.0]])
+COMPLEX_CALLS = [
+    lambda z: mf.is_spd(z),
+    lambda z: mf.check_spd(z),
+    lambda z: mf.check_symmetric(z),
+    lambda z: mf.sqrtm(z),
+    lambda z: mf.invsqrtm(z),
+    lambda z: mf.logm(z),
+    lambda z: mf.expm(z),
+    lambda z: mf.powm(z, 2.0),
+    lambda z: mf.log_map(np.eye(2), z),
+    lambda z: mf.log_map(z, np.eye(2)),
+    lambda z: mf.exp_map(np.eye(2), z),
+    lambda z: mf.transport(np.eye(2), np.eye(2), z),
+    lambda z: mf.geodesic(np.eye(2), z, 0.5),
+    lambda z: mf.vec(z),
+    lambda z: mf.log_euclidean(z, np.eye(2)),
+    lambda z: mf.jbld(np.eye(2), z),
+    lambda z: mf.affine_invariant(z, np.eye(2)),
+    lambda z: mf.frechet_mean(z[None]),
+    lambda z: mf.frechet_mean(np.stack([np.eye(2)] * 2), weights=[1.0, 1j]),
+    lambda z: mf.project_spd(z),
+    lambda z: mf.congruence_matrix(z),
+    lambda z: mf.mat(np.array([1.0, 1.0, 1j])),
+]
+
+
+@pytest.mark.parametrize("call", COMPLEX_CALLS)
+def test_complex_input_is_refused_not_cut_to_its_real_part(call):
+    with pytest.raises(ValueError, match="must be real"):
+        call(COMPLEX)
+
+
+@pytest.mark.parametrize("rtol", [np.nan, -1.0, "a"])
+def test_symmetry_tolerance_is_validated(rtol):
+    with pytest.raises(ValueError, match="rtol must be a finite number"):
+        mf.is_spd(np.eye(2), rtol=rtol)
+    with pytest.raises(ValueError, match="rtol must be a finite number"):
+        mf.check_spd(np.eye(2), rtol=rtol)

@@ -59,3 +59,14 @@ def test_check_times_names_the_argument(t, match):
     with pytest.raises(ValueError, match=match):
         check_times(t, "grid")
     np.testing.assert_array_equal(check_times([0, 1, 3]), [0.0, 1.0, 3.0])
+
+
+def test_complex_samples_and_times_are_refused():
+    t = np.linspace(0.0, 1.0, 3)
+    x = random_spd(2, 3, rng=0)
+    with pytest.raises(ValueError, match="X must be real"):
+        Demonstration(t, x + 0j)
+    with pytest.raises(ValueError, match="t must be real"):
+        Demonstration(t + 0j, x)
+    with pytest.raises(ValueError, match="positions must be real"):
+        Demonstration(t, x, positions=np.zeros((3, 2)) + 1j)

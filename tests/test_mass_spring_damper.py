@@ -357,3 +357,16 @@ def test_stiffness_property():
     k = np.array([[300.0, 80.0], [80.0, 150.0]])
     env.step(k)
     assert np.allclose(env.stiffness, k, rtol=1e-13)
+
+
+def test_complex_actions_and_options_are_refused():
+    env = MassSpringDamperEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="must be real"):
+        env.step(np.array([[200.0, 1j], [-1j, 200.0]]))
+    with pytest.raises(ValueError, match="must be real"):
+        env.step(200.0 * np.eye(2) + 0j)
+    with pytest.raises(ValueError, match="must be real"):
+        env.reset(options={"position": np.array([0.0, 1j])})
+    with pytest.raises(ValueError, match="must be real"):
+        MassSpringDamperEnv(reference=np.stack([200.0 * np.eye(2) + 0j] * 400))

@@ -194,3 +194,26 @@ def test_eig_lists_for_three_by_three():
         space.eig_lists(bad)
     with pytest.raises(ValueError, match="eigenvalues in"):
         space.eig_lists(200.0 * np.eye(3))
+
+
+def test_complex_matrices_are_not_in_the_space():
+    space = SPDSpace(2, 10.0, 1000.0)
+    z = np.array([[100.0, 1j], [-1j, 100.0]])
+    assert not space.contains(z)
+    assert not space.contains(100.0 * np.eye(2) + 0j)
+    with pytest.raises(ValueError, match="must be real"):
+        space.check(z)
+    with pytest.raises(ValueError, match="must be real"):
+        space.project(z)
+
+
+@given(st.integers(0, 2**31 - 1))
+@settings(max_examples=20)
+def test_eig_lists_closed_form_matches_eigh(seed):
+    space = SPDSpace(2, 10.0, 1000.0, seed=seed)
+    x = space.sample()
+    w, vecs = space.eig_lists(x)
+    ref_w, ref_v = np.linalg.eigh(x)
+    np.testing.assert_allclose(w, ref_w, rtol=1e-13)
+    for u, ref in zip(vecs, ref_v.T):
+        assert abs(abs(np.dot(u, ref)) - 1.0) < 1e-12

@@ -163,3 +163,39 @@ def test_project_action_passes_check_env():
         warnings.filterwarnings("ignore", message=UNWRAPPED_NOTICE)
         check_env(ProjectAction(gym.make(ENV_ID).unwrapped))
     assert isinstance(ProjectAction(MassSpringDamperEnv()).action_space, SPDSpace)
+
+
+def test_tangent_action_accepts_the_round_off_of_rescale_action():
+    # RescaleAction maps its Box (0.2, 0.9) onto [-1, 1] with an error of an ulp
+    inner = TangentAction(gym.make(ENV_ID))
+    rescaled = gym.wrappers.RescaleAction(inner, 0.2, 0.9)
+    rescaled.reset(seed=0)
+    for corner in corners(3):
+        high = np.where(corner > 0, 0.9, 0.2)
+        # what the wrapper hands down, round-off included
+        forwarded = rescaled.action(high)
+        assert np.max(np.abs(forwarded)) <= 1.0 + 4 * np.finfo(float).eps
+        rescaled.step(high)
+    over = np.array([1.0 + 2e-16, -1.0 - 2e-16, 0.0])
+    np.testing.assert_allclose(inner.action(over), inner.action(np.array([1.0, -1.0, 0.0])))
+
+
+def test_tangent_action_message_prints_the_value_with_all_its_digits():
+    env = TangentAction(gym.make(ENV_ID))
+    with pytest.raises(ValueError, match=r"max \|a\| = 1\.0000000001 "):
+        env.action(np.array([1.0000000001, 0.0, 0.0]))
+    with pytest.raises(ValueError, match=r"max \|a\| = 1\.000000000000001"):
+        env.action(np.array([0.0, 1.0 + 5 * np.finfo(float).eps, 0.0]))
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: TangentAction(gym.make(ENV_ID)).action(np.array([0.1j, 0.0, 0.0])),
+        lambda: TangentAction(gym.make(ENV_ID), base=300.0 * np.eye(2) + 0j),
+        lambda: ProjectAction(gym.make(ENV_ID)).step(np.eye(2) * (100 + 1e-9j)),
+    ],
+)
+def test_wrappers_refuse_complex_input(call):
+    with pytest.raises(ValueError, match="must be real"):
+        call()

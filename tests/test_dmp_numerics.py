@@ -391,3 +391,18 @@ def test_batched_2x2_rollout_reports_divergence():
     goals = np.stack([x[-1], x[0]])[None]
     with pytest.raises(ValueError, match="overflowed"):
         nx.rollout(np.stack([x[0], x[0]]), goals, forcing, np.full(19, 0.5), 64.0, 16.0)
+
+
+def test_multi_demonstration_fit_takes_the_converged_frechet_mean_of_the_starts():
+    # the starts of the frechet_mean reproducer: the unit Gauss-Newton step diverged here
+    from methods import SPDDMP
+    from spd_envs import Demonstration
+
+    starts = mf.random_spd(2, 30, rng=np.random.default_rng(2), cond=1e3)
+    t = np.linspace(0.0, 1.0, 20)
+    goal = 300.0 * np.eye(2)
+    demos = [Demonstration(t, mf.geodesic(x0, goal, t)) for x0 in starts]
+    dmp = SPDDMP().fit(demos)
+    gradient = mf.log_map(dmp.start_, starts).mean(axis=0)
+    root_inv = mf.invsqrtm(dmp.start_)
+    assert np.linalg.norm(root_inv @ gradient @ root_inv) < 1e-9

@@ -44,6 +44,7 @@ Array = NDArray[np.float64]
 Det = tuple[Array, Array]
 
 _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitting constant
+_CANCELLATION = 2.0**-10
 
 
 # ---------------------------------------------------------------------------
@@ -241,13 +242,18 @@ def eigh_scalar(a: float, b: float, d: float) -> tuple[float, float, float, floa
 
     The scalar form of :func:`eig` for finite entries of moderate size
     (no scaling: ``|entries|`` below ``1e150``), the smaller eigenvalue as
-    ``det / big`` with an error-free determinant.
+    ``det / big``; the determinant is error-free when ``a d - b^2`` cancels
+    more than 10 bits, so the smaller eigenvalue has a relative error below
+    about ``1000 eps`` at any condition number.
     """
     half = 0.5 * (a - d)
     mean = 0.5 * (a + d)
     r = math.hypot(half, b)
     p, q = a * d, b * b
-    dm = (p - q) + (_split_error(a, d, p) - _split_error(b, b, q))
+    dm = p - q
+    if abs(dm) < _CANCELLATION * abs(p):
+        # more than 10 bits cancel (cond above ~4000): the error-free determinant
+        dm += _split_error(a, d, p) - _split_error(b, b, q)
     if mean >= 0.0:
         hi = mean + r
         lo = dm / hi if hi != 0.0 else 0.0

@@ -105,7 +105,7 @@ def test_scalar_kernels_match_numpy(seed, size):
     np.testing.assert_allclose([[e11, e12], [e12, e22]], reference, rtol=1e-12, atol=atol)
     x = mf.random_spd(2, rng=rng, cond=1e4)
     lo, hi, c, s = _spd2.eigh_scalar(x[0, 0], x[0, 1], x[1, 1])
-    np.testing.assert_allclose([lo, hi], _spd2.eigvalsh(x), rtol=1e-14)
+    np.testing.assert_allclose([lo, hi], _spd2.eigvalsh(x), rtol=1e3 * np.finfo(float).eps)
     l11, l12, l22 = _spd2.function_scalar(math.log(lo), math.log(hi), c, s)
     np.testing.assert_allclose([[l11, l12], [l12, l22]], mf.logm(x), atol=1e-13)
     p = mf.sqrtm(mf.random_spd(2, rng=rng))

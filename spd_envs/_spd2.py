@@ -52,10 +52,21 @@ _CANCELLATION = 2.0**-10
 # ---------------------------------------------------------------------------
 
 
-def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array]:
-    """``a, b, d`` divided by ``2**e`` with ``e`` such that ``max |.| < 1``, and ``e``."""
+#: Entries within ``2**-_SAFE_EXP .. 2**_SAFE_EXP`` need no rescaling: nothing
+#: in :func:`eig` can overflow or lose bits to underflow.
+_SAFE_EXP = 400
+
+
+def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array | int]:
+    """``a, b, d`` divided by ``2**e`` with ``e`` such that ``max |.| < 1``, and ``e``.
+
+    ``e`` is 0 (no rescaling, the common case) when every matrix has its
+    largest entry within ``2**-400 .. 2**400``.
+    """
     a, b1, b2, d = x[..., 0, 0], x[..., 0, 1], x[..., 1, 0], x[..., 1, 1]
     top = np.maximum(np.maximum(np.abs(a), np.abs(b1)), np.maximum(np.abs(b2), np.abs(d)))
+    if np.all((top > 2.0**-_SAFE_EXP) & (top < 2.0**_SAFE_EXP)):
+        return a, 0.5 * (b1 + b2), d, 0
     e = np.frexp(np.where(top > 0, top, 1.0))[1]
     # average after scaling: halving a subnormal entry would round it
     b = 0.5 * (np.ldexp(b1, -e) + np.ldexp(b2, -e))
@@ -74,10 +85,18 @@ def _product_error(x: Array, y: Array, p: Array) -> Array:
 
 
 def _det_scaled(a: Array, b: Array, d: Array) -> Array:
-    """``a d - b^2`` to a few ulps (error-free products, then one rounding)."""
+    """``a d - b^2`` to a few ulps (error-free products, then one rounding).
+
+    The correction is evaluated only where more than 10 bits cancel.
+    """
     p = a * d
     q = b * b
-    return (p - q) + (_product_error(a, d, p) - _product_error(b, b, q))
+    dm = p - q
+    cancels = np.abs(dm) < _CANCELLATION * np.abs(p)
+    if np.any(cancels):
+        exact = dm + (_product_error(a, d, p) - _product_error(b, b, q))
+        dm = np.where(cancels, exact, dm)
+    return dm
 
 
 def det(x: Array) -> Det:
@@ -137,8 +156,10 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     big = np.where(upper, mean + r, mean - r)
     safe_big = np.where(big != 0, big, 1.0)
     small = np.where(big != 0, dm / safe_big, 0.0)
-    lo = np.ldexp(np.where(upper, small, big), e)
-    hi = np.ldexp(np.where(upper, big, small), e)
+    lo = np.where(upper, small, big)
+    hi = np.where(upper, big, small)
+    if not np.isscalar(e) or e != 0:
+        lo, hi = np.ldexp(lo, e), np.ldexp(hi, e)
     positive = r > 0
     two_r = np.where(positive, 2.0 * r, 1.0)
     along = (r + np.abs(half)) / two_r

@@ -64,8 +64,8 @@ def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array | int]:
     largest entry within ``2**-400 .. 2**400``.
     """
     a, b1, b2, d = x[..., 0, 0], x[..., 0, 1], x[..., 1, 0], x[..., 1, 1]
-    top = np.maximum(np.maximum(np.abs(a), np.abs(b1)), np.maximum(np.abs(b2), np.abs(d)))
-    if np.all((top > 2.0**-_SAFE_EXP) & (top < 2.0**_SAFE_EXP)):
+    top = np.abs(x).max(axis=(-2, -1))
+    if top.min() > 2.0**-_SAFE_EXP and top.max() < 2.0**_SAFE_EXP:
         return a, 0.5 * (b1 + b2), d, 0
     e = np.frexp(np.where(top > 0, top, 1.0))[1]
     # average after scaling: halving a subnormal entry would round it
@@ -160,14 +160,19 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     hi = np.where(upper, big, small)
     if not np.isscalar(e) or e != 0:
         lo, hi = np.ldexp(lo, e), np.ldexp(hi, e)
-    positive = r > 0
-    two_r = np.where(positive, 2.0 * r, 1.0)
-    along = (r + np.abs(half)) / two_r
-    across = b * b / (two_r * (r + np.abs(half)) + (~positive))
-    c2 = np.where(positive, np.where(half >= 0, along, across), 1.0)
-    s2 = np.where(positive, np.where(half >= 0, across, along), 0.0)
-    cs = np.where(positive, b / two_r, 0.0)
-    return lo, hi, c2, s2, cs
+    # cos^2 and sin^2 of the angle: the larger one is (r + |half|) / (2 r), the
+    # smaller b^2 / (2 r (r + |half|)), no 1 - cos cancellation; r = 0 (a
+    # multiple of I, any projector) gives c2 = 1, s2 = cs = 0 without a 0 / 0
+    u = r + np.abs(half)
+    degenerate = u == 0
+    u = u + degenerate
+    two_r = 2.0 * r + degenerate
+    along = u / two_r
+    across = b * b / (two_r * u)
+    flip = half < 0
+    c2 = np.where(flip, across, along)
+    s2 = np.where(flip, along, across)
+    return lo, hi, c2, s2, b / two_r
 
 
 def eigvalsh(x: Array, det_x: Det | None = None) -> Array:

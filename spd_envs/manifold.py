@@ -91,6 +91,8 @@ def _batch_index(flat_index: int, batch_shape: tuple[int, ...]) -> tuple[int, ..
 def _real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
     """Return ``x`` as a float64 array, refusing complex values rather than dropping
     their imaginary part (numpy's cast would keep only the real part)."""
+    if type(x) is np.ndarray and x.dtype.kind in "fiub":
+        return x.astype(np.float64, copy=False)
     try:
         raw = np.asarray(x)
         if np.iscomplexobj(raw) or (

@@ -1,0 +1,259 @@
+"""Numerics of SDS-RM: the joint GMM, its regression (GMR), Jacobian and inverse.
+
+The diffeomorphism of SDS-RM maps the tangent space at the goal onto itself.
+It is the GMR conditional mean of a Gaussian mixture fitted to joint samples
+:math:`(x, y)` (base-system sample, demonstration sample), both ``d``-vectors:
+
+.. math::
+
+    \\phi(x) = \\sum_k h_k(x)\\, m_k(x), \\qquad
+    m_k(x) = \\mu^y_k + A_k (x - \\mu^x_k), \\qquad
+    A_k = \\Sigma^{yx}_k (\\Sigma^{xx}_k)^{-1},
+
+    h_k(x) = \\frac{\\pi_k \\mathcal{N}(x; \\mu^x_k, \\Sigma^{xx}_k)}
+                  {\\sum_j \\pi_j \\mathcal{N}(x; \\mu^x_j, \\Sigma^{xx}_j)},
+
+and its Jacobian, with :math:`b_k = (\\Sigma^{xx}_k)^{-1} (x - \\mu^x_k)` and
+:math:`\\bar b = \\sum_k h_k b_k` (since :math:`\\nabla h_k = h_k (\\bar b - b_k)`),
+
+.. math::
+
+    J_\\phi(x) = \\sum_k h_k(x) \\big(A_k + m_k(x) (\\bar b - b_k)^T\\big).
+
+Responsibilities are computed in log space, so points far from the data get
+the weights of the nearest component (in Mahalanobis distance) instead of NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.cluster import KMeans
+from sklearn.mixture import GaussianMixture
+
+__all__ = ["ConditionalGMM", "fit_joint_gmm", "conditional", "invert"]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class ConditionalGMM:
+    """Precomputed terms of a GMR from the first ``d`` dimensions to the last ``d``.
+
+    Attributes
+    ----------
+    log_norm : ndarray, shape (K,)
+        :math:`\\log \\pi_k - \\tfrac12 \\log\\det(2\\pi\\Sigma^{xx}_k)`.
+    mu_in, mu_out : ndarray, shape (K, d)
+    precision_in : ndarray, shape (K, d, d)
+        :math:`(\\Sigma^{xx}_k)^{-1}`.
+    gain : ndarray, shape (K, d, d)
+        :math:`A_k`.
+    """
+
+    log_norm: NDArray[np.float64]
+    mu_in: NDArray[np.float64]
+    mu_out: NDArray[np.float64]
+    precision_in: NDArray[np.float64]
+    gain: NDArray[np.float64]
+
+    @classmethod
+    def from_joint(
+        cls,
+        priors: NDArray[np.float64],
+        means: NDArray[np.float64],
+        covariances: NDArray[np.float64],
+        *,
+        reverse: bool = False,
+    ) -> ConditionalGMM:
+        """Terms of the GMR of the last ``d`` dimensions given the first ``d``.
+
+        With ``reverse``, the first ``d`` given the last ``d`` (the inverse
+        regression, used as the starting guess of :func:`invert`).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If an input covariance block is not positive definite.
+        """
+        d = means.shape[1] // 2
+        i, o = (slice(d, None), slice(None, d)) if reverse else (slice(None, d), slice(d, None))
+        s_in = covariances[:, i, i]
+        chol = np.linalg.cholesky(s_in)
+        logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+        precision = np.linalg.inv(s_in)
+        precision = 0.5 * (precision + np.swapaxes(precision, 1, 2))
+        gain = covariances[:, o, i] @ precision
+        with np.errstate(divide="ignore"):
+            log_prior = np.log(priors)
+        return cls(
+            log_norm=log_prior - 0.5 * (logdet + d * _LOG_2PI),
+            mu_in=means[:, i].copy(),
+            mu_out=means[:, o].copy(),
+            precision_in=precision,
+            gain=gain,
+        )
+
+
+def fit_joint_gmm(
+    data: NDArray[np.float64],
+    n_components: int,
+    *,
+    pinned: NDArray[np.float64],
+    reg_covar: float,
+    max_iter: int,
+    tol: float,
+    random_state: int | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, bool]:
+    """EM (scikit-learn) on joint samples, with one component's mean pinned.
+
+    The means start from k-means (``n_components - 1`` clusters, seeded by
+    ``random_state``) and ``pinned``; after EM the component started at
+    ``pinned`` gets ``pinned`` back as its mean, as in the authors' code, so
+    that the regression passes through it.
+
+    Parameters
+    ----------
+    data : ndarray, shape (N, 2 d)
+    n_components : int
+        K >= 1 (K = 1 is the pinned component alone).
+    pinned : ndarray, shape (2 d,)
+    reg_covar, max_iter, tol, random_state
+        As in :class:`sklearn.mixture.GaussianMixture`.
+
+    Returns
+    -------
+    priors (K,), means (K, 2 d), covariances (K, 2 d, 2 d), n_iter, converged
+        The pinned component is the last.
+    """
+    if n_components > 1:
+        km = KMeans(n_components - 1, n_init=1, random_state=random_state).fit(data)
+        init = np.vstack([km.cluster_centers_, pinned])
+    else:
+        init = pinned[None, :]
+    gmm = GaussianMixture(
+        n_components,
+        covariance_type="full",
+        reg_covar=reg_covar,
+        max_iter=max_iter,
+        tol=tol,
+        means_init=init,
+        random_state=random_state,
+    )
+    with np.errstate(all="ignore"):
+        gmm.fit(data)
+    means = gmm.means_.copy()
+    means[-1] = pinned
+    return gmm.weights_.copy(), means, gmm.covariances_.copy(), int(gmm.n_iter_), bool(
+        gmm.converged_
+    )
+
+
+def _responsibilities(
+    x: NDArray[np.float64], gmr: ConditionalGMM
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``h`` (B, K), deviations ``x - mu_in`` (B, K, d) and ``b`` (B, K, d)."""
+    diff = x[:, None, :] - gmr.mu_in[None]
+    b = np.einsum("kij,bkj->bki", gmr.precision_in, diff)
+    log_w = gmr.log_norm[None] - 0.5 * np.einsum("bki,bki->bk", diff, b)
+    log_w -= log_w.max(axis=1, keepdims=True)
+    h = np.exp(log_w)
+    h /= h.sum(axis=1, keepdims=True)
+    return h, diff, b
+
+
+def conditional(
+    x: NDArray[np.float64], gmr: ConditionalGMM, *, jacobian: bool = False
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """GMR mean :math:`\\phi(x)` and optionally its Jacobian (module docstring).
+
+    Parameters
+    ----------
+    x : ndarray, shape (B, d)
+    gmr : ConditionalGMM
+    jacobian : bool
+
+    Returns
+    -------
+    y : ndarray, shape (B, d)
+    J : ndarray, shape (B, d, d) or None
+        ``J[b, i, j]`` is :math:`\\partial \\phi_i / \\partial x_j` at ``x[b]``.
+    """
+    h, diff, b = _responsibilities(x, gmr)
+    m = gmr.mu_out[None] + np.einsum("kij,bkj->bki", gmr.gain, diff)
+    y = np.einsum("bk,bki->bi", h, m)
+    if not jacobian:
+        return y, None
+    b_bar = np.einsum("bk,bki->bi", h, b)
+    jac = np.einsum("bk,kij->bij", h, gmr.gain) + np.einsum(
+        "bk,bki,bkj->bij", h, m, b_bar[:, None, :] - b
+    )
+    return y, jac
+
+
+def invert(
+    target: NDArray[np.float64],
+    forward: ConditionalGMM,
+    offset: NDArray[np.float64],
+    guess: NDArray[np.float64],
+    *,
+    max_iter: int = 50,
+    tol: float = 1e-12,
+    identity: bool = False,
+) -> tuple[NDArray[np.float64], float]:
+    """Solve :math:`\\phi(x) - c = y` for ``x`` by damped Newton steps.
+
+    Parameters
+    ----------
+    target : ndarray, shape (d,)
+        :math:`y`.
+    forward : ConditionalGMM
+    offset : ndarray, shape (d,)
+        :math:`c` (:math:`\\phi(0)`, so that the shifted map fixes the origin).
+    guess : ndarray, shape (d,)
+        Starting point (the reverse regression of ``target``).
+    max_iter : int
+    tol : float
+        Stop when the residual norm is below ``tol * max(1, |y|)``.
+
+    Returns
+    -------
+    x : ndarray, shape (d,)
+        The best point found.
+    residual : float
+        :math:`\\|\\phi(x) - c - y\\|`; zero to round-off where the map is
+        invertible near the path of the iteration.
+    """
+    x = guess.astype(np.float64, copy=True)
+    scale = max(1.0, float(np.linalg.norm(target)))
+
+    def residual_at(point: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray | None]:
+        y, jac = conditional(point[None], forward, jacobian=True)
+        if identity:
+            return y[0] - offset + point - target, jac[0] + np.eye(point.size)  # type: ignore[index]
+        return y[0] - offset - target, jac[0]  # type: ignore[index]
+
+    r, jac = residual_at(x)
+    norm = float(np.linalg.norm(r))
+    for _ in range(max_iter):
+        if norm <= tol * scale:
+            break
+        try:
+            step = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            step = -jac.T @ r
+        accepted = False
+        for _ in range(30):
+            trial = x + step
+            r_trial, jac_trial = residual_at(trial)
+            n_trial = float(np.linalg.norm(r_trial))
+            if n_trial < norm:
+                x, r, jac, norm = trial, r_trial, jac_trial, n_trial
+                accepted = True
+                break
+            step = 0.5 * step
+        if not accepted:
+            break
+    return x, norm

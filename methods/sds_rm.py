@@ -1,0 +1,566 @@
+"""Stable dynamical systems on the SPD manifold (SDS-RM) as a Policy.
+
+Saveriano, Abu-Dakka & Kyrki, "Learning stable robotic skills on Riemannian
+manifolds", Robotics and Autonomous Systems 169, 2023. In the tangent space
+at the goal :math:`G`, in whitened Mandel coordinates
+:math:`y = vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))`, a globally stable base
+system :math:`\\dot s = -k s` is mapped onto the demonstrations by a
+diffeomorphism :math:`\\phi` learned with a GMM/GMR from pairs (base-system
+sample, demonstration sample) taken at the same time. The learned system is
+
+.. math::
+
+    \\dot y = J_\\phi(s)\\, (-k s), \\quad s = \\phi^{-1}(y), \\qquad
+    X = G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2} = \\mathrm{Exp}_G(G^{1/2} mat(y) G^{1/2}),
+
+whose flow is :math:`y(t) = \\phi(e^{-k t} s_0)`: it reaches :math:`\\phi(0) = 0`,
+the goal, from every start. The numerics are in :mod:`methods._sds_numerics`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits
+
+from methods import _sds_numerics as nx
+from methods._validation import positive_float, positive_int
+from methods.base import Policy, as_demonstrations
+from spd_envs import Demonstration
+from spd_envs.demonstration import check_times
+from spd_envs.manifold import (
+    _apply,
+    _congruence,
+    _mat,
+    _sqrt_invsqrt,
+    _vec,
+    check_spd,
+    frechet_mean,
+)
+
+__all__ = ["SDSRM"]
+
+#: ``e^{-k T}`` left of the base system at the end of the demonstration when
+#: ``gain`` is None: :math:`k = 5 / T` leaves :math:`e^{-5} \\approx 0.7\\,\\%`.
+_DEFAULT_DECAY = 5.0
+_START_STATES = ("identity", "inverse")
+
+
+class SDSRM(Policy):
+    """Stable SPD skill: a GMR diffeomorphism of a linear system at the goal.
+
+    Fitting: each demonstration, subsampled every ``subsample`` samples (and
+    its last), is expressed in whitened Mandel coordinates :math:`y_i` at the
+    goal and paired with the base-system sample :math:`s_i = e^{-k (t_i -
+    t_0)} y_0` started at its first sample; a GMM with ``n_components``
+    full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
+    :math:`(s_i, y_i)`, its last component's mean pinned to the goal pair
+    :math:`(0, 0)`. The diffeomorphism is the GMR mean shifted to fix the
+    origin exactly, :math:`\\phi(x) = \\mathrm{GMR}(x) - \\mathrm{GMR}(0)`
+    (the pinned component makes the shift tiny).
+
+    Reproduction from a start :math:`X_0`: :math:`s_0 = \\phi^{-1}(y_0)` by
+    Newton's method on :math:`\\phi` with its analytic Jacobian, started from
+    the reverse regression; :math:`y(t) = \\phi(e^{-k t} s_0) + e^{-k t} r_0`
+    with :math:`r_0 = y_0 - \\phi(s_0)`, zero to round-off where
+    :math:`\\phi` is invertible (GMR is not guaranteed to be, so the
+    remainder decays with the base system instead of jumping). This is the
+    exact flow of the system of the module docstring, sampled on the grid
+    rather than Euler-stepped; every sample is SPD by construction, and the
+    state reaches the goal from any start since :math:`s \\to 0`,
+    :math:`\\phi(0) = 0`.
+
+    Parameters
+    ----------
+    n_components : int, default 10
+        Gaussians of the joint GMM (the authors' R-LASA setting).
+    gain : float, optional
+        :math:`k` in 1/s. None: :math:`5 / T`, with :math:`T` the mean
+        duration of the demonstrations, so the base system decays to
+        :math:`e^{-5}` over a demonstration. (The authors' script uses the
+        number :math:`T / 5`, 0.606 on R-LASA, where 16 % remains at the end.)
+    subsample : int, default 10
+        Every ``subsample``-th sample (and the last) of each demonstration is
+        a training pair, as in the authors' evaluation.
+    reg_covar : float, default 1e-5
+        Added to the covariance diagonals (whitened coordinates are unit-free;
+        the authors add 1e-5 to data scaled by 1/100, which for R-LASA's
+        goal :math:`100 I` are these coordinates).
+    max_iter : int, default 500
+        Largest number of EM iterations.
+    tol : float, default 1e-6
+        EM tolerance on the change of the mean log-likelihood.
+    random_state : int, optional, default 0
+        Seed of the k-means initialization of EM (the only random draw).
+    newton_max_iter : int, default 50
+        Newton iterations of each inversion :math:`\\phi^{-1}`.
+
+    Attributes
+    ----------
+    priors_ : ndarray, shape (K,)
+    means_ : ndarray, shape (K, 2 n)
+        Base coordinates first, then demonstration coordinates; ``n = m (m + 1) / 2``.
+    covariances_ : ndarray, shape (K, 2 n, 2 n)
+    goal_, start_ : ndarray, shape (m, m)
+        Goal (Fréchet mean of the last samples) and default start (of the
+        first samples).
+    gain_ : float
+        :math:`k` used.
+    t_ : ndarray, shape (T,)
+        The first demonstration's times, the default grid of :meth:`reproduce`.
+    n_iter_ : int
+    converged_ : bool
+        Of the EM.
+
+    Notes
+    -----
+    A new goal :math:`G'` (``goal``, ``goal_switch``, :meth:`set_goal`) moves
+    the attractor: the learned map is kept in whitened coordinates, so the
+    skill is carried by the congruence :math:`X \\mapsto G'^{1/2} G^{-1/2} X
+    G^{-1/2} G'^{1/2}` (same shape relative to the goal). On a switch the
+    current matrix is kept, re-expressed at :math:`G'`, its base state
+    recomputed by :math:`\\phi^{-1}`, and the system converges to
+    :math:`G'`. The system is autonomous (``autonomous`` is True): time
+    enters only through the elapsed time of the integration, so a
+    perturbation (:meth:`set_state`) is recovered from rather than tracked
+    back to a time-indexed reference.
+    """
+
+    method: ClassVar[str] = "sds-rm"
+    supports_goal_switching: ClassVar[bool] = True
+    #: State-driven: the rollout depends on the state, not on a phase or clock.
+    autonomous: ClassVar[bool] = True
+    _fitted_attributes: ClassVar[tuple[str, ...]] = (
+        "priors_",
+        "means_",
+        "covariances_",
+        "goal_",
+        "start_",
+        "gain_",
+        "t_",
+        "n_iter_",
+        "converged_",
+    )
+
+    def __init__(
+        self,
+        n_components: int = 10,
+        *,
+        gain: float | None = None,
+        subsample: int = 10,
+        reg_covar: float = 1e-5,
+        max_iter: int = 500,
+        tol: float = 1e-6,
+        random_state: int | None = 0,
+        newton_max_iter: int = 50,
+        residual: bool = False,
+        start_state: str = "identity",
+    ) -> None:
+        self.n_components = n_components
+        self.gain = gain
+        self.subsample = subsample
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.tol = tol
+        self.random_state = random_state
+        self.newton_max_iter = newton_max_iter
+        self.residual = residual
+        self.start_state = start_state
+
+    # ------------------------------------------------------------------ parameters
+
+    def _check_params(self) -> None:
+        positive_int(self.n_components, "n_components")
+        if self.gain is not None:
+            positive_float(self.gain, "gain")
+        positive_int(self.subsample, "subsample")
+        positive_float(self.reg_covar, "reg_covar")
+        positive_int(self.max_iter, "max_iter")
+        positive_float(self.tol, "tol")
+        positive_int(self.newton_max_iter, "newton_max_iter")
+        if not isinstance(self.residual, (bool, np.bool_)):
+            raise ValueError(f"residual must be True or False; found {self.residual!r}")
+        if self.start_state not in _START_STATES:
+            raise ValueError(
+                f"start_state must be one of {_START_STATES}; found {self.start_state!r}"
+            )
+        if self.random_state is not None and (
+            isinstance(self.random_state, bool)
+            or not isinstance(self.random_state, (int, np.integer))
+        ):
+            raise ValueError(
+                f"random_state must be None or an int seed; found {self.random_state!r}"
+            )
+
+    # ------------------------------------------------------------------ learning
+
+    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> SDSRM:
+        """Learn the diffeomorphism from one demonstration or several.
+
+        Parameters
+        ----------
+        demos : Demonstration or sequence of Demonstration
+            At least 2 samples each, same matrix size, all ending near one
+            goal (their last samples' Fréchet mean is taken as the goal).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            On bad hyper-parameters, mixed matrix sizes, or fewer training
+            pairs than ``n_components``. Nothing is fitted when it raises.
+        """
+        self._check_params()
+        items = as_demonstrations(demos, min_samples=2)
+        if len(items) == 1:
+            start, goal = items[0].X[0], items[0].X[-1]
+        else:
+            start = frechet_mean(np.stack([d.X[0] for d in items]))
+            goal = frechet_mean(np.stack([d.X[-1] for d in items]))
+        root, inv_root = _sqrt_invsqrt(goal, "goal")
+        durations = [d.t[-1] - d.t[0] for d in items]
+        gain = _DEFAULT_DECAY / float(np.mean(durations)) if self.gain is None else float(self.gain)
+        base, target = [], []
+        for demo in items:
+            idx = np.unique(np.r_[np.arange(0, demo.n_samples, self.subsample), demo.n_samples - 1])
+            y = _tangent(demo.X[idx], inv_root)
+            decay = np.exp(-gain * (demo.t[idx] - demo.t[0]))
+            base.append(decay[:, None] * y[0])
+            target.append(y)
+        base_x, target_y = np.concatenate(base), np.concatenate(target)
+        data = np.hstack([base_x, target_y - base_x if self.residual else target_y])
+        if self.n_components > data.shape[0]:
+            raise ValueError(
+                f"n_components must be <= the number of training pairs ({data.shape[0]} with "
+                f"subsample={self.subsample}); found {self.n_components} (use fewer "
+                "components or a smaller subsample)"
+            )
+        # small matrices: BLAS threads cost more than they give (and oversubscribe
+        # when trials run in parallel)
+        with threadpool_limits(1):
+            priors, means, covs, n_iter, converged = nx.fit_joint_gmm(
+                data,
+            self.n_components,
+                pinned=np.zeros(data.shape[1]),
+                reg_covar=self.reg_covar,
+                max_iter=self.max_iter,
+                tol=self.tol,
+                random_state=self.random_state,
+            )
+        self.priors_ = priors
+        self.means_ = means
+        self.covariances_ = covs
+        self.goal_ = goal
+        self.start_ = start
+        self.gain_ = gain
+        self.t_ = np.array(items[0].t)
+        self.n_iter_ = n_iter
+        self.converged_ = converged
+        self._derive()
+        return self
+
+    def _restore(self) -> None:
+        """Validate the attributes read by :meth:`load`, then derive the rest."""
+        self._check_params()
+        goal = check_spd(self.goal_, "goal_")
+        if goal.ndim != 2:
+            raise ValueError(f"goal_ must have shape (m, m); found {goal.shape}")
+        m = goal.shape[0]
+        n = m * (m + 1) // 2
+        if check_spd(self.start_, "start_").shape != (m, m):
+            raise ValueError(f"start_ must have shape ({m}, {m})")
+        priors = np.asarray(self.priors_, dtype=np.float64)
+        k = priors.shape[0] if priors.ndim == 1 else -1
+        if k < 1 or not np.all(priors >= 0) or not math.isclose(priors.sum(), 1.0, abs_tol=1e-8):
+            raise ValueError(f"priors_ must be K >= 1 non-negative weights summing to 1; found {priors}")
+        if np.shape(self.means_) != (k, 2 * n) or not np.all(np.isfinite(self.means_)):
+            raise ValueError(
+                f"means_ must be a finite array of shape ({k}, {2 * n}); found shape "
+                f"{np.shape(self.means_)}"
+            )
+        check_spd(self.covariances_, "covariances_")
+        if np.shape(self.covariances_) != (k, 2 * n, 2 * n):
+            raise ValueError(
+                f"covariances_ must have shape ({k}, {2 * n}, {2 * n}); found "
+                f"{np.shape(self.covariances_)}"
+            )
+        positive_float(self.gain_, "gain_")
+        check_times(self.t_, "t_")
+        self.n_iter_ = int(self.n_iter_)
+        self.converged_ = bool(self.converged_)
+        self._derive()
+
+    def _derive(self) -> None:
+        """GMR terms, the origin offset and the goal's roots from the fitted attributes."""
+        self._m = self.goal_.shape[-1]
+        self._forward = nx.ConditionalGMM.from_joint(self.priors_, self.means_, self.covariances_)
+        self._reverse = nx.ConditionalGMM.from_joint(
+            self.priors_, self.means_, self.covariances_, reverse=True
+        )
+        n = self.means_.shape[1] // 2
+        self._offset = nx.conditional(np.zeros((1, n)), self._forward)[0][0]
+        self._roots = _sqrt_invsqrt(self.goal_, "goal_")
+        self._online: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ the map
+
+    def diffeomorphism(
+        self, x: ArrayLike, *, jacobian: bool = False
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:math:`\\phi(x)` (and :math:`J_\\phi(x)`) at base coordinates ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (B, n) or (n,)
+            Whitened Mandel coordinates of the base system.
+        jacobian : bool
+
+        Returns
+        -------
+        y : ndarray, shape (B, n) or (n,)
+        J : ndarray, shape (B, n, n) or (n, n)
+            Only with ``jacobian``; ``J[..., i, j]`` = d y_i / d x_j.
+        """
+        self._check_fitted()
+        arr = np.asarray(x, dtype=np.float64)
+        n = self._offset.shape[0]
+        if arr.shape[-1:] != (n,) or arr.ndim > 2 or not np.all(np.isfinite(arr)):
+            raise ValueError(f"x must be a finite array of shape (n,) or (B, n), n = {n}; found shape {arr.shape}")
+        x2 = np.atleast_2d(arr)
+        y, jac = nx.conditional(x2, self._forward, jacobian=jacobian)
+        y = y - self._offset
+        if self.residual:
+            y = y + x2
+            jac = None if jac is None else jac + np.eye(n)
+        if arr.ndim == 1:
+            y = y[0]
+            jac = None if jac is None else jac[0]
+        return (y, jac) if jacobian else y  # type: ignore[return-value]
+
+    def _phi(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
+        y = nx.conditional(s, self._forward)[0] - self._offset
+        return y + s if self.residual else y
+
+    def _base_state(self, y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(s, r)`` with :math:`\\phi(s) + r = y` (class docstring, ``start_state``)."""
+        if self.start_state == "identity":
+            return y.copy(), y - self._phi(y[None])[0]
+        if self.residual:
+            guess = y - (nx.conditional(y[None], self._forward)[0][0] - self._offset)
+        else:
+            guess = nx.conditional(y[None], self._reverse)[0][0]
+        s, _ = nx.invert(
+            y, self._forward, self._offset, guess, max_iter=self.newton_max_iter,
+            identity=self.residual,
+        )
+        candidates = [s, y]
+        errors = [np.linalg.norm(self._phi(c[None])[0] - y) for c in candidates]
+        s = candidates[int(np.argmin(errors))]
+        return s, y - self._phi(s[None])[0]
+
+    def tangent_velocity(self, X: ArrayLike, *, goal: ArrayLike | None = None) -> NDArray[np.float64]:
+        """:math:`\\dot y = J_\\phi(s) (-k s) - k r` at the matrix ``X``.
+
+        The base velocity pushed forward by the Jacobian of the
+        diffeomorphism, in whitened Mandel coordinates at the goal.
+
+        Parameters
+        ----------
+        X : array_like, shape (m, m)
+            SPD matrix.
+        goal : array_like, shape (m, m), optional
+            ``goal_`` by default.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        self._check_fitted()
+        _, inv_root = self._goal_roots(goal, "goal")
+        y = _tangent(self._spd(X, "X")[None], inv_root)[0]
+        s, r = self._base_state(y)
+        _, jac = self.diffeomorphism(s, jacobian=True)
+        return -self.gain_ * (jac @ s + r)
+
+    # ------------------------------------------------------------------ helpers
+
+    def _spd(self, value: ArrayLike, name: str, *, batch: bool = False) -> NDArray[np.float64]:
+        shape = np.shape(value)
+        m = self._m
+        ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
+        if not ok:
+            expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
+            raise ValueError(
+                f"{name} must have shape {expected}, matching the {m}x{m} demonstrations; "
+                f"found shape {shape}"
+            )
+        return check_spd(value, name)
+
+    def _goal_roots(
+        self, goal: ArrayLike | None, name: str
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if goal is None:
+            return self._roots
+        return _sqrt_invsqrt(self._spd(goal, name), name)
+
+    def _flow(
+        self, s0: NDArray[np.float64], r0: NDArray[np.float64], elapsed: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``y`` at the elapsed times, shape (T, n)."""
+        decay = np.exp(-self.gain_ * elapsed)[:, None]
+        return self._phi(decay * s0) + decay * r0
+
+    # ------------------------------------------------------------------ reproduction
+
+    def reproduce(
+        self,
+        t: ArrayLike | None = None,
+        *,
+        start: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        goal_switch: tuple[float, ArrayLike] | None = None,
+    ) -> NDArray[np.float64]:
+        """Integrate the system on the time grid ``t`` from ``start``.
+
+        Parameters
+        ----------
+        t : array_like, shape (T,), optional
+            Strictly increasing times; the rollout starts at ``t[0]`` and only
+            the elapsed times ``t - t[0]`` matter. Default ``t_``.
+        start : array_like, shape (m, m) or (B, m, m), optional
+            ``start_`` by default; a batch gives a batch of rollouts.
+        goal : array_like, shape (m, m), optional
+            The attractor (class Notes); ``goal_`` by default.
+        goal_switch : (float, array_like), optional
+            ``(t_switch, new_goal)``: from the first grid time ``>= t_switch``
+            the attractor is ``new_goal`` (the matrix at that time is kept and
+            re-expressed at the new goal).
+
+        Returns
+        -------
+        ndarray, shape (T, m, m) or (B, T, m, m)
+            SPD matrices; the first is ``start``.
+        """
+        self._check_fitted()
+        grid = self.t_ if t is None else check_times(t, "t")
+        starts = self.start_ if start is None else self._spd(start, "start", batch=True)
+        root, inv_root = self._goal_roots(goal, "goal")
+        switch = None if goal_switch is None else self._parse_switch(goal_switch)
+        batch = starts.ndim == 3
+        out = np.stack(
+            [
+                self._rollout(x0, grid, root, inv_root, switch)
+                for x0 in starts.reshape(-1, self._m, self._m)
+            ]
+        )
+        return out if batch else out[0]
+
+    def _rollout(
+        self,
+        x0: NDArray[np.float64],
+        grid: NDArray[np.float64],
+        root: NDArray[np.float64],
+        inv_root: NDArray[np.float64],
+        switch: tuple[float, NDArray[np.float64]] | None,
+    ) -> NDArray[np.float64]:
+        k = grid.size if switch is None else int(np.searchsorted(grid, switch[0], side="left"))
+        s0, r0 = self._base_state(_tangent(x0[None], inv_root)[0])
+        first = _to_spd(self._flow(s0, r0, grid[:k] - grid[0]), root)
+        if k == grid.size:
+            return first
+        xk = _to_spd(self._flow(s0, r0, grid[k : k + 1] - grid[0]), root)[0]
+        root, inv_root = _sqrt_invsqrt(switch[1], "goal_switch[1] (new_goal)")  # type: ignore[index]
+        sk, rk = self._base_state(_tangent(xk[None], inv_root)[0])
+        second = _to_spd(self._flow(sk, rk, grid[k:] - grid[k]), root)
+        return np.concatenate([first, second])
+
+    def _parse_switch(self, goal_switch: Any) -> tuple[float, NDArray[np.float64]]:
+        try:
+            t_switch, new_goal = goal_switch
+        except (TypeError, ValueError):
+            raise ValueError(
+                "goal_switch must be a pair (t_switch, new_goal); found "
+                f"{type(goal_switch).__name__}"
+            ) from None
+        try:
+            t_switch = float(t_switch)
+        except (TypeError, ValueError):
+            t_switch = float("nan")
+        if not math.isfinite(t_switch):
+            raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
+        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)")
+
+    # ------------------------------------------------------------------ online
+
+    def reset(
+        self, *, dt: float, goal: ArrayLike | None = None, start: ArrayLike | None = None
+    ) -> None:
+        """Start an online rollout with control period ``dt``.
+
+        The successive :meth:`act` calls return what
+        ``reproduce(dt * np.arange(T), start=start, goal=goal)`` returns, to
+        round-off.
+        """
+        self._check_fitted()
+        dt = positive_float(dt, "dt")
+        root, inv_root = self._goal_roots(goal, "goal")
+        x0 = self.start_ if start is None else self._spd(start, "start")
+        s, r = self._base_state(_tangent(x0[None], inv_root)[0])
+        self._online = {"factor": math.exp(-self.gain_ * dt), "roots": (root, inv_root), "s": s, "r": r}
+
+    def _state(self, what: str) -> dict[str, Any]:
+        self._check_fitted()
+        if getattr(self, "_online", None) is None:
+            raise RuntimeError(f"call reset(dt=...) before {what}")
+        return self._online  # type: ignore[return-value]
+
+    def _current(self, state: dict[str, Any]) -> NDArray[np.float64]:
+        y = self._phi(state["s"][None])[0] + state["r"]
+        return _to_spd(y[None], state["roots"][0])[0]
+
+    def act(self, observation: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Return the matrix of the current control period and step on.
+
+        ``observation`` is ignored (the environment does not observe the
+        matrix); feed a measured or perturbed matrix back with :meth:`set_state`.
+        """
+        state = self._state("act")
+        out = self._current(state)
+        state["s"] = state["s"] * state["factor"]
+        state["r"] = state["r"] * state["factor"]
+        return out
+
+    def set_state(self, X: ArrayLike) -> None:
+        """Replace the current matrix of the online rollout (a perturbation).
+
+        The base state is recomputed from ``X`` (:math:`s = \\phi^{-1}(y)`),
+        so the rollout goes on from ``X`` to the goal.
+        """
+        state = self._state("set_state")
+        y = _tangent(self._spd(X, "X")[None], state["roots"][1])[0]
+        state["s"], state["r"] = self._base_state(y)
+
+    def set_goal(self, goal: ArrayLike) -> None:
+        """Move the attractor of the online rollout to ``goal`` (class Notes)."""
+        state = self._state("set_goal")
+        current = self._current(state)
+        state["roots"] = _sqrt_invsqrt(self._spd(goal, "goal"), "goal")
+        state["s"], state["r"] = self._base_state(_tangent(current[None], state["roots"][1])[0])
+
+
+def _tangent(X: NDArray[np.float64], inv_root: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Whitened Mandel coordinates at the goal, :math:`vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))`."""
+    return _vec(_apply(_congruence(inv_root, X), np.log, name="X"))
+
+
+def _to_spd(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of :func:`_tangent`: :math:`G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2}`."""
+    m = root.shape[-1]
+    return _congruence(root, _apply(_mat(y, m), np.exp, positive=False))

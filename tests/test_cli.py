@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -6,17 +7,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import methods
-from evaluation import cli, plots, report
-from evaluation import experiments as E
+from evaluation import cli, plots, registry, report
 from evaluation.metrics import summary_columns
 from evaluation.parallel import MissingExtraError
 
 ROOT = Path(__file__).resolve().parents[1]
-needs_methods = pytest.mark.skipif(
-    not (hasattr(methods, "SPDDMP") and hasattr(methods, "RiemannianGMR")),
-    reason="needs methods.SPDDMP (issue 4) and methods.RiemannianGMR (issue 5)",
-)
 
 TABLES = {
     "reproduce": ["reproduce", "reproduce_per_time", "reproduce_profiles", "reproduce_episode",
@@ -122,8 +117,8 @@ def test_failing_experiment_leaves_nothing(tmp_path, monkeypatch, capsys, standi
     def boom(*args, **kwargs):
         raise RuntimeError("the cluster went away")
 
-    monkeypatch.setattr(E, "compare", boom)
-    monkeypatch.setitem(E.EXPERIMENTS, "compare", boom)
+    failing = dataclasses.replace(registry.experiment("compare"), func=boom)
+    monkeypatch.setitem(registry._EXPERIMENTS, "compare", failing)
     assert cli.main(["--quick", "--no-plots", "--out", str(tmp_path / "results")]) == 1
     assert list(tmp_path.iterdir()) == []
     assert "no output written" in capsys.readouterr().err
@@ -170,7 +165,6 @@ def test_module_entry_point():
     assert bad.returncode == 2 and "unknown experiment" in bad.stderr
 
 
-@needs_methods
 def test_quick_run_meets_the_spd_dmp_targets(tmp_path, capsys):
     out = tmp_path / "results"
     assert cli.main(["--quick", "--no-plots", "--out", str(out)]) == 0
@@ -217,3 +211,26 @@ def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):
     for name in ("compare", "compare_per_time", "goal_switch", "goal_switch_per_time"):
         pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "loky" / f"{name}.csv"),
                                       pd.read_csv(tmp_path / "dask" / f"{name}.csv"))
+
+
+def test_methods_lists_the_registry_and_bad_specs_exit_2(tmp_path, capsys):
+    assert cli.main(["--methods"]) == 0
+    listing = capsys.readouterr().out
+    assert "spd-dmp  SPD-DMP" in listing and "gmr-<n_states>" in listing
+    out = tmp_path / "results"
+    for argv, message in ((["--methods", "dmp"], "method spec must be a registered name"),
+                          (["--methods", "spd-dmp", "spd-dmp"], "--methods must be distinct"),
+                          (["--methods", "spd-dmp", "compare"], "name the experiments before")):
+        assert cli.main([*argv, "--quick", "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_chosen_methods_are_run_and_recorded(tmp_path, standins, capsys):
+    out = tmp_path / "results"
+    assert cli.main(["compare", "--methods", "spd-dmp", "gmr-3", "--quick", "--no-plots",
+                     "--out", str(out)]) == 0
+    assert pd.read_csv(out / "compare.csv")["method"].tolist() == ["spd-dmp", "gmr-3"]
+    record = json.loads((out / "run.json").read_text())
+    assert record["methods"] == ["spd-dmp", "gmr-3"]
+    assert set(record["method_params"]) == {"spd-dmp", "gmr-3"}

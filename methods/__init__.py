@@ -27,11 +27,14 @@ def _gmr_label(params: dict) -> str:
 register("spd-dmp", SPDDMP, label="SPD-DMP")
 register("gmr", RiemannianGMR, label=_gmr_label, spec_param="n_states")
 
+from methods.sds_rm import SDSRM  # noqa: E402  (registers itself after the built-ins)
+
 __all__ = [
     "GoalSwitchingNotSupported",
     "NotFittedError",
     "Policy",
     "RiemannianGMR",
+    "SDSRM",
     "SPDDMP",
     "StepSizeWarning",
     "as_demonstrations",

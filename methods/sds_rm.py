@@ -30,6 +30,7 @@ from threadpoolctl import threadpool_limits
 from methods import _sds_numerics as nx
 from methods._validation import positive_float, positive_int
 from methods.base import Policy, as_demonstrations
+from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import (
@@ -564,3 +565,11 @@ def _to_spd(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.flo
     """Inverse of :func:`_tangent`: :math:`G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2}`."""
     m = root.shape[-1]
     return _congruence(root, _apply(_mat(y, m), np.exp, positive=False))
+
+
+def _label(params: dict[str, Any]) -> str:
+    k = params.get("n_components")
+    return "SDS-RM" if k is None else f"SDS-RM, {k} component{'s' * (k != 1)}"
+
+
+register("sds-rm", SDSRM, label=_label, spec_param="n_components")

@@ -146,8 +146,12 @@ def fit_joint_gmm(
         gmm.fit(data)
     means = gmm.means_.copy()
     means[-1] = pinned
-    return gmm.weights_.copy(), means, gmm.covariances_.copy(), int(gmm.n_iter_), bool(
-        gmm.converged_
+    return (
+        gmm.weights_.copy(),
+        means,
+        gmm.covariances_.copy(),
+        int(gmm.n_iter_),
+        bool(gmm.converged_),
     )
 
 

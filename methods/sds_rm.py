@@ -45,9 +45,10 @@ from spd_envs.manifold import (
 
 __all__ = ["SDSRM"]
 
-#: ``e^{-k T}`` left of the base system at the end of the demonstration when
-#: ``gain`` is None: :math:`k = 5 / T` leaves :math:`e^{-5} \\approx 0.7\\,\\%`.
-_DEFAULT_DECAY = 5.0
+#: :math:`k T` when ``gain`` is None: the base system keeps :math:`e^{-1.82}
+#: \\approx 16\\,\\%` of its start at the end of the demonstration, the authors'
+#: R-LASA setting (0.606 /s for its 3 s demonstrations).
+_DEFAULT_DECAY = 1.82
 _START_STATES = ("identity", "inverse")
 
 
@@ -57,19 +58,21 @@ class SDSRM(Policy):
     Fitting: each demonstration, subsampled every ``subsample`` samples (and
     its last), is expressed in whitened Mandel coordinates :math:`y_i` at the
     goal and paired with the base-system sample :math:`s_i = e^{-k (t_i -
-    t_0)} y_0` started at its first sample; a GMM with ``n_components``
+    t_0)} y_0` started at its first sample (plus ``rest_pairs`` pairs at
+    rest at the goal); a GMM with ``n_components``
     full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
     :math:`(s_i, y_i)`, its last component's mean pinned to the goal pair
     :math:`(0, 0)`. The diffeomorphism is the GMR mean shifted to fix the
     origin exactly, :math:`\\phi(x) = \\mathrm{GMR}(x) - \\mathrm{GMR}(0)`
     (the pinned component makes the shift tiny).
 
-    Reproduction from a start :math:`X_0`: :math:`s_0 = \\phi^{-1}(y_0)` by
-    Newton's method on :math:`\\phi` with its analytic Jacobian, started from
-    the reverse regression; :math:`y(t) = \\phi(e^{-k t} s_0) + e^{-k t} r_0`
-    with :math:`r_0 = y_0 - \\phi(s_0)`, zero to round-off where
-    :math:`\\phi` is invertible (GMR is not guaranteed to be, so the
-    remainder decays with the base system instead of jumping). This is the
+    Reproduction from a start :math:`X_0`: a base state :math:`s_0`
+    (``start_state``: :math:`y_0` itself, or :math:`\\phi^{-1}(y_0)` by
+    Newton's method with the analytic Jacobian) and
+    :math:`y(t) = \\phi(e^{-k t} s_0) + e^{-k t} r_0` with
+    :math:`r_0 = y_0 - \\phi(s_0)`, so the rollout starts exactly at
+    :math:`X_0` and the remainder decays with the base system (GMR is not
+    guaranteed to be invertible). With :math:`r_0 = 0` this is the
     exact flow of the system of the module docstring, sampled on the grid
     rather than Euler-stepped; every sample is SPD by construction, and the
     state reaches the goal from any start since :math:`s \\to 0`,
@@ -80,10 +83,13 @@ class SDSRM(Policy):
     n_components : int, default 10
         Gaussians of the joint GMM (the authors' R-LASA setting).
     gain : float, optional
-        :math:`k` in 1/s. None: :math:`5 / T`, with :math:`T` the mean
-        duration of the demonstrations, so the base system decays to
-        :math:`e^{-5}` over a demonstration. (The authors' script uses the
-        number :math:`T / 5`, 0.606 on R-LASA, where 16 % remains at the end.)
+        :math:`k` in 1/s. None: :math:`1.82 / T`, with :math:`T` the mean
+        duration of the demonstrations: the base system keeps 16 % of its
+        start at the end, as with the authors' R-LASA value 0.606 /s (their
+        script computes it as the number :math:`T / 5`). Faster decays
+        (:math:`5 / T`) compress the end of every demonstration into a small
+        neighbourhood of the origin, which the GMR fits poorly (measured in
+        docs/stable-skills.md).
     subsample : int, default 10
         Every ``subsample``-th sample (and the last) of each demonstration is
         a training pair, as in the authors' evaluation.
@@ -99,6 +105,23 @@ class SDSRM(Policy):
         Seed of the k-means initialization of EM (the only random draw).
     newton_max_iter : int, default 50
         Newton iterations of each inversion :math:`\\phi^{-1}`.
+    residual : bool, default False
+        Regress the displacement :math:`y - s` instead of :math:`y`
+        (:math:`\\phi(x) = x + \\mathrm{GMR}(x) - \\mathrm{GMR}(0)`).
+    start_state : {"identity", "inverse"}, default "identity"
+        Base state of a start :math:`y_0`: :math:`s_0 = y_0` (the authors'
+        rollout: a base trajectory starts where its demonstration starts) or
+        :math:`s_0 = \\phi^{-1}(y_0)` by Newton's method. With "identity" the
+        remainder :math:`r_0 = y_0 - \\phi(y_0)` decays with the base system.
+        "inverse" sends starts near the data's border far out, where GMR
+        shrinks towards its components (measured in docs/stable-skills.md).
+    rest_pairs : int, default 10
+        Pairs appended to each demonstration in which it rests at its last
+        sample while the base system goes on decaying from its last value to
+        1e-3 of its first (geometric spacing). They say what the map does
+        between the base system's end value and the origin, so the pinned
+        component and :math:`\\phi(0) = 0` agree with the data (measured in
+        docs/stable-skills.md; 0 turns them off).
 
     Attributes
     ----------
@@ -160,6 +183,7 @@ class SDSRM(Policy):
         newton_max_iter: int = 50,
         residual: bool = False,
         start_state: str = "identity",
+        rest_pairs: int = 10,
     ) -> None:
         self.n_components = n_components
         self.gain = gain
@@ -171,6 +195,7 @@ class SDSRM(Policy):
         self.newton_max_iter = newton_max_iter
         self.residual = residual
         self.start_state = start_state
+        self.rest_pairs = rest_pairs
 
     # ------------------------------------------------------------------ parameters
 
@@ -183,6 +208,12 @@ class SDSRM(Policy):
         positive_int(self.max_iter, "max_iter")
         positive_float(self.tol, "tol")
         positive_int(self.newton_max_iter, "newton_max_iter")
+        if (
+            isinstance(self.rest_pairs, bool)
+            or not isinstance(self.rest_pairs, (int, np.integer))
+            or self.rest_pairs < 0
+        ):
+            raise ValueError(f"rest_pairs must be an integer >= 0; found {self.rest_pairs!r}")
         if not isinstance(self.residual, (bool, np.bool_)):
             raise ValueError(f"residual must be True or False; found {self.residual!r}")
         if self.start_state not in _START_STATES:
@@ -235,6 +266,12 @@ class SDSRM(Policy):
             decay = np.exp(-gain * (demo.t[idx] - demo.t[0]))
             base.append(decay[:, None] * y[0])
             target.append(y)
+            if self.rest_pairs:
+                # the demonstration rests at its last sample while the base system
+                # decays from its last value to 1e-3 of its first
+                rest = np.geomspace(decay[-1], 1e-3, self.rest_pairs + 1)[1:]
+                base.append(rest[:, None] * y[0])
+                target.append(np.repeat(y[-1:], self.rest_pairs, axis=0))
         base_x, target_y = np.concatenate(base), np.concatenate(target)
         data = np.hstack([base_x, target_y - base_x if self.residual else target_y])
         if self.n_components > data.shape[0]:
@@ -248,7 +285,7 @@ class SDSRM(Policy):
         with threadpool_limits(1):
             priors, means, covs, n_iter, converged = nx.fit_joint_gmm(
                 data,
-            self.n_components,
+                self.n_components,
                 pinned=np.zeros(data.shape[1]),
                 reg_covar=self.reg_covar,
                 max_iter=self.max_iter,
@@ -280,7 +317,9 @@ class SDSRM(Policy):
         priors = np.asarray(self.priors_, dtype=np.float64)
         k = priors.shape[0] if priors.ndim == 1 else -1
         if k < 1 or not np.all(priors >= 0) or not math.isclose(priors.sum(), 1.0, abs_tol=1e-8):
-            raise ValueError(f"priors_ must be K >= 1 non-negative weights summing to 1; found {priors}")
+            raise ValueError(
+                f"priors_ must be K >= 1 non-negative weights summing to 1; found {priors}"
+            )
         if np.shape(self.means_) != (k, 2 * n) or not np.all(np.isfinite(self.means_)):
             raise ValueError(
                 f"means_ must be a finite array of shape ({k}, {2 * n}); found shape "
@@ -333,7 +372,10 @@ class SDSRM(Policy):
         arr = np.asarray(x, dtype=np.float64)
         n = self._offset.shape[0]
         if arr.shape[-1:] != (n,) or arr.ndim > 2 or not np.all(np.isfinite(arr)):
-            raise ValueError(f"x must be a finite array of shape (n,) or (B, n), n = {n}; found shape {arr.shape}")
+            raise ValueError(
+                f"x must be a finite array of shape (n,) or (B, n), n = {n}; "
+                f"found shape {arr.shape}"
+            )
         x2 = np.atleast_2d(arr)
         y, jac = nx.conditional(x2, self._forward, jacobian=jacobian)
         y = y - self._offset
@@ -349,7 +391,9 @@ class SDSRM(Policy):
         y = nx.conditional(s, self._forward)[0] - self._offset
         return y + s if self.residual else y
 
-    def _base_state(self, y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _base_state(
+        self, y: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(s, r)`` with :math:`\\phi(s) + r = y` (class docstring, ``start_state``)."""
         if self.start_state == "identity":
             return y.copy(), y - self._phi(y[None])[0]
@@ -358,7 +402,11 @@ class SDSRM(Policy):
         else:
             guess = nx.conditional(y[None], self._reverse)[0][0]
         s, _ = nx.invert(
-            y, self._forward, self._offset, guess, max_iter=self.newton_max_iter,
+            y,
+            self._forward,
+            self._offset,
+            guess,
+            max_iter=self.newton_max_iter,
             identity=self.residual,
         )
         candidates = [s, y]
@@ -366,7 +414,9 @@ class SDSRM(Policy):
         s = candidates[int(np.argmin(errors))]
         return s, y - self._phi(s[None])[0]
 
-    def tangent_velocity(self, X: ArrayLike, *, goal: ArrayLike | None = None) -> NDArray[np.float64]:
+    def tangent_velocity(
+        self, X: ArrayLike, *, goal: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
         """:math:`\\dot y = J_\\phi(s) (-k s) - k r` at the matrix ``X``.
 
         The base velocity pushed forward by the Jacobian of the
@@ -514,7 +564,12 @@ class SDSRM(Policy):
         root, inv_root = self._goal_roots(goal, "goal")
         x0 = self.start_ if start is None else self._spd(start, "start")
         s, r = self._base_state(_tangent(x0[None], inv_root)[0])
-        self._online = {"factor": math.exp(-self.gain_ * dt), "roots": (root, inv_root), "s": s, "r": r}
+        self._online = {
+            "factor": math.exp(-self.gain_ * dt),
+            "roots": (root, inv_root),
+            "s": s,
+            "r": r,
+        }
 
     def _state(self, what: str) -> dict[str, Any]:
         self._check_fitted()

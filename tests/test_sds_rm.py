@@ -71,7 +71,10 @@ def test_gmr_matches_an_independent_computation(model):
     )
     h = dens / dens.sum(1, keepdims=True)
     cond = np.stack(
-        [m[d:] + (c[d:, :d] @ np.linalg.solve(c[:d, :d], (x - m[:d]).T)).T for m, c in zip(mu, cov)],
+        [
+            m[d:] + (c[d:, :d] @ np.linalg.solve(c[:d, :d], (x - m[:d]).T)).T
+            for m, c in zip(mu, cov)
+        ],
         1,
     )
     expected = np.einsum("bk,bki->bi", h, cond)
@@ -89,7 +92,10 @@ def test_jacobian_matches_finite_differences(demos, residual):
     eps = 1e-6
     for b, x in enumerate(points):
         fd = np.stack(
-            [(m.diffeomorphism(x + eps * e) - m.diffeomorphism(x - eps * e)) / (2 * eps) for e in np.eye(3)],
+            [
+                (m.diffeomorphism(x + eps * e) - m.diffeomorphism(x - eps * e)) / (2 * eps)
+                for e in np.eye(3)
+            ],
             axis=1,
         )
         np.testing.assert_allclose(jac[b], fd, rtol=1e-5, atol=1e-6)
@@ -118,9 +124,7 @@ def test_newton_inverse(demos):
 
 
 def test_reproduces_the_demonstrations(model, demos):
-    errors = [
-        np.mean(log_euclidean(model.reproduce(d.t, start=d.X[0]), d.X)) for d in demos
-    ]
+    errors = [np.mean(log_euclidean(model.reproduce(d.t, start=d.X[0]), d.X)) for d in demos]
     distances = [np.mean(log_euclidean(d.X, GOAL)) for d in demos]
     assert max(errors) < 0.15 * min(distances)
 
@@ -172,7 +176,7 @@ def test_recovers_from_a_perturbation(model, demos):
     model.reset(dt=dt, start=demos[0].X[0])
     rng = np.random.default_rng(6)
     out = []
-    for k in range(1200):
+    for k in range(2500):
         if k == 100:
             model.set_state(random_spd(2, rng=rng, cond=20.0, scale=0.3))
         out.append(model.act())
@@ -185,12 +189,14 @@ def test_online_matches_reproduce(model, demos):
     dt, n = 0.01, 150
     model.reset(dt=dt, start=demos[1].X[0])
     online = np.array([model.act() for _ in range(n)])
-    np.testing.assert_allclose(online, model.reproduce(dt * np.arange(n), start=demos[1].X[0]), atol=1e-10)
+    np.testing.assert_allclose(
+        online, model.reproduce(dt * np.arange(n), start=demos[1].X[0]), atol=1e-10
+    )
 
 
 def test_new_goal_moves_the_attractor(model, demos):
     new = random_spd(2, rng=7, cond=3.0, scale=4.0)
-    t = np.linspace(0, 8.0, 200)
+    t = np.linspace(0, 12.0 * demos[0].t[-1], 200)
     X = model.reproduce(t, start=demos[0].X[0], goal=new)
     np.testing.assert_allclose(X[0], demos[0].X[0], atol=1e-12)
     assert log_euclidean(X[-1], new) < 1e-3 * log_euclidean(X[0], new)
@@ -203,7 +209,7 @@ def test_new_goal_moves_the_attractor(model, demos):
 
 def test_goal_switch_offline_and_online_agree(model, demos):
     new = random_spd(2, rng=8, cond=3.0, scale=4.0)
-    dt, n, k = 0.02, 400, 60
+    dt, n, k = 0.05, 500, 24
     X = model.reproduce(dt * np.arange(n), start=demos[0].X[0], goal_switch=(k * dt, new))
     model.reset(dt=dt, start=demos[0].X[0])
     online = []
@@ -213,7 +219,9 @@ def test_goal_switch_offline_and_online_agree(model, demos):
         online.append(model.act())
     np.testing.assert_allclose(np.array(online), X, atol=1e-9)
     assert log_euclidean(X[-1], new) < 1e-3 * log_euclidean(X[k], new)
-    np.testing.assert_allclose(X[:k], model.reproduce(dt * np.arange(k), start=demos[0].X[0]), atol=1e-12)
+    np.testing.assert_allclose(
+        X[:k], model.reproduce(dt * np.arange(k), start=demos[0].X[0]), atol=1e-12
+    )
 
 
 # ---------------------------------------------------------------- persistence

@@ -27,10 +27,11 @@ def _gmr_label(params: dict) -> str:
 register("spd-dmp", SPDDMP, label="SPD-DMP")
 register("gmr", RiemannianGMR, label=_gmr_label, spec_param="n_states")
 
-# The baselines register themselves at import, after the built-ins.
+# The baselines and SDS-RM register themselves at import, after the built-ins.
 from methods.cholesky_dmp import CholeskyDMP  # noqa: E402
 from methods.euclidean_dmp import EuclideanDMP  # noqa: E402
 from methods.log_euclidean_dmp import LogEuclideanDMP  # noqa: E402
+from methods.sds_rm import SDSRM  # noqa: E402
 
 __all__ = [
     "CholeskyDMP",
@@ -40,6 +41,7 @@ __all__ = [
     "NotFittedError",
     "Policy",
     "RiemannianGMR",
+    "SDSRM",
     "SPDDMP",
     "StepSizeWarning",
     "as_demonstrations",

@@ -101,11 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     known = registry.experiments()
     experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
     in_all = [k for k, e in known.items() if e.in_all]
-    specs = []
-    for name in method_registry.available():
-        entry = method_registry.entry(name)
-        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
-        specs.append(f"  {spec:<16} {entry.label_for({})}")
+    entries = [(name, method_registry.entry(name)) for name in method_registry.available()]
+    spec_of = {n: f"{n}-<{e.spec_param}>" if e.spec_param else n for n, e in entries}
+    width = max(map(len, spec_of.values()), default=0)
+    specs = [f"  {spec_of[n]:<{width}}  {e.label_for({})}" for n, e in entries]
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -132,8 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR",
-        help="output folder, created, or replaced if it holds an earlier run "
-        f"(default: {DEFAULT_OUT})",
+        help="output folder, created, or replaced if it holds an earlier spd-eval run "
+        "whose run.json lists every file in it (otherwise refused, nothing removed; "
+        f"default: {DEFAULT_OUT})",
     )
     parser.add_argument(
         "--seeds", nargs="+", type=_seed, metavar="SEED",

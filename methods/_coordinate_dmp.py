@@ -40,8 +40,6 @@ so the reproduction error is that of the basis functions only.
 from __future__ import annotations
 
 import inspect
-import math
-import warnings
 from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any, ClassVar
@@ -50,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
+from methods._dmp_common import check_matrix, dmp_gains, parse_switch, run_tau, warn_if_unstable
 from methods._validation import positive_float
 from methods.base import Policy, as_demonstrations
 from methods.dmp import SPDDMP
@@ -218,19 +217,7 @@ class CoordinateDMP(Policy):
 
     def _gains(self) -> tuple[int, float, float, float, float, float]:
         """Validated ``(n_basis, alpha_z, beta_z, alpha_x, alpha_g, regularization)``."""
-        n_basis = self.n_basis
-        if (
-            isinstance(n_basis, bool)
-            or not isinstance(n_basis, (int, np.integer))
-            or n_basis < 2
-        ):
-            raise ValueError(f"n_basis must be an integer >= 2; found {n_basis!r}")
-        alpha_z = positive_float(self.alpha_z, "alpha_z")
-        beta_z = alpha_z / 4.0 if self.beta_z is None else positive_float(self.beta_z, "beta_z")
-        alpha_x = positive_float(self.alpha_x, "alpha_x")
-        alpha_g = positive_float(self.alpha_g, "alpha_g")
-        reg = positive_float(self.regularization, "regularization", allow_zero=True)
-        return int(n_basis), alpha_z, beta_z, alpha_x, alpha_g, reg
+        return dmp_gains(self)
 
     # ------------------------------------------------------------------ learning
 
@@ -317,53 +304,8 @@ class CoordinateDMP(Policy):
 
     # ------------------------------------------------------------------ helpers
 
-    def _spd(self, value: ArrayLike, name: str, *, batch: bool) -> NDArray[np.float64]:
-        shape = np.shape(value)
-        m = self._m
-        ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
-        if not ok:
-            expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
-            raise ValueError(
-                f"{name} must have shape {expected}, matching the {m}x{m} demonstrations; "
-                f"found shape {shape}"
-            )
-        return check_spd(value, name)
-
-    def _tau(self, tau: float | None) -> float:
-        return self.tau_ if tau is None else positive_float(tau, "tau")
-
-    def _warn_if_unstable(self, step: float) -> None:
-        alpha_z, beta_z = self._gain[:2]
-        bound = nx.max_stable_step(alpha_z, beta_z)
-        if step > bound:
-            warnings.warn(
-                f"dt / tau = {step:.3g} exceeds {bound:.3g}, the largest step for which the "
-                f"Euler integration is stable with alpha_z={alpha_z:g}, beta_z={beta_z:g}: "
-                "errors grow along the movement; use at least "
-                f"{math.ceil(1.0 / bound) + 1} samples per tau, a larger tau or a smaller "
-                "alpha_z",
-                nx.StepSizeWarning,
-                stacklevel=3,
-            )
-
     def _forcing(self, phases: NDArray[np.float64]) -> NDArray[np.float64]:
         return nx.forcing_features(phases, self._centers, self._widths) @ self.weights_
-
-    def _parse_switch(self, goal_switch: Any) -> tuple[float, NDArray[np.float64]]:
-        try:
-            t_switch, new_goal = goal_switch
-        except (TypeError, ValueError):
-            raise ValueError(
-                "goal_switch must be a pair (t_switch, new_goal); found "
-                f"{type(goal_switch).__name__}"
-            ) from None
-        try:
-            t_switch = float(t_switch)
-        except (TypeError, ValueError):
-            t_switch = float("nan")
-        if not math.isfinite(t_switch):
-            raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
-        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)", batch=True)
 
     # ------------------------------------------------------------------ reproduction
 
@@ -403,14 +345,15 @@ class CoordinateDMP(Policy):
             they are positive definite depends on the coordinates.
         """
         self._check_fitted()
-        tau_run = self._tau(tau)
+        tau_run = run_tau(tau, self.tau_)
         if t is None:
             grid = self.t_[0] + (self.t_ - self.t_[0]) * (tau_run / self.tau_)
         else:
             grid = check_times(t, "t")
-        goal_x = self.goal_ if goal is None else self._spd(goal, "goal", batch=True)
-        start_x = self.start_ if start is None else self._spd(start, "start", batch=True)
-        switch = None if goal_switch is None else self._parse_switch(goal_switch)
+        m = self._m
+        goal_x = self.goal_ if goal is None else check_matrix(goal, "goal", m, batch=True)
+        start_x = self.start_ if start is None else check_matrix(start, "start", m, batch=True)
+        switch = None if goal_switch is None else parse_switch(goal_switch, m)
         batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
         try:
             batch = np.broadcast_shapes(*batches)
@@ -422,7 +365,7 @@ class CoordinateDMP(Policy):
         alpha_z, beta_z, alpha_x, alpha_g = self._gain
         s = np.diff(grid) / tau_run
         if s.size:
-            self._warn_if_unstable(float(s.max()))
+            warn_if_unstable(float(s.max()), *self._gain[:2])
         forcing = self._forcing(nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0]))
         g = self._encode(goal_x)
         goals = np.broadcast_to(g, (1,) + batch + g.shape[-1:])
@@ -471,10 +414,11 @@ class CoordinateDMP(Policy):
         """
         self._check_fitted()
         dt = positive_float(dt, "dt")
-        tau_run = self._tau(tau)
-        goal_x = self.goal_ if goal is None else self._spd(goal, "goal", batch=False)
-        start_x = self.start_ if start is None else self._spd(start, "start", batch=False)
-        self._warn_if_unstable(dt / tau_run)
+        tau_run = run_tau(tau, self.tau_)
+        m = self._m
+        goal_x = self.goal_ if goal is None else check_matrix(goal, "goal", m, batch=False)
+        start_x = self.start_ if start is None else check_matrix(start, "start", m, batch=False)
+        warn_if_unstable(dt / tau_run, *self._gain[:2])
         alpha_z, beta_z = self._gain[:2]
         s = dt / tau_run
         y0 = self._encode(start_x)
@@ -540,6 +484,6 @@ class CoordinateDMP(Policy):
             move towards its coordinates, as ``reproduce(goal_switch=...)`` does.
         """
         state = self._state("set_goal")
-        state["to"] = self._encode(self._spd(goal, "goal", batch=False))
+        state["to"] = self._encode(check_matrix(goal, "goal", self._m, batch=False))
         state["from"] = state["g"].copy()
         state["remaining"] = 1.0

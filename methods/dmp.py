@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -35,7 +34,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float, positive_int, real_array
+from methods._dmp_common import check_matrix, dmp_gains, parse_switch, run_tau, warn_if_unstable
+from methods._validation import positive_float, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs.demonstration import check_times
@@ -169,15 +169,10 @@ class SPDDMP(Policy):
 
     def _gains(self) -> tuple[int, float, float, float, float, float]:
         """Validated ``(n_basis, alpha_z, beta_z, alpha_x, alpha_g, regularization)``."""
-        n_basis = positive_int(self.n_basis, "n_basis", minimum=2)
-        alpha_z = positive_float(self.alpha_z, "alpha_z")
-        beta_z = alpha_z / 4.0 if self.beta_z is None else positive_float(self.beta_z, "beta_z")
-        alpha_x = positive_float(self.alpha_x, "alpha_x")
-        alpha_g = positive_float(self.alpha_g, "alpha_g")
-        reg = positive_float(self.regularization, "regularization", allow_zero=True)
+        gains = dmp_gains(self)
         if not isinstance(self.whiten, (bool, np.bool_)):
             raise ValueError(f"whiten must be True or False; found {self.whiten!r}")
-        return n_basis, alpha_z, beta_z, alpha_x, alpha_g, reg
+        return gains
 
     # ------------------------------------------------------------------ learning
 
@@ -337,39 +332,6 @@ class SPDDMP(Policy):
     # ------------------------------------------------------------------ helpers
 
     @staticmethod
-    def _spd(value: ArrayLike, name: str, model: _Model, *, batch: bool) -> NDArray[np.float64]:
-        shape = np.shape(value)
-        m = model.m
-        ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
-        if not ok:
-            expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
-            raise ValueError(
-                f"{name} must have shape {expected}, matching the {m}x{m} demonstrations; "
-                f"found shape {shape}"
-            )
-        return check_spd(value, name)
-
-    @staticmethod
-    def _tau(tau: float | None, model: _Model) -> float:
-        return model.tau if tau is None else positive_float(tau, "tau")
-
-    @staticmethod
-    def _warn_if_unstable(step: float, model: _Model) -> None:
-        """Warn when ``dt / tau`` exceeds :func:`~methods._dmp_numerics.max_stable_step`."""
-        alpha_z, beta_z = model.gains[1:3]
-        bound = nx.max_stable_step(alpha_z, beta_z)
-        if step > bound:
-            warnings.warn(
-                f"dt / tau = {step:.3g} exceeds {bound:.3g}, the largest step for which the "
-                f"Euler integration is stable with alpha_z={alpha_z:g}, beta_z={beta_z:g}: "
-                "errors grow along the movement; use at least "
-                f"{math.ceil(1.0 / bound) + 1} samples per tau, a larger tau or a smaller "
-                "alpha_z",
-                nx.StepSizeWarning,
-                stacklevel=3,
-            )
-
-    @staticmethod
     def _forcing(phases: NDArray[np.float64], model: _Model) -> NDArray[np.float64]:
         features = nx.forcing_features(phases, model.centers, model.widths)
         return nx.blocked_matmul(features, model.frame_weights)
@@ -415,16 +377,16 @@ class SPDDMP(Policy):
             new goal is a batch.
         """
         md = self._model()
-        tau_run = self._tau(tau, md)
+        tau_run = run_tau(tau, md.tau)
         if t is None:
             grid = md.t[0] + (md.t - md.t[0]) * (tau_run / md.tau)
         else:
             grid = check_times(t, "t")
-        goal_x = md.goal if goal is None else self._spd(goal, "goal", md, batch=True)
-        start_x = md.start if start is None else self._spd(start, "start", md, batch=True)
+        goal_x = md.goal if goal is None else check_matrix(goal, "goal", md.m, batch=True)
+        start_x = md.start if start is None else check_matrix(start, "start", md.m, batch=True)
         switch = None
         if goal_switch is not None:
-            switch = self._parse_switch(goal_switch, md)
+            switch = parse_switch(goal_switch, md.m)
         batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
         try:
             batch = np.broadcast_shapes(*batches)
@@ -436,7 +398,7 @@ class SPDDMP(Policy):
         alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
         s = np.diff(grid) / tau_run
         if s.size:
-            self._warn_if_unstable(float(s.max()), md)
+            warn_if_unstable(float(s.max()), *md.gains[1:3])
         phases = nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0])
         forcing = self._forcing(phases, md)
         g = nx.to_frame(goal_x, md.inv_root)
@@ -457,22 +419,6 @@ class SPDDMP(Policy):
         except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
             raise nx._diverged() from None
         return nx.from_frame(y, md.root)
-
-    def _parse_switch(self, goal_switch: Any, md: _Model) -> tuple[float, NDArray[np.float64]]:
-        try:
-            t_switch, new_goal = goal_switch
-        except (TypeError, ValueError):
-            raise ValueError(
-                "goal_switch must be a pair (t_switch, new_goal); found "
-                f"{type(goal_switch).__name__}"
-            ) from None
-        try:
-            t_switch = float(t_switch)
-        except (TypeError, ValueError):
-            t_switch = float("nan")
-        if not math.isfinite(t_switch):
-            raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
-        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)", md, batch=True)
 
     # ------------------------------------------------------------------ online
 
@@ -501,10 +447,10 @@ class SPDDMP(Policy):
         """
         md = self._model()
         dt = positive_float(dt, "dt")
-        tau_run = self._tau(tau, md)
-        goal_x = md.goal if goal is None else self._spd(goal, "goal", md, batch=False)
-        start_x = md.start if start is None else self._spd(start, "start", md, batch=False)
-        self._warn_if_unstable(dt / tau_run, md)
+        tau_run = run_tau(tau, md.tau)
+        goal_x = md.goal if goal is None else check_matrix(goal, "goal", md.m, batch=False)
+        start_x = md.start if start is None else check_matrix(start, "start", md.m, batch=False)
+        warn_if_unstable(dt / tau_run, *md.gains[1:3])
         n = md.m * (md.m + 1) // 2
         self._online = {
             "model": md,
@@ -575,7 +521,7 @@ class SPDDMP(Policy):
         """
         state = self._state("set_goal")
         md = state["model"]
-        new = nx.to_frame(self._spd(goal, "goal", md, batch=False), md.inv_root)
+        new = nx.to_frame(check_matrix(goal, "goal", md.m, batch=False), md.inv_root)
         state["factors"] = nx.geodesic_factors(state["g"], new)
         state["remaining"] = 1.0
 
@@ -592,7 +538,7 @@ class SPDDMP(Policy):
         """
         state = self._state("set_state")
         md = state["model"]
-        state["y"] = nx.to_frame(self._spd(X, "X", md, batch=False), md.inv_root)
+        state["y"] = nx.to_frame(check_matrix(X, "X", md.m, batch=False), md.inv_root)
 
 
 _STATE = ("weights_", "base_", "start_", "goal_", "t_", "tau_")

@@ -1,0 +1,114 @@
+"""Checks shared by every DMP of the package: SPD-DMP and the coordinate DMPs.
+
+:class:`methods.SPDDMP` and :class:`methods._coordinate_dmp.CoordinateDMP`
+take the same gains, the same goal, start, ``tau`` and ``goal_switch``
+arguments and integrate with the same semi-implicit Euler step, so they
+validate them, and warn about an unstable step, with the functions here.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from methods import _dmp_numerics as nx
+from methods._validation import positive_float, positive_int
+from spd_envs.manifold import check_spd
+
+__all__ = ["check_matrix", "dmp_gains", "parse_switch", "run_tau", "warn_if_unstable"]
+
+
+def dmp_gains(policy: Any) -> tuple[int, float, float, float, float, float]:
+    """Validated ``(n_basis, alpha_z, beta_z, alpha_x, alpha_g, regularization)`` of a DMP.
+
+    Read from the attributes of the same names; ``beta_z = alpha_z / 4``
+    (critical damping) when ``policy.beta_z`` is None.
+
+    Raises
+    ------
+    ValueError
+        Naming the first invalid one: ``n_basis`` not an integer >= 2, a gain
+        not a positive finite number, ``regularization`` negative.
+    """
+    n_basis = positive_int(policy.n_basis, "n_basis", minimum=2)
+    alpha_z = positive_float(policy.alpha_z, "alpha_z")
+    beta_z = alpha_z / 4.0 if policy.beta_z is None else positive_float(policy.beta_z, "beta_z")
+    alpha_x = positive_float(policy.alpha_x, "alpha_x")
+    alpha_g = positive_float(policy.alpha_g, "alpha_g")
+    reg = positive_float(policy.regularization, "regularization", allow_zero=True)
+    return n_basis, alpha_z, beta_z, alpha_x, alpha_g, reg
+
+
+def check_matrix(value: ArrayLike, name: str, m: int, *, batch: bool) -> NDArray[np.float64]:
+    """``value`` as an SPD ``(m, m)`` matrix, or a batch ``(B, m, m)`` when ``batch``.
+
+    Raises
+    ------
+    ValueError
+        On another shape (the message names the demonstrations' size) or a
+        matrix that is not SPD (:func:`spd_envs.manifold.check_spd`).
+    """
+    shape = np.shape(value)
+    ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
+    if not ok:
+        expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
+        raise ValueError(
+            f"{name} must have shape {expected}, matching the {m}x{m} demonstrations; "
+            f"found shape {shape}"
+        )
+    return check_spd(value, name)
+
+
+def run_tau(tau: float | None, default: float) -> float:
+    """The time constant of a rollout: ``default`` (the fitted ``tau_``) or a positive ``tau``."""
+    return default if tau is None else positive_float(tau, "tau")
+
+
+def warn_if_unstable(step: float, alpha_z: float, beta_z: float) -> None:
+    """Warn when ``step = dt / tau`` exceeds :func:`~methods._dmp_numerics.max_stable_step`.
+
+    Called directly by a DMP's public method, so that the warning points at
+    the user's call.
+    """
+    bound = nx.max_stable_step(alpha_z, beta_z)
+    if step > bound:
+        warnings.warn(
+            f"dt / tau = {step:.3g} exceeds {bound:.3g}, the largest step for which the "
+            f"Euler integration is stable with alpha_z={alpha_z:g}, beta_z={beta_z:g}: "
+            "errors grow along the movement; use at least "
+            f"{math.ceil(1.0 / bound) + 1} samples per tau, a larger tau or a smaller "
+            "alpha_z",
+            nx.StepSizeWarning,
+            stacklevel=3,
+        )
+
+
+def parse_switch(goal_switch: Any, m: int) -> tuple[float, NDArray[np.float64]]:
+    """``(t_switch, new_goal)`` of a ``goal_switch`` argument, validated.
+
+    ``new_goal`` is an SPD ``(m, m)`` matrix or a batch ``(B, m, m)``.
+
+    Raises
+    ------
+    ValueError
+        When ``goal_switch`` is not a pair, ``t_switch`` is not a finite
+        time, or ``new_goal`` is not SPD of the demonstrations' size.
+    """
+    try:
+        t_switch, new_goal = goal_switch
+    except (TypeError, ValueError):
+        raise ValueError(
+            "goal_switch must be a pair (t_switch, new_goal); found "
+            f"{type(goal_switch).__name__}"
+        ) from None
+    try:
+        t_switch = float(t_switch)
+    except (TypeError, ValueError):
+        t_switch = float("nan")
+    if not math.isfinite(t_switch):
+        raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
+    return t_switch, check_matrix(new_goal, "goal_switch[1] (new_goal)", m, batch=True)

@@ -9,6 +9,8 @@ validate them, and warn about an unstable step, with the functions here.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import warnings
 from typing import Any
 
@@ -20,6 +22,8 @@ from methods._validation import positive_float, positive_int
 from spd_envs.manifold import check_spd
 
 __all__ = ["check_matrix", "dmp_gains", "parse_switch", "run_tau", "warn_if_unstable"]
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
 
 def dmp_gains(policy: Any) -> tuple[int, float, float, float, float, float]:
@@ -71,11 +75,14 @@ def run_tau(tau: float | None, default: float) -> float:
 def warn_if_unstable(step: float, alpha_z: float, beta_z: float) -> None:
     """Warn when ``step = dt / tau`` exceeds :func:`~methods._dmp_numerics.max_stable_step`.
 
-    Called directly by a DMP's public method, so that the warning points at
-    the user's call.
+    The warning names the first caller outside this package (the user's
+    line), however many of the package's methods lie between.
     """
     bound = nx.max_stable_step(alpha_z, beta_z)
     if step > bound:
+        frame, level = sys._getframe(1), 2
+        while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+            frame, level = frame.f_back, level + 1
         warnings.warn(
             f"dt / tau = {step:.3g} exceeds {bound:.3g}, the largest step for which the "
             f"Euler integration is stable with alpha_z={alpha_z:g}, beta_z={beta_z:g}: "
@@ -83,7 +90,7 @@ def warn_if_unstable(step: float, alpha_z: float, beta_z: float) -> None:
             f"{math.ceil(1.0 / bound) + 1} samples per tau, a larger tau or a smaller "
             "alpha_z",
             nx.StepSizeWarning,
-            stacklevel=3,
+            stacklevel=level,
         )
 
 

@@ -433,3 +433,12 @@ def test_the_benchmark_of_the_four_dmps(capsys):
     assert (table["error_mean"] <= 1e-4).all()
     assert (table[["fit_ms", "reproduce_ms", "batch_2_ms", "act_400_ms"]] > 0).all().all()
     assert "fit <= 2 ms" in capsys.readouterr().out
+
+
+def test_step_size_warning_points_at_the_callers_line(fitted):
+    """The shared check warns from reproduce and reset with the caller's file and line."""
+    coarse = np.linspace(0.0, fitted.tau_, 38)  # dt / tau = 1/37, beyond the stable step
+    for call in (lambda: fitted.reproduce(coarse), lambda: fitted.reset(dt=fitted.tau_ / 37)):
+        with pytest.warns(methods.StepSizeWarning, match="dt / tau = 0.027 exceeds") as caught:
+            call()
+        assert [w.filename for w in caught] == [__file__]

@@ -7,18 +7,21 @@ by ``spd-eval``) and whose ``summary`` tables are the ones printed and pasted
 into papers. Timings (``compare``) are measured afterwards in this process, one
 call at a time. The settings live in :mod:`evaluation.settings`.
 
-1. :func:`reproduce`: SPD-DMP learns the demonstration recorded in the
+1. :func:`reproduce`: each DMP learns the demonstration recorded in the
    environment, reproduces it, and drives the environment (Figs. 1 and 2).
 2. :func:`goal_switch`: the goal rotated by 90 degrees at the middle of the
    movement; d1 to the demonstration before the switch, d2 to the new goal
    after it (Figs. 3 and 4).
 3. :func:`compare`: SPD-DMP against the Riemannian GMM/GMR with 1, 4, 7 and 10
-   states: errors, learning and reproduction times beside the paper's Table I
-   (Fig. 5).
+   states and the three baseline DMPs: errors, learning and reproduction
+   times beside the paper's Table I (Fig. 5).
 
 Each takes ``methods=``, a list of method specs of the registry
 (:func:`methods.parse_spec`: ``"spd-dmp"``, ``"gmr-4"``, any registered
-name); the defaults are the paper's. A method that cannot run an experiment
+name); the defaults (:meth:`evaluation.settings.Settings.default_methods`)
+are the four DMPs of :data:`evaluation.settings.DMP_METHODS` (SPD-DMP and
+the Euclidean, Cholesky and Log-Euclidean DMPs), with the paper's GMM/GMR
+before them in ``compare``. A method that cannot run an experiment
 (goal switching without ``supports_goal_switching``) gets rows whose
 ``status`` says so, with no errors.
 """
@@ -35,7 +38,7 @@ from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
+from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, PAPER_TABLE_I, Settings
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import demos, manifold
@@ -86,13 +89,16 @@ def demonstration(settings: Settings, seed: int) -> Any:
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
 
 
-#: Methods of :func:`reproduce` and :func:`goal_switch` by default.
-DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp",)
+#: Methods of :func:`reproduce` and :func:`goal_switch` by default: the four DMPs.
+DEFAULT_METHODS: tuple[str, ...] = DMP_METHODS
 
 
 def method_names(settings: Settings) -> list[str]:
-    """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then ``spd-dmp``."""
-    return [f"gmr-{k}" for k in settings.gmr_states] + ["spd-dmp"]
+    """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then the DMPs.
+
+    :meth:`Settings.default_methods` of ``"compare"``.
+    """
+    return settings.default_methods("compare")
 
 
 def policy_params(
@@ -294,8 +300,8 @@ def reproduce(
 ) -> ExperimentResult:
     """Experiment 1: learn and reproduce the demonstration; distances over time.
 
-    Per method and seed, the method (SPD-DMP by default, with the
-    hyper-parameters of ``settings``) is fitted on the demonstration,
+    Per method and seed, the method (by default each of the four DMPs,
+    with the hyper-parameters of ``settings``) is fitted on the demonstration,
     reproduced on its time grid (``setting="reproduce"``) and run in the
     environment through :func:`evaluation.episode.run_episode` under the
     demonstration's force profile (``setting="episode"``).
@@ -310,7 +316,7 @@ def reproduce(
         ``summary``: ``reproduce_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, DEFAULT_METHODS)
+    specs = check_methods(methods, settings.default_methods("reproduce"))
     trials = [Trial(f"reproduce/{m}", s, _reproduce_trial,
                     {"settings": settings, "seed": s, "method": m})
               for m in specs for s in seeds]
@@ -434,7 +440,7 @@ def goal_switch(
         ``summary``: ``goal_switch_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, DEFAULT_METHODS)
+    specs = check_methods(methods, settings.default_methods("goal-switch"))
     trials = [Trial(f"goal-switch/{m}", s, _goal_switch_trial,
                     {"settings": settings, "seed": s, "method": m})
               for m in specs for s in seeds]
@@ -542,15 +548,16 @@ def compare(
     progress: Callable[[int, int], None] | None = None,
     timing: bool = True,
 ) -> ExperimentResult:
-    """Experiment 3: SPD-DMP against the Riemannian GMM/GMR on one demonstration.
+    """Experiment 3: SPD-DMP against the Riemannian GMM/GMR and the baseline DMPs.
 
     ``methods`` defaults to :func:`method_names` (GMR with each number of
-    states of ``settings.gmr_states``, then SPD-DMP); the paper's Table I
-    has no times for other methods (NaN), and the ``*_vs_spd_dmp`` ratios
-    need ``"spd-dmp"`` among them. Errors per method and seed run as parallel
-    trials. Learning (``fit``) and
-    reproduction (``reproduce`` on the demonstration's 400-sample grid) times
-    are then measured in this process, one call at a time, with
+    states of ``settings.gmr_states``, then SPD-DMP and the Euclidean,
+    Cholesky and Log-Euclidean DMPs); the paper's Table I has no times for
+    the baselines or other methods (NaN, printed blank), and the
+    ``*_vs_spd_dmp`` ratios need ``"spd-dmp"`` among them. Errors per method
+    and seed run as parallel trials. Learning (``fit``) and reproduction
+    (``reproduce`` on the demonstration's 400-sample grid) times are then
+    measured in this process, one call at a time, with
     :func:`evaluation.timing.time_call` (``settings.timing_repeat`` repeats after
     ``settings.timing_warmup`` warm-up calls) on the first seed's demonstration.
 
@@ -591,7 +598,8 @@ def compare(
 
 register_experiment(
     "reproduce", reproduce, in_all=True,
-    help="learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
+    help="the four DMPs learn and reproduce the paper's stiffness demonstration "
+    "(Figs. 1, 2)",
 )
 register_experiment(
     "goal-switch", goal_switch, in_all=True,
@@ -599,5 +607,6 @@ register_experiment(
 )
 register_experiment(
     "compare", compare, in_all=True,
-    help="SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
+    help="SPD-DMP vs GMM/GMR with 1, 4, 7, 10 states and the baseline DMPs, Table I "
+    "(Fig. 5)",
 )

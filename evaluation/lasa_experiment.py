@@ -1,4 +1,4 @@
-"""The ``lasa`` experiment: SPD-DMP and Riemannian GMR on skills from human drawings.
+"""The ``lasa`` experiment: the four DMPs and Riemannian GMR on skills from human drawings.
 
 For each LASA shape and each kind of SPD trajectory of
 :mod:`evaluation.datasets.lasa` (manipulability ellipsoids of a planar arm
@@ -7,9 +7,11 @@ replicates), the methods below are fitted and their reproductions compared
 with the demonstrations sample by sample (Log-Euclidean distance, JBLD
 divergence):
 
-The compared methods are method specs of the registry (``methods=``,
-default ``spd-dmp``, ``gmr-4``, ``gmr-7``, ``gmr-10``). A method with a goal
-(``supports_goal_switching``, such as SPD-DMP) gives three rows:
+The compared methods are method specs of the registry (``methods=``;
+default :meth:`evaluation.settings.Settings.default_methods`: ``spd-dmp``,
+``euclidean-dmp``, ``cholesky-dmp``, ``log-euclidean-dmp``, ``gmr-4``,
+``gmr-7``, ``gmr-10``). A method with a goal (``supports_goal_switching``,
+such as the DMPs) gives three rows:
 
 ``<spec>-single``
     fitted on one demonstration, reproducing it (split ``fit`` only: one
@@ -17,7 +19,7 @@ default ``spd-dmp``, ``gmr-4``, ``gmr-7``, ``gmr-10``). A method with a goal
 ``<spec>-all``
     fitted on all demonstrations, reproduced from its own start and goal
     (for SPD-DMP the Fréchet means of the demonstrations' first and last
-    samples).
+    samples, for a baseline DMP the matrices of the mean coordinates).
 ``<spec>-all-adapt``
     the same fit, reproduced with the goal (and, where ``reproduce`` takes
     ``start``, the start) of the demonstration it is compared with: the
@@ -59,7 +61,7 @@ from evaluation.experiments import check_methods, make_policy
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import Settings
+from evaluation.settings import DMP_METHODS, Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
 
@@ -77,8 +79,9 @@ __all__ = [
 #: Shapes drawn by :func:`figure_lasa_ellipses` when selected (a smooth S, sharp
 #: corners, loops).
 DEFAULT_FIGURE_SHAPES: tuple[str, ...] = ("Sshape", "Zshape", "heee")
-#: Methods compared by default.
-DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp", "gmr-4", "gmr-7", "gmr-10")
+#: Methods compared by default (:meth:`Settings.default_methods` of ``"lasa"``
+#: under the default settings): the four DMPs, then GMR with 4, 7, 10 states.
+DEFAULT_METHODS: tuple[str, ...] = (*DMP_METHODS, "gmr-4", "gmr-7", "gmr-10")
 DEFAULT_SAMPLES = 100
 STATISTICS = ("mean", "median", "max")
 METRICS = {"log_euclidean": "log_euclidean_distance", "jbld": "jbld_divergence"}
@@ -441,7 +444,9 @@ def run_lasa(
     n_samples : int
         Samples T of each demonstration after resampling.
     methods : sequence of str, optional
-        Method specs (:func:`methods.parse_spec`); :data:`DEFAULT_METHODS` if not given.
+        Method specs (:func:`methods.parse_spec`); by default
+        ``settings.default_methods("lasa")`` (:data:`DEFAULT_METHODS` under
+        the default settings).
     settings : Settings, optional
         Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
     arm : evaluation.datasets.lasa.PlanarArm, optional
@@ -472,7 +477,7 @@ def run_lasa(
     kinds = _check_choice(kinds, lasa_data.KINDS, "kinds")
     demos = _check_choice(demos, list(range(lasa_data.N_DEMOS)), "demos")
     settings = settings or Settings.default()
-    specs = check_methods(methods, DEFAULT_METHODS)
+    specs = check_methods(methods, settings.default_methods("lasa"))
     trials = [
         Trial(f"lasa/{shape}/{kind}", seed, _lasa_trial,
               {"shape": shape, "kind": kind, "demos": demos, "n_samples": n_samples,
@@ -569,7 +574,7 @@ def add_arguments(group: Any) -> None:
                        help="demonstrations used, 0-6 (default: all 7)")
     group.add_argument("--samples", type=int, metavar="T",
                        help="samples per demonstration after resampling (default: 100, "
-                       "with --quick: 60; SPD-DMP's default gains need about 60 or more)")
+                       "with --quick: 60; the DMPs' default gains need about 60 or more)")
 
 
 def options(args: argparse.Namespace) -> dict[str, Any]:
@@ -609,6 +614,7 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
 
 register_experiment(
     "lasa", lasa, add_arguments=add_arguments, options=options,
-    help="LASA handwriting skills (manipulability, stiffness): SPD-DMP vs GMR 4/7/10, "
+    help="LASA handwriting skills (manipulability, stiffness): the four DMPs vs GMR "
+    "4/7/10, "
     "leave-one-out (needs spd-dmp[lasa]; not run by all)",
 )

@@ -9,21 +9,37 @@ The demonstration is :func:`spd_envs.demos.rotating_stiffness` with its own
 documented defaults (the stiffness ellipse rotating by 90 degrees, recorded in
 the environment under the trial's seed); the methods use their documented
 default hyper-parameters unless ``dmp_params`` / ``gmr_params`` (or, for
-other registered methods, ``method_params``) say otherwise.
+other registered methods, ``method_params``) say otherwise; the DMP gains of
+``dmp_params`` are shared by the four DMPs, so that every DMP runs with the
+same tuning.
+
+The methods each experiment runs when none are given
+(:meth:`Settings.default_methods`) are set here too: the four DMPs
+(:data:`DMP_METHODS`: the geometry-aware one and the Euclidean, Cholesky and
+Log-Euclidean baselines) everywhere, with the Riemannian GMM/GMR beside
+them where the paper compares it (``compare``, ``lasa``), and every
+registered method in ``bench``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-__all__ = ["DEFAULT_SEEDS", "PAPER_TABLE_I", "QUICK_SEEDS", "Settings"]
+from methods import registry
+
+__all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "Settings",
+           "registered_methods"]
 
 #: Seeds of the default run; each trial derives its own stream from them.
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
 #: Seeds of ``--quick``.
 QUICK_SEEDS: tuple[int, ...] = (0,)
+
+#: The four DMPs, in table order: SPD-DMP, then the baselines the paper argues against.
+DMP_METHODS: tuple[str, ...] = ("spd-dmp", "euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp")
 
 #: The paper's Table I (MATLAB on an i9-8950HK), seconds: model -> (learning, reproduction).
 PAPER_TABLE_I: dict[str, tuple[float, float]] = {
@@ -50,9 +66,15 @@ class Settings:
         beyond those the harness sets (matrix size, control period and horizon
         from the demonstration).
     dmp_params : dict
-        Hyper-parameters of :class:`methods.SPDDMP` (its defaults when empty).
+        Hyper-parameters of :class:`methods.SPDDMP` (its defaults when empty);
+        those the other DMPs of :data:`DMP_METHODS` take (the gains, the
+        basis, the regularization) go to them too.
     gmr_states : tuple of int
-        Numbers of states of the Riemannian GMM/GMR compared (paper: 1, 4, 7, 10).
+        Numbers of states of the Riemannian GMM/GMR compared by ``compare``
+        (paper: 1, 4, 7, 10).
+    lasa_gmr_states : tuple of int
+        Numbers of states of the GMM/GMR compared by ``lasa`` (one state
+        cannot follow a letter).
     gmr_params : dict
         Other hyper-parameters of :class:`methods.RiemannianGMR`; ``random_state``
         is drawn per trial from the trial's seed.
@@ -78,6 +100,7 @@ class Settings:
     env_params: dict[str, Any] = field(default_factory=dict)
     dmp_params: dict[str, Any] = field(default_factory=dict)
     gmr_states: tuple[int, ...] = (1, 4, 7, 10)
+    lasa_gmr_states: tuple[int, ...] = (4, 7, 10)
     gmr_params: dict[str, Any] = field(default_factory=dict)
     method_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     switch_fraction: float = 0.5
@@ -98,10 +121,58 @@ class Settings:
         return replace(cls(), timing_repeat=2, timing_warmup=1)
 
     def params_of(self, name: str) -> dict[str, Any]:
-        """Hyper-parameters of the registered method ``name`` (a name, not a spec)."""
+        """Hyper-parameters of the registered method ``name`` (a name, not a spec).
+
+        ``dmp_params`` for SPD-DMP and ``gmr_params`` for GMR (over
+        ``method_params[name]``); for the other DMPs of :data:`DMP_METHODS`
+        the entries of ``dmp_params`` they take, under ``method_params[name]``.
+        """
         builtin = {"spd-dmp": self.dmp_params, "gmr": self.gmr_params}.get(name, {})
-        return {**self.method_params.get(name, {}), **builtin}
+        shared = {}
+        if name in DMP_METHODS and name != "spd-dmp":
+            shared = {k: v for k, v in self.dmp_params.items() if registry.accepts(name, k)}
+        return {**shared, **self.method_params.get(name, {}), **builtin}
+
+    def default_methods(self, experiment: str) -> list[str]:
+        """Method specs ``experiment`` runs when no ``methods`` are given.
+
+        ``reproduce``, ``goal-switch``: :data:`DMP_METHODS`. ``compare``:
+        ``gmr-<k>`` for each ``k`` of ``gmr_states``, then
+        :data:`DMP_METHODS` (the paper's Table I rows, then the baselines).
+        ``lasa``: :data:`DMP_METHODS`, then ``gmr-<k>`` for each ``k`` of
+        ``lasa_gmr_states``.
+
+        Raises
+        ------
+        ValueError
+            For another experiment (``bench`` has its own sizes:
+            :func:`registered_methods`).
+        """
+        if experiment in ("reproduce", "goal-switch"):
+            return list(DMP_METHODS)
+        if experiment == "compare":
+            return [f"gmr-{k}" for k in self.gmr_states] + list(DMP_METHODS)
+        if experiment == "lasa":
+            return list(DMP_METHODS) + [f"gmr-{k}" for k in self.lasa_gmr_states]
+        raise ValueError(
+            "experiment must be 'reproduce', 'goal-switch', 'compare' or 'lasa'; found "
+            f"{experiment!r} (its own module sets its default methods)"
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""
         return asdict(self)
+
+
+def registered_methods(gmr_states: Sequence[int]) -> list[str]:
+    """Every registered method, ``gmr`` once per number of states of ``gmr_states``.
+
+    The default of ``spd-eval bench``, in the order of ``compare``: the
+    GMM/GMR with each of ``gmr_states`` states, the four DMPs of
+    :data:`DMP_METHODS`, then any other method (registered by a plug-in or
+    the user) in registration order.
+    """
+    names = registry.available()
+    out = [f"gmr-{k}" for k in gmr_states] if "gmr" in names else []
+    out += [name for name in DMP_METHODS if name in names]
+    return out + [name for name in names if name != "gmr" and name not in DMP_METHODS]

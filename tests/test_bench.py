@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from evaluation.bench import study as bench
+from evaluation.settings import DMP_METHODS
 
 TIMED = ["_s_median", "_s_min", "_s_max", "_s_cpu_median", "_page_faults", "_repeat"]
 COLUMNS = {
@@ -54,8 +55,8 @@ def test_quick_bench_rows_cover_the_configuration(quick):
     cfg = bench.BenchConfig.quick()
     methods_ = tables["bench_methods"]["method"].tolist()
     assert methods_ == bench.default_methods(cfg)
-    assert methods_[: 1 + len(cfg.states)] == ["spd-dmp"] + [f"gmr-{k}" for k in cfg.states]
-    assert {"euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp"} <= set(methods_)
+    # compare's order: the GMM/GMR, then the four DMPs
+    assert methods_[: len(cfg.states) + 4] == [f"gmr-{k}" for k in cfg.states] + list(DMP_METHODS)
     assert (tables["bench_methods"]["status"] == "ok").all()
     scaling_t = tables["bench_scaling_T"]
     assert sorted(set(scaling_t["T"])) == list(cfg.samples)

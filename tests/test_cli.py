@@ -61,7 +61,7 @@ def test_quick_run_writes_everything(tmp_path, capsys, standins):
     compare = pd.read_csv(out / "compare.csv")
     assert list(compare.columns[:4]) == ["method", "model", "n_states", "seed"]
     assert set(summary_columns()) <= set(compare.columns)
-    assert len(compare) == 5
+    assert len(compare) == 8  # GMM/GMR with 1, 4, 7, 10 states and the four DMPs
 
 
 def test_same_seed_same_tables(tmp_path, standins, capsys):

@@ -5,7 +5,8 @@ import pytest
 from evaluation import experiments as E
 from evaluation.metrics import summary_columns
 from evaluation.registry import run_experiment
-from evaluation.settings import PAPER_TABLE_I, Settings
+from evaluation.report import format_table
+from evaluation.settings import DMP_METHODS, PAPER_TABLE_I, Settings
 from spd_envs import manifold
 
 #: Columns that hold wall-clock times (excluded from reproducibility checks).
@@ -19,7 +20,7 @@ def _untimed(df):
 
 
 def test_reproduce_tables(standins):
-    result = E.reproduce(Settings.quick(), seeds=[0, 1])
+    result = E.reproduce(Settings.quick(), methods=["spd-dmp"], seeds=[0, 1])
     assert set(result.tables) == {"reproduce", "reproduce_per_time", "reproduce_profiles",
                                   "reproduce_episode"}
     table = result.tables["reproduce"]
@@ -37,7 +38,7 @@ def test_reproduce_tables(standins):
 
 def test_goal_switch_d1_d2(standins):
     settings = Settings.quick()
-    result = E.goal_switch(settings, seeds=[0])
+    result = E.goal_switch(settings, methods=["spd-dmp"], seeds=[0])
     row = result.tables["goal_switch"].set_index("setting").loc["reproduce"]
     demo = E.demonstration(settings, 0)
     assert row["t_switch"] == pytest.approx(demo.t[round(0.5 * (demo.n_samples - 1))])
@@ -57,10 +58,17 @@ def test_goal_switch_d1_d2(standins):
 def test_compare_table_i(standins):
     result = E.compare(Settings.quick(), seeds=[0, 3])
     table = result.tables["compare"]
-    assert len(table) == 5 * 2
+    assert len(table) == 8 * 2
     assert list(result.summary["compare_summary"]["method"]) == [
-        "gmr-1", "gmr-4", "gmr-7", "gmr-10", "spd-dmp"]
+        "gmr-1", "gmr-4", "gmr-7", "gmr-10", *DMP_METHODS]
     t1 = result.summary["compare_table_i"].set_index("method")
+    assert list(t1.index) == list(result.summary["compare_summary"]["method"])
+    baselines = list(DMP_METHODS[1:])
+    # the paper has no times for the baselines: NaN (blank in print), ours measured
+    assert t1.loc[baselines, ["paper_learning_s", "paper_reproduction_s",
+                              "learning_speedup_vs_paper"]].isna().all().all()
+    assert (t1.loc[baselines, ["learning_s", "reproduction_s"]] > 0).all().all()
+    assert "nan" not in format_table(result.summary["compare_table_i"]).lower()
     for method, (learn, repro) in PAPER_TABLE_I.items():
         assert t1.loc[method, "paper_learning_s"] == learn
         assert t1.loc[method, "learning_speedup_vs_paper"] == pytest.approx(
@@ -95,6 +103,7 @@ def test_unknown_experiment_and_method():
 def test_real_methods_meet_their_targets():
     settings = Settings.quick()
     rep = E.reproduce(settings, seeds=[0]).tables["reproduce"]
+    assert list(dict.fromkeys(rep["method"])) == list(DMP_METHODS)  # the default
     assert rep["log_euclidean_distance_mean"].max() <= 1e-4
     assert rep["act_vs_reproduce_log_euclidean_max"].dropna().max() <= 1e-8
     sw = E.goal_switch(settings, seeds=[0]).tables["goal_switch"]
@@ -127,7 +136,7 @@ def test_backends_and_jobs_give_the_same_tables():
 def test_episode_runs_in_the_demonstrations_setup(standins):
     settings = Settings(demo_params={"seed": 11, "force": "sinusoid",
                                      "env_kwargs": {"mass": 2.0}}, timing_repeat=1)
-    result = E.reproduce(settings, seeds=[0])
+    result = E.reproduce(settings, methods=["spd-dmp"], seeds=[0])
     row = result.tables["reproduce"].set_index("setting").loc["episode"]
     # an exact replay under the same forces and mass retraces the recorded motion
     assert row["position_deviation_max"] < 1e-12
@@ -135,3 +144,22 @@ def test_episode_runs_in_the_demonstrations_setup(standins):
     assert demo.meta["seed"] == 11 and demo.meta["mass"] == 2.0
     episode = result.tables["reproduce_episode"]
     np.testing.assert_allclose(episode[["force_0", "force_1"]].to_numpy(), demo.forces)
+
+
+def test_default_methods_and_one_dmp_tuning():
+    settings = Settings(gmr_states=(2, 3), dmp_params={"alpha_z": 40.0, "whiten": True},
+                        method_params={"cholesky-dmp": {"alpha_z": 30.0}})
+    assert settings.default_methods("reproduce") == list(DMP_METHODS)
+    assert settings.default_methods("goal-switch") == list(DMP_METHODS)
+    assert settings.default_methods("compare") == ["gmr-2", "gmr-3", *DMP_METHODS]
+    assert E.method_names(settings) == settings.default_methods("compare")
+    assert settings.default_methods("lasa") == [*DMP_METHODS, "gmr-4", "gmr-7", "gmr-10"]
+    with pytest.raises(ValueError, match="experiment must be .*found 'bench'"):
+        settings.default_methods("bench")
+    # SPD-DMP's gains go to every DMP (what it alone takes, whiten, does not);
+    # method_params of a baseline come on top
+    assert E.make_policy("spd-dmp", settings).get_params()["whiten"] is True
+    assert E.make_policy("euclidean-dmp", settings).alpha_z == 40.0
+    assert E.make_policy("log-euclidean-dmp", settings).alpha_z == 40.0
+    assert E.make_policy("cholesky-dmp", settings).alpha_z == 30.0
+    assert "alpha_z" not in E.policy_params("gmr-4", settings)

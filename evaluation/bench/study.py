@@ -5,8 +5,10 @@ process, with :func:`evaluation.timing.time_call` (warm-up, then the median,
 min and max over repeats):
 
 1. learning and reproduction of every registered method
-   (:func:`methods.available`; the Riemannian GMM/GMR with 1, 4, 7 and 10
-   states) or of the ``--methods`` given, on
+   (:func:`evaluation.settings.registered_methods`: the Riemannian GMM/GMR
+   with 1, 4, 7 and 10 states, SPD-DMP and the Euclidean, Cholesky and
+   Log-Euclidean DMPs, then any other registered method) or of the
+   ``--methods`` given, on
    :func:`spd_envs.demos.rotating_stiffness` (400 samples of 2x2), beside the
    paper's Table I;
 2. the scaling of each method (GMR at ``scaling_states`` states) with the
@@ -63,7 +65,7 @@ from evaluation.report import (
     write_manifest,
     write_tables,
 )
-from evaluation.settings import Settings
+from evaluation.settings import Settings, registered_methods
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import ENV_ID, MassSpringDamperEnv, manifold
@@ -201,11 +203,12 @@ def _policy(method: str) -> Any:
 
 
 def default_methods(cfg: BenchConfig) -> list[str]:
-    """Every registered method, in registration order; ``gmr`` with each of ``cfg.states``."""
-    out = []
-    for name in registry.available():
-        out += [f"gmr-{k}" for k in cfg.states] if name == "gmr" else [name]
-    return out
+    """Every registered method, ``gmr`` with each of ``cfg.states``.
+
+    :func:`evaluation.settings.registered_methods`: the GMM/GMR, the four
+    DMPs, then the other registered methods.
+    """
+    return registered_methods(cfg.states)
 
 
 def _scaling_methods(specs: Sequence[str], cfg: BenchConfig) -> list[str]:

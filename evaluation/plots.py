@@ -100,6 +100,41 @@ def _method_color(k: int) -> str:
     return _METHOD_COLORS[k % len(_METHOD_COLORS)]
 
 
+def _shared_dashes(k: int, n: int) -> Any:
+    """Line style of the k-th of ``n`` curves that may lie on top of each other.
+
+    Solid when alone; else dashes offset so that the ``n`` curves take turns
+    along a common path, so that every one of them stays visible where they
+    coincide (the four DMPs reproduce the demonstration within 1e-4).
+    """
+    return "-" if n == 1 else (2.5 * k, (2.5, 2.5 * (n - 1)))
+
+
+def _coinciding(curves: Sequence[np.ndarray], rtol: float = 0.5) -> list[tuple[int, int]]:
+    """``(k, n)`` of each curve: its place in its group of coinciding curves and the group's size.
+
+    Curves of the same length coincide when they differ by less than
+    ``rtol`` relative at 90 % of the samples, the first of a group standing for it.
+    """
+    groups: list[list[int]] = []
+    for i, curve in enumerate(curves):
+        for group in groups:
+            first = curves[group[0]]
+            if first.shape == curve.shape:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    close = np.abs(curve - first) <= rtol * np.abs(first)
+                if np.mean(close | (curve == first)) >= 0.9:
+                    group.append(i)
+                    break
+        else:
+            groups.append([i])
+    place = {}
+    for group in groups:
+        for k, i in enumerate(group):
+            place[i] = (k, len(group))
+    return [place[i] for i in range(len(curves))]
+
+
 def _matrices(frame: pd.DataFrame) -> np.ndarray:
     n = sum(1 for c in frame.columns if c.startswith("stiffness_mandel_"))
     m = int(round((np.sqrt(8 * n + 1) - 1) / 2))
@@ -146,8 +181,8 @@ def _ellipse_panels(
         draw_ellipses(ax_xy, xy[idx], X_demo[idx], scale, color=_COLORS["demonstration"], lw=2.5,
                       label="demonstration")
         for k, (method, X_rep) in enumerate(reps):
-            draw_ellipses(ax_xy, xy[idx], X_rep[idx], scale, color=_method_color(k), lw=1.0,
-                          label=_label(method))
+            draw_ellipses(ax_xy, xy[idx], X_rep[idx], scale, color=_method_color(k), lw=1.2,
+                          ls=_shared_dashes(k, len(reps)), label=_label(method))
         if extra is not None:
             extra(ax_xy, xy, scale)
         reach = scale * biggest
@@ -168,7 +203,8 @@ def _ellipse_panels(
     centers = np.column_stack([t[idx], np.zeros(idx.size)])
     draw_ellipses(ax_t, centers, X_demo[idx], scale_t, color=_COLORS["demonstration"], lw=2.5)
     for k, (_, X_rep) in enumerate(reps):
-        draw_ellipses(ax_t, centers, X_rep[idx], scale_t, color=_method_color(k), lw=1.0)
+        draw_ellipses(ax_t, centers, X_rep[idx], scale_t, color=_method_color(k), lw=1.2,
+                      ls=_shared_dashes(k, len(reps)))
     if extra is not None:
         extra(ax_t, np.column_stack([t, np.zeros_like(t)]), scale_t)
     ax_t.set_xlim(t[0] - spacing, t[-1] + spacing)
@@ -185,7 +221,8 @@ def figure_reproduce_ellipses(tables: dict[str, pd.DataFrame], every: int = 20) 
     method) stiffness ellipses, along the Cartesian trajectory of the mass
     (top) and over time (bottom)."""
     profiles = _first_seed(tables["reproduce_profiles"])
-    names = ", ".join(_label(m) for m, _ in _by_method(profiles))
+    labels = [_label(m) for m, _ in _by_method(profiles)]
+    names = " and ".join(labels) if len(labels) <= 2 else "each method's"
     return _ellipse_panels(profiles, every,
                            f"Stiffness profile: demonstration and {names} reproduction")
 
@@ -205,13 +242,26 @@ def figure_reproduce_distances(tables: dict[str, pd.DataFrame]) -> Any:
     ax_le, ax_j = _distance_axes(fig)
     per_time = _first_seed(tables["reproduce_per_time"])
     groups = _by_method(per_time)
-    for k, (method, rows) in enumerate(groups):
+    if len(groups) == 1:  # the paper's figure: linear axes, the episode dashed
+        rows = groups[0][1]
         for setting, style in (("reproduce", "-"), ("episode", "--")):
             part = rows[rows["setting"] == setting]
-            name = setting if len(groups) == 1 else f"{_label(method)}, {setting}"
             for ax, col in ((ax_le, "log_euclidean_distance"), (ax_j, "jbld_divergence")):
-                ax.plot(part["time"], part[col], style, color=f"C{k}", label=name)
-    ax_le.legend(fontsize="small")
+                ax.plot(part["time"], part[col], style, color="C0", label=setting)
+    else:  # log axes (the errors span decades); coinciding curves share their path
+        for ax, col in ((ax_le, "log_euclidean_distance"), (ax_j, "jbld_divergence")):
+            parts = [{setting: rows[rows["setting"] == setting]
+                      for setting in ("reproduce", "episode")} for _, rows in groups]
+            values = [np.where(p["reproduce"][col] > 0, p["reproduce"][col], np.nan)
+                      for p in parts]
+            for k, ((method, _), part, y, (i, n)) in enumerate(
+                    zip(groups, parts, values, _coinciding(values))):
+                ax.semilogy(part["reproduce"]["time"], y, color=f"C{k}",
+                            ls=_shared_dashes(i, n), label=f"{_label(method)}, reproduce")
+                episode = part["episode"].iloc[k::len(groups) * 5]
+                ax.semilogy(episode["time"], episode[col].where(episode[col] > 0), "x",
+                            ms=3.5, color=f"C{k}", label=f"{_label(method)}, episode")
+    ax_le.legend(fontsize="small", ncols=1 if len(groups) == 1 else 2)
     title = _label(groups[0][0]) if len(groups) == 1 else "Each method"
     fig.suptitle(f"{title}: distance to the demonstration")
     return fig
@@ -270,13 +320,18 @@ def figure_compare_errors(tables: dict[str, pd.DataFrame]) -> Any:
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.subplots()
     per_time = _first_seed(tables["compare_per_time"])
-    for method, part in per_time.groupby("method", sort=False):
-        values = np.maximum(part["log_euclidean_distance"].to_numpy(), 1e-16)
-        ax.semilogy(part["time"], values, label=_label(method))
+    parts = list(per_time.groupby("method", sort=False))
+    # an exact zero (the start of a DMP) has no place on log axes
+    values = [np.where(p["log_euclidean_distance"] > 0, p["log_euclidean_distance"], np.nan)
+              for _, p in parts]
+    for (method, part), y, (i, n) in zip(parts, values, _coinciding(values)):
+        ax.semilogy(part["time"], y, ls=_shared_dashes(i, n), label=_label(method))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("Log-Euclidean distance to the demonstration")
     ax.legend(fontsize="small", ncols=3)
-    fig.suptitle(" vs ".join(dict.fromkeys(_family(m) for m in per_time["method"].unique())))
+    families = list(dict.fromkeys(_family(m) for m in per_time["method"].unique()))
+    fig.suptitle(" vs ".join(families) if len(families) <= 3
+                 else f"{families[0]} vs " + ", ".join(families[1:]))
     return fig
 
 

@@ -144,7 +144,7 @@ def run_episode(
         stiffness = np.asarray(policy.act(obs), dtype=np.float64)
         position, velocity, force = _motion(obs)
         obs, reward, terminated, truncated, info = env.step(stiffness)
-        rows["stiffness"].append(manifold.vec(stiffness))
+        rows["stiffness"].append(stiffness)
         rows["position"].append(position)
         rows["velocity"].append(velocity)
         rows["force"].append(force)
@@ -154,6 +154,8 @@ def run_episode(
         if terminated or truncated:
             break
     columns: dict[str, Any] = {"step": np.arange(k), "time": dt * np.arange(k)}
+    # One validating vec of the whole episode, not one per step (a quarter of its time).
+    rows["stiffness"] = manifold.vec(np.stack(rows["stiffness"]))
     for label, values in rows.items():
         arr = np.asarray(values)
         names = (

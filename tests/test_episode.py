@@ -88,3 +88,23 @@ def test_n_steps_and_bad_arguments(env, demo):
         run_episode(env, ReplayPolicy().fit(demo), seed=0, goal_switch=(np.nan, demo.X[0]))
     with pytest.raises(GoalSwitchingNotSupported, match="no goal to switch"):
         run_episode(env, NoSwitchPolicy().fit(demo), seed=0, goal_switch=(0.3, demo.X[0]))
+
+
+def test_stiffness_columns_are_validated_once_the_episode_ends(demo):
+    """An environment that takes any action still cannot put a non-symmetric one in the table."""
+
+    class AnyAction(gym.Env):
+        dt = 0.01
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(7), {}
+
+        def step(self, action):
+            return np.zeros(7), 0.0, False, False, {}
+
+    class Skewed(ReplayPolicy):
+        def act(self, observation=None):
+            return super().act(observation) + np.array([[0.0, 1.0], [0.0, 0.0]])
+
+    with pytest.raises(ValueError, match="sym must be symmetric"):
+        run_episode(AnyAction(), Skewed().fit(demo), seed=0, n_steps=5)

@@ -14,8 +14,8 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
 
 =======================  ====================================================
-``reproduce``            errors of SPD-DMP, one row per setting x seed
-                         (``reproduce`` = :meth:`Policy.reproduce`,
+``reproduce``            errors of the four DMPs, one row per method x
+                         setting x seed (``reproduce`` = :meth:`Policy.reproduce`,
                          ``episode`` = run in the environment)
 ``reproduce_per_time``   Log-Euclidean distance and JBLD divergence per sample
 ``reproduce_profiles``   stiffness (Mandel) and positions: demonstration,
@@ -24,7 +24,7 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``goal_switch``          d1 / d2 summaries, smoothness, goal reached, per seed
 ``goal_switch_per_time`` d1 (before the switch) and d2 (after it) per sample
 ``goal_switch_profiles`` stiffness profiles and the new goal
-``compare``              errors of GMM/GMR (1, 4, 7, 10 states) and SPD-DMP
+``compare``              errors of GMM/GMR (1, 4, 7, 10 states) and the four DMPs
 ``compare_per_time``     their errors per sample
 ``compare_timing``       learning and reproduction times: median, min, max, IQR
 ``*_summary``            means over seeds (printed)

@@ -428,14 +428,26 @@ def figure_lasa_ellipses(
 
 
 def figure_lasa_errors(tables: dict[str, pd.DataFrame]) -> Any:
-    """Log-Euclidean error along the phase, averaged over shapes, per method and kind."""
+    """Log-Euclidean error along the phase, averaged over shapes, per method and kind.
+
+    One color per method spec, one line style per row variant (one
+    demonstration, all, all adapted; a method without a goal solid), the
+    pointwise-mean reference in black; the legend below the panels.
+    """
     Figure = require_matplotlib()
+    from matplotlib.lines import Line2D
+
     per_time = tables["lasa_per_time"]
     col = lasa_experiment.METRICS["log_euclidean"]
     kinds = list(dict.fromkeys(per_time["kind"]))
-    order = list(dict.fromkeys(per_time["method"]))
-    colors = [f"C{k}" for k in range(10)]
-    fig = Figure(figsize=(5.0 * len(kinds), 6.0), layout="constrained")
+    rows = list(dict.fromkeys(per_time["method"]))
+    specs = list(dict.fromkeys(lasa_experiment.row_method(r)[0] for r in rows
+                               if r != lasa_experiment.REFERENCE))
+    colors = {spec: f"C{k % 10}" for k, spec in enumerate(specs)}
+    variants = {"single": (":", "one demonstration"), "all": ("--", "all demonstrations"),
+                "adapt": ("-", "all, adapted (or a method without a goal)"), "own": ("-", "")}
+    reference = {"color": "k", "ls": "-.", "lw": 1.0}
+    fig = Figure(figsize=(5.0 * len(kinds), 7.0), layout="constrained")
     axes = fig.subplots(2, len(kinds), squeeze=False, sharex=True)
     for c, kind in enumerate(kinds):
         for r, split in enumerate(("fit", "loo")):
@@ -443,18 +455,26 @@ def figure_lasa_errors(tables: dict[str, pd.DataFrame]) -> Any:
             sel = per_time[(per_time["kind"] == kind) & (per_time["split"] == split)]
             for method, group in sel.groupby("method", sort=False):
                 curve = group.groupby("step")[[col, "phase"]].mean()
-                reference = method == lasa_experiment.REFERENCE
-                ax.semilogy(curve["phase"], curve[col], lw=1.2,
-                            label=method if reference else _lasa_row_label(method),
-                            color=colors[order.index(method) % len(colors)],
-                            ls=":" if reference else "-")
+                if method == lasa_experiment.REFERENCE:
+                    style = reference
+                else:
+                    spec, variant = lasa_experiment.row_method(method)
+                    style = {"color": colors[spec], "ls": variants[variant][0], "lw": 1.2}
+                ax.semilogy(curve["phase"], curve[col], **style)
             ax.set_ylim(bottom=1e-6)
             ax.set_title(f"{kind}, split {split}", fontsize="medium")
             ax.set_ylabel("Log-Euclidean error")
             ax.grid(True, which="both", alpha=0.3)
             if r == 1:
                 ax.set_xlabel("phase t / duration")
-        axes[0, c].legend(fontsize="x-small")
+    used = {lasa_experiment.row_method(r)[1] for r in rows}
+    handles = [Line2D([], [], color=colors[spec], lw=2, label=_label(spec)) for spec in specs]
+    handles += [Line2D([], [], color="0.4", ls=ls, lw=1.2, label=text)
+                for variant, (ls, text) in variants.items() if text and variant in used]
+    if lasa_experiment.REFERENCE in rows:
+        handles.append(Line2D([], [], label=lasa_experiment.REFERENCE, **reference))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
+               fontsize="small")
     fig.suptitle("LASA: error along the movement, mean over shapes and demonstrations")
     return fig
 

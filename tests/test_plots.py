@@ -46,3 +46,34 @@ def test_registered_figures_are_written(monkeypatch, tmp_path):
         plots.register_figures("other", [("stem", "not callable", False)])
     assert [p.name for p in plots.write_figures("study", {}, tmp_path)] == ["study_fig.png"]
     assert plots.write_figures("no-figures", {}, tmp_path) == []
+
+
+def test_coinciding_curves_take_turns_along_one_path():
+    base = np.geomspace(1e-4, 1e-7, 50)
+    curves = [base, 1.1 * base, 100.0 * base, base.copy(), np.r_[base[:-1], np.nan]]
+    assert plots._coinciding(curves) == [(0, 4), (1, 4), (0, 1), (2, 4), (3, 4)]
+    assert plots._shared_dashes(0, 1) == "-"
+    # n curves: equal dashes, each shifted by one dash, so together they draw the whole path
+    offsets = [plots._shared_dashes(k, 4)[0] for k in range(4)]
+    on, off = plots._shared_dashes(0, 4)[1]
+    assert np.allclose(np.diff(offsets), on) and off == 3 * on
+
+
+def test_compare_figure_with_the_four_dmps_draws_each_method():
+    import pandas as pd
+
+    t = 0.01 * np.arange(40)
+    methods = ["gmr-4", "spd-dmp", "euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp"]
+    errors = {"gmr-4": 1e-2, "spd-dmp": 1e-6, "euclidean-dmp": 1.2e-6,
+              "cholesky-dmp": 1.1e-6, "log-euclidean-dmp": 1e-6}
+    per_time = pd.concat([
+        pd.DataFrame({"method": m, "seed": 0, "time": t,
+                      "log_euclidean_distance": np.r_[0.0, np.full(39, errors[m])]})
+        for m in methods], ignore_index=True)
+    fig = plots.figure_compare_errors({"compare_per_time": per_time})
+    lines = fig.axes[0].get_lines()
+    assert [line.get_label() for line in lines] == [
+        "GMM/GMR, 4 states", "SPD-DMP", "Euclidean DMP", "Cholesky DMP", "Log-Euclidean DMP"]
+    assert lines[0].get_linestyle() == "-"  # alone
+    assert all(line.get_linestyle() != "-" for line in lines[1:])  # coinciding: dashed
+    assert np.isnan(lines[1].get_ydata()[0])  # the exact zero is not drawn at 1e-16

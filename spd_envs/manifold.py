@@ -10,21 +10,33 @@ Log/Exp maps and parallel transport use the affine-invariant metric
 ``log_map(base, point)`` is :math:`\\mathrm{Log}_{base}(point)`.
 
 Matrix functions of symmetric matrices are computed from one symmetric
-eigendecomposition (a closed form for ``m = 2``, :func:`numpy.linalg.eigh`
-otherwise) and the results are symmetrized.
+eigendecomposition (the closed forms of :mod:`spd_envs._spd2` for ``m = 2``,
+:func:`numpy.linalg.eigh` otherwise) and the results are symmetrized.
+
+Numerical range: every function accepts any finite input its validator
+accepts and returns finite values or raises a ``ValueError`` that says the
+result overflows (never NaN or inf). Inputs are rescaled by powers of two
+first (exact), so ``logm``, ``sqrtm``, ``log_map``, ``transport`` and the
+distances work across the whole float64 range; a whitened matrix
+:math:`A^{-1/2} B A^{-1/2}` of an SPD pair is never refused as indefinite,
+however ill-conditioned the pair (see "Numerical range" in
+docs/conventions.md). Complex input is refused, not cut to its real part.
 """
 
 from __future__ import annotations
 
-import warnings
 from functools import lru_cache
-from typing import Callable, Literal
+from typing import Callable, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs import _spd2
+
 __all__ = [
     "ConvergenceWarning",
+    "ConvergenceError",
+    "FrechetMeanInfo",
     "sqrtm",
     "invsqrtm",
     "logm",
@@ -36,6 +48,7 @@ __all__ = [
     "geodesic",
     "vec",
     "mat",
+    "congruence_matrix",
     "log_euclidean",
     "jbld",
     "affine_invariant",
@@ -52,6 +65,11 @@ Metric = Literal["log_euclidean", "jbld", "affine_invariant"]
 
 #: Relative tolerance on ``|x - x^T|`` (scaled by ``max |x|``) for symmetry.
 SYMMETRY_RTOL = 1e-8
+
+#: Largest condition number :func:`random_spd` draws: every draw is then SPD
+#: (the rounding of ``Q diag(w) Q^T`` is ~``m eps cond`` relative to the
+#: smallest eigenvalue).
+MAX_RANDOM_COND = 1e14
 
 
 class ConvergenceWarning(UserWarning):
@@ -70,12 +88,30 @@ def _batch_index(flat_index: int, batch_shape: tuple[int, ...]) -> tuple[int, ..
     return int(index[0]) if len(index) == 1 else tuple(int(i) for i in index)
 
 
+def _real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Return ``x`` as a float64 array, refusing complex values rather than dropping
+    their imaginary part (numpy's cast would keep only the real part)."""
+    if type(x) is np.ndarray and x.dtype.kind in "fiub":
+        return x.astype(np.float64, copy=False)
+    try:
+        raw = np.asarray(x)
+        if np.iscomplexobj(raw) or (
+            raw.dtype == object and any(isinstance(v, complex) for v in raw.flat)
+        ):
+            raise ValueError(
+                f"{name} must be real; found dtype {raw.dtype} (complex values are not "
+                "supported: pass the real matrix, e.g. x.real if the imaginary part is zero)"
+            )
+        return np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        if "must be real" in str(exc):
+            raise
+        raise ValueError(f"{name} must be a real numeric array; {exc}") from None
+
+
 def _as_square(x: ArrayLike, name: str) -> NDArray[np.float64]:
     """Return ``x`` as a float64 array of shape ``(..., m, m)`` with finite values."""
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real array of shape (..., m, m); {exc}") from None
+    arr = _real_array(x, name)
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(
             f"{name} must have shape (..., m, m) with m >= 1; found shape {arr.shape}"
@@ -123,6 +159,7 @@ def check_symmetric(
     ValueError
         If ``x`` is not square, holds NaN or inf, or is not symmetric.
     """
+    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
     arr = _as_square(x, name)
     asym, scale = _asymmetry(arr)
     scale = np.maximum(scale, np.finfo(float).tiny)
@@ -197,7 +234,8 @@ def is_spd(x: ArrayLike, *, rtol: float = SYMMETRY_RTOL) -> NDArray[np.bool_] | 
     -------
     bool or ndarray of bool, shape (...)
     """
-    arr = np.asarray(x, dtype=np.float64)
+    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
+    arr = _real_array(x, "x")
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(f"x must have shape (..., m, m); found shape {arr.shape}")
     finite = np.all(np.isfinite(arr), axis=(-2, -1))
@@ -237,10 +275,22 @@ def project_spd(x: ArrayLike, min_eig: float = 1e-8) -> NDArray[np.float64]:
     return _apply(sym, lambda w: np.maximum(w, min_eig), positive=False)
 
 
+def _real_scalar(value: float, name: str, *, lower: float, strict: bool) -> float:
+    """``value`` as a float, or a ValueError unless it is a finite real > (>=) ``lower``."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+    if ok:
+        number = float(value)
+        ok = np.isfinite(number) and (number > lower if strict else number >= lower)
+    if not ok:
+        relation = ">" if strict else ">="
+        raise ValueError(f"{name} must be a finite number {relation} {lower:g}; found {value!r}")
+    return number
+
+
 def _positive_scalar(value: float, name: str) -> float:
-    if not np.isscalar(value) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
-    return float(value)
+    return _real_scalar(value, name, lower=0.0, strict=True)
 
 
 # ---------------------------------------------------------------------------
@@ -248,12 +298,10 @@ def _positive_scalar(value: float, name: str) -> float:
 # ---------------------------------------------------------------------------
 
 
-def _eigvalsh(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Eigenvalues in ascending order; closed form ``mean -+ r`` for 2x2."""
+def _eigvalsh(x: NDArray[np.float64], det: _spd2.Det | None = None) -> NDArray[np.float64]:
+    """Eigenvalues in ascending order; the accurate closed form of :mod:`_spd2` for 2x2."""
     if x.shape[-1] == 2:
-        mean = 0.5 * (x[..., 0, 0] + x[..., 1, 1])
-        r = np.hypot(0.5 * (x[..., 0, 0] - x[..., 1, 1]), 0.5 * (x[..., 0, 1] + x[..., 1, 0]))
-        return np.stack([mean - r, mean + r], axis=-1)
+        return _spd2.eigvalsh(x, det)
     return np.linalg.eigvalsh(x)
 
 
@@ -263,99 +311,103 @@ def _from_eig(w: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.floa
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
+def _apply_many(
+    x: NDArray[np.float64],
+    fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...],
+    *,
+    name: str = "x",
+    positive: bool = True,
+    det: _spd2.Det | None = None,
+) -> list[NDArray[np.float64]]:
+    """Scalar functions of the eigenvalues of symmetric matrices, one decomposition.
+
+    With ``positive``, raise the positive-definiteness error for ``name`` when
+    an eigenvalue is ``<= 0``. For 2x2 the closed form of :mod:`_spd2`
+    (``det``: the determinants, when known more accurately than from the
+    entries, as for a whitened matrix), :func:`numpy.linalg.eigh` otherwise.
+    """
+    if x.shape[-1] == 2:
+        lo, hi, c2, s2, cs = _spd2.eig(x, det)
+        if positive:
+            _raise_not_pd(name, lo[..., None], x.shape[:-2])
+        return [_spd2.assemble(fn(lo), fn(hi), c2, s2, cs) for fn in fns]
+    w, v = np.linalg.eigh(x)
+    if positive:
+        _raise_not_pd(name, w, x.shape[:-2])
+    return [_from_eig(fn(w), v) for fn in fns]
+
+
 def _apply(
     x: NDArray[np.float64],
     fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     *,
     name: str = "x",
     positive: bool = True,
+    det: _spd2.Det | None = None,
 ) -> NDArray[np.float64]:
-    """Apply a scalar function to the eigenvalues of symmetric matrices.
-
-    With ``positive``, raise the positive-definiteness error for ``name`` when
-    an eigenvalue is ``<= 0``.
-    """
-    if x.shape[-1] == 2:
-        return _apply2(x, fn, name=name, positive=positive)
-    w, v = np.linalg.eigh(x)
-    if positive:
-        _raise_not_pd(name, w, x.shape[:-2])
-    return _from_eig(fn(w), v)
+    """:func:`_apply_many` of one function."""
+    return _apply_many(x, (fn,), name=name, positive=positive, det=det)[0]
 
 
-def _apply2(
-    x: NDArray[np.float64],
-    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-    *,
-    name: str,
-    positive: bool,
-) -> NDArray[np.float64]:
-    """Closed form of :func:`_apply` for 2x2 matrices, without eigenvectors.
-
-    With eigenvalues ``mean -+ r`` and ``cos 2 theta = (a - d) / (2 r)``,
-    ``sin 2 theta = b / r``, the spectral formula ``f(X) = V f(L) V^T`` becomes
-    ``[[h + k cos, k sin], [k sin, h - k cos]]`` with ``h = (f_+ + f_-) / 2``
-    and ``k = (f_+ - f_-) / 2``: elementwise arithmetic, no trigonometry.
-    """
-    a = x[..., 0, 0]
-    b = 0.5 * (x[..., 0, 1] + x[..., 1, 0])
-    d = x[..., 1, 1]
-    half_diff = 0.5 * (a - d)
-    r = np.hypot(half_diff, b)
-    mean = 0.5 * (a + d)
-    if positive:
-        _raise_not_pd(name, (mean - r)[..., None], x.shape[:-2])
-    f_hi, f_lo = fn(mean + r), fn(mean - r)
-    h = 0.5 * (f_hi + f_lo)
-    k = 0.5 * (f_hi - f_lo)
-    safe_r = np.where(r > 0, r, 1.0)
-    cos2 = np.where(r > 0, half_diff / safe_r, 1.0)
-    sin2 = np.where(r > 0, b / safe_r, 0.0)
-    out = np.empty(x.shape, dtype=np.float64)
-    out[..., 0, 0] = h + k * cos2
-    out[..., 1, 1] = h - k * cos2
-    out[..., 0, 1] = out[..., 1, 0] = k * sin2
-    return out
+def _inv_sqrt(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    return 1.0 / np.sqrt(w)
 
 
 def _sqrt_invsqrt(
     x: NDArray[np.float64], name: str
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Square root and inverse square root from one eigendecomposition."""
-    if x.shape[-1] == 2:
-        root = _apply2(x, np.sqrt, name=name, positive=True)
-        return root, _apply2(x, lambda w: 1.0 / np.sqrt(w), name=name, positive=False)
-    w, v = np.linalg.eigh(x)
-    _raise_not_pd(name, w, x.shape[:-2])
-    root = np.sqrt(w)
-    return _from_eig(root, v), _from_eig(1.0 / root, v)
+    root, inv_root = _apply_many(x, (np.sqrt, _inv_sqrt), name=name)
+    return root, inv_root
 
 
 def _congruence(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return the symmetric matrix ``a x a^T`` for symmetric ``x``."""
     if a.shape[-1] == 2:
-        return _congruence2(a, x)
+        return _spd2.congruence(a, x)
     out = a @ x @ np.swapaxes(a, -1, -2)
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
-def _congruence2(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x a^T`` for 2x2 matrices by elementwise arithmetic.
+def _whiten(
+    inv_root: NDArray[np.float64], point: NDArray[np.float64], det_base: _spd2.Det | None
+) -> tuple[NDArray[np.float64], _spd2.Det | None]:
+    """``F^{-1} point F^{-T}`` for ``inv_root`` :math:`= F^{-1}` with :math:`F F^T` = base,
+    and, for 2x2, its determinant ``det point / det base``.
 
-    numpy's batched matmul is slow on 2x2 blocks; with ``u = a x`` the three
-    distinct entries of ``u a^T`` cost a few vector operations.
+    The determinant from the inputs keeps the whitened matrix's smaller
+    eigenvalue positive and accurate where its rounded entries would not.
     """
-    p, q, r, s = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
-    x11, x12, x22 = x[..., 0, 0], x[..., 0, 1], x[..., 1, 1]
-    u11, u12 = p * x11 + q * x12, p * x12 + q * x22
-    u21, u22 = r * x11 + s * x12, r * x12 + s * x22
-    o11 = u11 * p + u12 * q
-    o12 = u11 * r + u12 * s
-    o22 = u21 * r + u22 * s
-    out = np.empty(o11.shape + (2, 2), dtype=np.float64)
-    out[..., 0, 0] = o11
-    out[..., 1, 1] = o22
-    out[..., 0, 1] = out[..., 1, 0] = o12
+    whitened = _congruence(inv_root, point)
+    if point.shape[-1] != 2 or det_base is None:
+        return whitened, None
+    return whitened, _spd2.det_ratio(_spd2.det(point), det_base)
+
+
+def _det(x: NDArray[np.float64]) -> _spd2.Det | None:
+    """Determinant for :func:`_whiten` (2x2 only)."""
+    return _spd2.det(x) if x.shape[-1] == 2 else None
+
+
+def _exponent(x: NDArray[np.float64]) -> NDArray[np.int_]:
+    """Even ``e`` per matrix with ``max |x 2^-e|`` in ``[1/4, 1)`` (exact rescaling)."""
+    top = np.max(np.abs(x), axis=(-2, -1))
+    e = np.frexp(np.where(top > 0, top, 1.0))[1]
+    return e + (e % 2)
+
+
+def _rescale(x: NDArray[np.float64], e: NDArray[np.int_]) -> NDArray[np.float64]:
+    """``x 2^e`` per matrix (exact)."""
+    return np.ldexp(x, np.asarray(e)[..., None, None])
+
+
+def _finite_result(out: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    """``out``, or the ValueError that ``what`` overflows (never inf or NaN returned)."""
+    if not np.all(np.isfinite(out)):
+        raise ValueError(
+            f"{what} overflows: the result has entries beyond the float64 range "
+            f"(about 1.8e308); rescale the input"
+        )
     return out
 
 
@@ -364,8 +416,51 @@ def _congruence2(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.f
 # ---------------------------------------------------------------------------
 
 
+_LN2 = float(np.log(2.0))
+_LOG_MAX = float(np.log(np.finfo(float).max))
+_LOG_TINY = float(np.log(np.finfo(float).tiny))
+
+
+def _per_matrix(v: NDArray, m: int) -> NDArray:
+    """A per-matrix scalar shaped for the eigenvalue arrays of :func:`_apply` (``(...)``
+    for the 2x2 closed form, ``(..., m)`` for ``eigh``)."""
+    v = np.asarray(v, dtype=np.float64)
+    return v if m == 2 else v[..., None]
+
+
+def _checked_exp(what: str) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """``exp`` of eigenvalues that raises instead of overflowing to inf or underflowing to 0."""
+
+    def fn(w: NDArray[np.float64]) -> NDArray[np.float64]:
+        if np.any(w > _LOG_MAX) or np.any(w < _LOG_TINY):
+            worst = float(np.max(w)) if np.any(w > _LOG_MAX) else float(np.min(w))
+            raise ValueError(
+                f"{what} overflows: an eigenvalue of the result would be exp({worst:.6g}), "
+                f"outside the float64 range (exponents in [{_LOG_TINY:.1f}, {_LOG_MAX:.1f}]); "
+                "scale the input down"
+            )
+        return np.exp(w)
+
+    return fn
+
+
+def _finite_exponent(p: float, name: str) -> float:
+    if isinstance(p, bool) or not np.isscalar(p) or np.iscomplexobj(p):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}")
+    try:
+        value = float(p)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}") from None
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number; found {p!r}")
+    return value
+
+
 def sqrtm(x: ArrayLike) -> NDArray[np.float64]:
     """Principal square root of SPD matrices, :math:`V \\Lambda^{1/2} V^T`.
+
+    Computed on ``x 2^{-e}`` (an exact rescaling by an even power of two) and
+    multiplied back by ``2^{e/2}``, so no intermediate overflows.
 
     Parameters
     ----------
@@ -375,17 +470,32 @@ def sqrtm(x: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
     """
-    return _apply(check_symmetric(x, "x"), np.sqrt)
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    return _rescale(_apply(_rescale(x, -e), np.sqrt), e // 2)
 
 
 def invsqrtm(x: ArrayLike) -> NDArray[np.float64]:
-    """Inverse principal square root of SPD matrices, :math:`V \\Lambda^{-1/2} V^T`."""
-    return _apply(check_symmetric(x, "x"), lambda w: 1.0 / np.sqrt(w))
+    """Inverse principal square root of SPD matrices, :math:`V \\Lambda^{-1/2} V^T`.
+
+    Rescaled as :func:`sqrtm`; raises a ``ValueError`` if the result overflows
+    (eigenvalues below about ``1e-308``).
+    """
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    return _finite_result(_rescale(_apply(_rescale(x, -e), _inv_sqrt), -(e // 2)), "invsqrtm")
 
 
 def logm(x: ArrayLike) -> NDArray[np.float64]:
-    """Principal logarithm of SPD matrices, :math:`V \\log(\\Lambda) V^T`."""
-    return _apply(check_symmetric(x, "x"), np.log)
+    """Principal logarithm of SPD matrices, :math:`V \\log(\\Lambda) V^T`.
+
+    Computed as :math:`\\mathrm{logm}(x 2^{-e}) + e \\log 2\\, I` (exact rescaling).
+    """
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    out = _apply(_rescale(x, -e), np.log)
+    out += (e * _LN2)[..., None, None] * np.eye(x.shape[-1])
+    return out
 
 
 def expm(x: ArrayLike) -> NDArray[np.float64]:
@@ -400,13 +510,94 @@ def expm(x: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
         SPD matrices.
+
+    Raises
+    ------
+    ValueError
+        If an eigenvalue of the result overflows (an eigenvalue of ``x`` above
+        about 709.78) or underflows to zero (below about -708.4).
     """
-    return _apply(check_symmetric(x, "x"), np.exp, positive=False)
+    x = check_symmetric(x, "x")
+    return _finite_result(_apply(x, _checked_exp("expm"), positive=False), "expm")
 
 
 def powm(x: ArrayLike, p: float) -> NDArray[np.float64]:
-    """Real power of SPD matrices, :math:`V \\Lambda^{p} V^T`."""
-    return _apply(check_symmetric(x, "x"), lambda w: w**p)
+    """Real power of SPD matrices, :math:`V \\Lambda^{p} V^T`.
+
+    Evaluated as :math:`V \\exp(p \\log \\Lambda) V^T` on ``x 2^{-e}`` with the
+    scale put back in the exponent, so a finite result never overflows on the way.
+
+    Raises
+    ------
+    ValueError
+        If ``p`` is not a finite real number, or the result overflows.
+    """
+    p = _finite_exponent(p, "p")
+    x = check_symmetric(x, "x")
+    e = _exponent(x)
+    offset = _per_matrix(p * e * _LN2, x.shape[-1])
+    exp = _checked_exp("powm")
+    out = _apply(_rescale(x, -e), lambda w: exp(p * np.log(w) + offset))
+    return _finite_result(out, "powm")
+
+
+# ---------------------------------------------------------------------------
+# Whitened matrices
+# ---------------------------------------------------------------------------
+
+
+def _whitened_apply(
+    inv_root: NDArray[np.float64],
+    det_base: _spd2.Det | None,
+    point: NDArray[np.float64],
+    fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...],
+    name: str,
+    root_point: NDArray[np.float64] | None = None,
+) -> list[NDArray[np.float64]]:
+    """Spectral functions of :math:`M = B^{-1/2} P B^{-1/2}` for SPD ``B``, ``P``.
+
+    ``M`` is SPD, but for ill-conditioned pairs its rounded entries need not
+    be. The 2x2 closed form takes ``det M = det P / det B`` from the inputs;
+    for ``m >= 3`` the matrices whose ``eigh`` finds an eigenvalue ``<= 0`` are
+    redone from the SVD of :math:`C = B^{-1/2} P^{1/2}` (:math:`M = C C^T`,
+    so the eigenvalues are the squared singular values, never negative, with
+    half the relative error).
+    """
+    m = point.shape[-1]
+    whitened, det = _whiten(inv_root, point, det_base)
+    if m == 2:
+        return _apply_many(whitened, fns, name=name, det=det)
+    w, v = np.linalg.eigh(whitened)
+    bad = w[..., 0] <= 0
+    if np.any(bad):
+        if root_point is None:
+            root_point = _apply(point, np.sqrt, name=name)
+        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ np.broadcast_to(
+            root_point, whitened.shape
+        )[bad]
+        u, sigma, _ = np.linalg.svd(c)
+        w[bad], v[bad] = (sigma**2)[..., ::-1], u[..., ::-1]
+        _raise_not_pd(name, w, whitened.shape[:-2])
+    return [_from_eig(fn(w), v) for fn in fns]
+
+
+def _whitened_eigvalsh(
+    inv_root: NDArray[np.float64],
+    det_base: _spd2.Det | None,
+    point: NDArray[np.float64],
+    name: str,
+) -> NDArray[np.float64]:
+    """Eigenvalues of :math:`B^{-1/2} P B^{-1/2}` as in :func:`_whitened_apply`."""
+    whitened, det = _whiten(inv_root, point, det_base)
+    w = _eigvalsh(whitened, det)
+    bad = w[..., 0] <= 0
+    if point.shape[-1] != 2 and np.any(bad):
+        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ _apply(
+            np.broadcast_to(point, whitened.shape)[bad], np.sqrt, name=name
+        )
+        w[bad] = np.sort(np.linalg.svd(c, compute_uv=False) ** 2, axis=-1)
+    _raise_not_pd(name, w, whitened.shape[:-2])
+    return w
 
 
 # ---------------------------------------------------------------------------
@@ -419,6 +610,11 @@ def log_map(base: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
 
     .. math:: \\mathrm{Log}_{\\Gamma}(Q) = \\Gamma^{1/2}
               \\mathrm{logm}(\\Gamma^{-1/2} Q \\Gamma^{-1/2}) \\Gamma^{1/2}
+
+    Both arguments are first rescaled by powers of two,
+    :math:`\\Gamma = 2^{a} \\Gamma'`, :math:`Q = 2^{b} Q'`, and
+    :math:`\\mathrm{Log}_{\\Gamma}(Q) = 2^{a} (\\mathrm{Log}_{\\Gamma'}(Q') + (b - a) \\log 2\\;
+    \\Gamma')`, so no intermediate overflows.
 
     Parameters
     ----------
@@ -435,9 +631,12 @@ def log_map(base: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
     base = check_symmetric(base, "base")
     point = check_symmetric(point, "point")
     _check_same_m(base, point, "base", "point")
+    ea, eb = _exponent(base), _exponent(point)
+    base, point = _rescale(base, -ea), _rescale(point, -eb)
     root, inv_root = _sqrt_invsqrt(base, "base")
-    inner = _apply(_congruence(inv_root, point), np.log, name="point")
-    return _congruence(root, inner)
+    (inner,) = _whitened_apply(inv_root, _det(base), point, (np.log,), "point")
+    out = _congruence(root, inner) + ((eb - ea) * _LN2)[..., None, None] * base
+    return _finite_result(_rescale(out, ea), "log_map")
 
 
 def exp_map(base: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
@@ -457,22 +656,34 @@ def exp_map(base: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
         SPD matrices.
+
+    Raises
+    ------
+    ValueError
+        If the result overflows (or its smallest eigenvalue underflows to 0).
     """
     base = check_symmetric(base, "base")
     tangent = check_symmetric(tangent, "tangent")
     _check_same_m(base, tangent, "base", "tangent")
     root, inv_root = _sqrt_invsqrt(base, "base")
-    inner = _apply(_congruence(inv_root, tangent), np.exp, positive=False)
-    return _congruence(root, inner)
+    inner = _apply(_congruence(inv_root, tangent), _checked_exp("exp_map"), positive=False)
+    return _finite_result(_congruence(root, inner), "exp_map")
 
 
 def transport(start: ArrayLike, end: ArrayLike, tangent: ArrayLike) -> NDArray[np.float64]:
     """Parallel transport of tangent vectors along the geodesic ``start -> end``.
 
     Eq. (8) of the paper, :math:`B_{G \\to Q}(V) = C V C^T` with
-    :math:`C = (Q G^{-1})^{1/2}`, computed without a non-symmetric square root as
+    :math:`C = (Q G^{-1})^{1/2}`. In whitened coordinates the transport is a
+    rotation: :math:`Q^{-1/2} C G^{1/2} = R`, the orthogonal polar factor of
+    :math:`Q^{1/2} G^{-1/2}`, so it is computed as
 
-    .. math:: C = G^{1/2} (G^{-1/2} Q G^{-1/2})^{1/2} G^{-1/2}.
+    .. math:: B_{G \\to Q}(V) = Q^{1/2} R\\, (G^{-1/2} V G^{-1/2})\\, R^T Q^{1/2},
+
+    an isometry up to the rounding of the square roots however ill-conditioned
+    ``G`` and ``Q`` are (``R`` in closed form for 2x2, from an SVD otherwise).
+    The arguments are rescaled by powers of two first
+    (:math:`B_{2^a G \\to 2^b Q}(V) = 2^{b - a} B_{G \\to Q}(V)`).
 
     Parameters
     ----------
@@ -493,10 +704,61 @@ def transport(start: ArrayLike, end: ArrayLike, tangent: ArrayLike) -> NDArray[n
     tangent = check_symmetric(tangent, "tangent")
     _check_same_m(start, end, "start", "end")
     _check_same_m(start, tangent, "start", "tangent")
+    ea, eb = _exponent(start), _exponent(end)
+    start, end = _rescale(start, -ea), _rescale(end, -eb)
+    inv_root = _apply(start, _inv_sqrt, name="start")
+    root_end = _apply(end, np.sqrt, name="end")
+    f = root_end @ inv_root
+    if f.shape[-1] == 2:
+        rotation = _spd2.polar_rotation(f)
+    else:
+        u, _, vt = np.linalg.svd(f)
+        rotation = u @ vt
+    whitened = _congruence(inv_root, tangent)
+    out = _congruence(root_end @ rotation, whitened)
+    return _finite_result(_rescale(out, eb - ea), "transport")
+
+
+def _geodesic_factors(
+    start: NDArray[np.float64], end: NDArray[np.float64], name: str = "end"
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+    """:math:`A^{1/2}` and the eigendecomposition of :math:`A^{-1/2} B A^{-1/2}`.
+
+    For validated SPD ``start`` (A) and ``end`` (B); with them
+    :func:`_geodesic_at` evaluates points of the geodesic without decomposing
+    again (the goal filter of the DMP calls it at every step).
+    """
     root, inv_root = _sqrt_invsqrt(start, "start")
-    middle = _apply(_congruence(inv_root, end), np.sqrt, name="end")
-    c = root @ middle @ inv_root
-    return _congruence(c, tangent)
+    whitened, det = _whiten(inv_root, end, _det(start))
+    if end.shape[-1] == 2:
+        lo, hi, c2, s2, cs = _spd2.eig(whitened, det)
+        _raise_not_pd(name, lo[..., None], whitened.shape[:-2])
+        return root, [np.log(lo), np.log(hi), c2, s2, cs]
+    w, v = np.linalg.eigh(whitened)
+    if np.any(w[..., 0] <= 0):
+        (log_m,) = _whitened_apply(inv_root, None, end, (np.log,), name)
+        w, v = np.linalg.eigh(log_m)
+        return root, [w, v]
+    return root, [np.log(w), v]
+
+
+def _geodesic_at(
+    factors: tuple[NDArray[np.float64], list[NDArray[np.float64]]], t: ArrayLike
+) -> NDArray[np.float64]:
+    """:math:`\\gamma(t) = A^{1/2} \\exp(t \\log M) A^{1/2}` from :func:`_geodesic_factors`.
+
+    ``t`` broadcasts against the batch shape of the end points (a leading
+    axis of times gives a ``(K, ..., m, m)`` result).
+    """
+    root, parts = factors
+    t = np.asarray(t, dtype=np.float64)
+    if len(parts) == 5:
+        log_lo, log_hi, c2, s2, cs = parts
+        inner = _spd2.assemble(np.exp(t * log_lo), np.exp(t * log_hi), c2, s2, cs)
+    else:
+        log_w, v = parts
+        inner = _from_eig(np.exp(t[..., None] * log_w), v)
+    return _congruence(root, inner)
 
 
 def geodesic(start: ArrayLike, end: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
@@ -516,18 +778,21 @@ def geodesic(start: ArrayLike, end: ArrayLike, t: ArrayLike) -> NDArray[np.float
     Returns
     -------
     ndarray, shape (..., m, m)
+
+    Raises
+    ------
+    ValueError
+        On invalid input, or if the (extrapolated) point overflows.
     """
     start = check_symmetric(start, "start")
     end = check_symmetric(end, "end")
     _check_same_m(start, end, "start", "end")
-    t = np.asarray(t, dtype=np.float64)
+    t = _real_array(t, "t")
     if not np.all(np.isfinite(t)):
         raise ValueError("t must be finite")
-    root, inv_root = _sqrt_invsqrt(start, "start")
-    w, v = np.linalg.eigh(_congruence(inv_root, end))
-    _raise_not_pd("end", w, end.shape[:-2])
-    inner = _from_eig(np.exp(t[..., None] * np.log(w)), v)
-    return _congruence(root, inner)
+    with np.errstate(over="ignore"):
+        out = _geodesic_at(_geodesic_factors(start, end), t)
+    return _finite_result(out, "geodesic")
 
 
 def _check_same_m(a: NDArray, b: NDArray, name_a: str, name_b: str) -> None:
@@ -602,7 +867,7 @@ def mat(v: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
     """
-    arr = np.asarray(v, dtype=np.float64)
+    arr = _real_array(v, "v")
     if arr.ndim < 1:
         raise ValueError("v must have shape (..., n); found a scalar")
     n = arr.shape[-1]
@@ -625,6 +890,35 @@ def _mat(v: NDArray[np.float64], m: int) -> NDArray[np.float64]:
     out[..., row, col] = scaled
     out[..., col, row] = scaled
     return out
+
+
+def congruence_matrix(a: ArrayLike) -> NDArray[np.float64]:
+    """Matrix of the congruence :math:`S \\mapsto A S A^T` in Mandel coordinates.
+
+    .. math:: \\mathrm{vec}(A S A^T) = L(A)\\, \\mathrm{vec}(S)
+
+    With :math:`A = M^{1/2}` it takes the whitened coordinates of a tangent
+    vector at ``M``, :math:`\\mathrm{vec}(M^{-1/2} V M^{-1/2})`, to the plain
+    ones :math:`\\mathrm{vec}(V)` (see "Whitened tangent coordinates" in
+    docs/conventions.md); with an orthogonal ``A`` it transports covariances
+    (:math:`\\Sigma \\mapsto L \\Sigma L^T`).
+
+    Parameters
+    ----------
+    a : array_like, shape (..., m, m)
+        Any real square matrices.
+
+    Returns
+    -------
+    ndarray, shape (..., n, n)
+        With ``n = m (m + 1) / 2``; orthogonal when ``a`` is.
+    """
+    a = _as_square(a, "a")
+    m = a.shape[-1]
+    n = m * (m + 1) // 2
+    basis = _mat(np.eye(n), m)  # basis[j] = mat(e_j)
+    images = a[..., None, :, :] @ basis @ np.swapaxes(a, -1, -2)[..., None, :, :]
+    return np.swapaxes(_vec(images), -1, -2)
 
 
 # ---------------------------------------------------------------------------
@@ -682,7 +976,7 @@ def jbld(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     _raise_not_pd("b", _eigvalsh(b), b.shape[:-2])
     logdet_a = np.linalg.slogdet(a)[1]
     logdet_b = np.linalg.slogdet(b)[1]
-    value = np.linalg.slogdet(0.5 * (a + b))[1] - 0.5 * (logdet_a + logdet_b)
+    value = np.linalg.slogdet(0.5 * a + 0.5 * b)[1] - 0.5 * (logdet_a + logdet_b)
     return np.maximum(value, 0.0)
 
 
@@ -691,6 +985,11 @@ def affine_invariant(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
 
     .. math:: d_{AI}(A, B) = \\| \\mathrm{logm}(A^{-1/2} B A^{-1/2}) \\|_F
               = \\Big(\\sum_i \\log^2 \\lambda_i(A^{-1} B)\\Big)^{1/2}
+
+    The generalized eigenvalues :math:`\\lambda_i(A^{-1} B)` are taken on
+    :math:`2^{-a} A` and :math:`2^{-b} B` (exact rescalings) and shifted by
+    :math:`(b - a) \\log 2` in the logarithm, so the distance stays finite
+    for any finite SPD pair (``d(1e-300 I, 1e300 I)`` is 1953.8 for 2x2).
 
     Parameters
     ----------
@@ -702,10 +1001,12 @@ def affine_invariant(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     ndarray, shape (...)
     """
     a, b = _pair(a, b)
-    _, inv_root = _sqrt_invsqrt(a, "a")
-    w = _eigvalsh(_congruence(inv_root, b))
-    _raise_not_pd("b", w, b.shape[:-2])
-    return np.sqrt(np.sum(np.log(w) ** 2, axis=-1))
+    ea, eb = _exponent(a), _exponent(b)
+    a, b = _rescale(a, -ea), _rescale(b, -eb)
+    inv_root = _apply(a, _inv_sqrt, name="a")
+    w = _whitened_eigvalsh(inv_root, _det(a), b, "b")
+    shift = ((eb - ea) * _LN2)[..., None]
+    return np.sqrt(np.sum((np.log(w) + shift) ** 2, axis=-1))
 
 
 _DISTANCES: dict[str, Callable[[ArrayLike, ArrayLike], NDArray[np.float64]]] = {
@@ -744,23 +1045,85 @@ def distance(a: ArrayLike, b: ArrayLike, metric: Metric = "log_euclidean") -> ND
 # ---------------------------------------------------------------------------
 
 
+class FrechetMeanInfo(NamedTuple):
+    """Convergence report of :func:`frechet_mean` (with ``return_info=True``).
+
+    Attributes
+    ----------
+    converged : ndarray of bool, shape (...)
+        Whether each mean reached the tolerance.
+    n_iter : int
+        Iterations run (step trials, accepted or not).
+    grad_norm : ndarray, shape (...)
+        Final :math:`\\|\\sum_i w_i \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\|_F`
+        of each mean (half the Riemannian gradient norm of the cost).
+    rms_distance : ndarray, shape (...)
+        Final :math:`(\\sum_i w_i d_{AI}^2(M, X_i))^{1/2}`.
+    """
+
+    converged: NDArray[np.bool_]
+    n_iter: int
+    grad_norm: NDArray[np.float64]
+    rms_distance: NDArray[np.float64]
+
+
+class ConvergenceError(RuntimeError):
+    """An iterative geometric algorithm stopped at ``max_iter`` before ``tol``."""
+
+
+#: Sufficient-decrease constant of the backtracking line search (Armijo).
+_ARMIJO = 1e-4
+_TINY = np.finfo(float).tiny
+_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
+
+
+def _frechet_terms(
+    x: NDArray[np.float64],
+    w: NDArray[np.float64],
+    factor: NDArray[np.float64],
+    log_det: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The step ``J`` and the cost of :func:`frechet_mean` at :math:`M = F F^T`.
+
+    ``factor`` is ``F`` and ``log_det`` is :math:`\\log\\det F`. Whitening by
+    ``F`` instead of :math:`M^{1/2}` rotates ``J`` (:math:`F = M^{1/2} Q`,
+    ``Q`` orthogonal) but changes neither its norm nor the cost, and the iterate
+    stays positive definite by construction however ill-conditioned it is.
+    """
+    inv_f = np.linalg.inv(factor)[:, None]
+    det = _spd2.det_from_log(2.0 * log_det[:, None]) if x.shape[-1] == 2 else None
+    (logs,) = _whitened_apply(inv_f, det, x[None], (np.log,), "x")
+    step = np.einsum("kn,knij->kij", w, logs)
+    cost = np.einsum("kn,kn->k", w, np.sum(logs * logs, axis=(-2, -1)))
+    return step, cost
+
+
 def frechet_mean(
     x: ArrayLike,
     weights: ArrayLike | None = None,
     *,
-    max_iter: int = 50,
+    max_iter: int = 100,
     tol: float = 1e-10,
-) -> NDArray[np.float64]:
+    return_info: bool = False,
+) -> NDArray[np.float64] | tuple[NDArray[np.float64], FrechetMeanInfo]:
     """Weighted Fréchet (Karcher) mean under the affine-invariant metric.
 
-    Gauss-Newton iterations (Pennec et al. 2006), started at the weighted
-    Log-Euclidean mean:
+    Minimizes :math:`f(M) = \\sum_i w_i\\, d_{AI}^2(M, X_i)` by Riemannian
+    gradient descent with the Gauss-Newton direction (Pennec et al. 2006) and
+    a backtracking line search, started at the weighted Log-Euclidean mean:
 
-    .. math:: M \\leftarrow M^{1/2} \\mathrm{expm}\\Big(\\sum_i w_i\\,
-              \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\Big) M^{1/2},
+    .. math:: J = \\sum_i w_i\\, \\mathrm{logm}(M^{-1/2} X_i M^{-1/2}),\\qquad
+              M \\leftarrow M^{1/2} \\mathrm{expm}(t J) M^{1/2},
 
-    until the Riemannian norm of the step, :math:`\\|\\sum_i w_i
-    \\mathrm{logm}(M^{-1/2} X_i M^{-1/2})\\|_F`, is below ``tol``.
+    where :math:`-2 M^{1/2} J M^{1/2}` is the Riemannian gradient of ``f``.
+    The step ``t`` starts at 1 (the plain Gauss-Newton step) and is halved
+    until the Armijo condition :math:`f(M_t) \\le f(M) - 2 \\cdot 10^{-4}\\, t
+    \\|J\\|_F^2` holds (up to the round-off of ``f``); after an accepted step
+    it doubles again, up to 1. The unit step alone diverges on spread
+    samples; with the line search ``f`` decreases at every accepted step.
+    Iterations stop when :math:`\\|J\\|_F \\le \\mathrm{tol}\\,
+    \\max(1, \\sqrt{f(M)})`, a tolerance relative to the root-mean-square
+    distance of the samples (see "Fréchet mean" in docs/conventions.md).
 
     Parameters
     ----------
@@ -771,27 +1134,36 @@ def frechet_mean(
         row of a ``(..., N)`` array gives one mean (one per mixture component,
         say), all computed in one batched iteration. Uniform by default.
     max_iter : int
-        Largest number of Gauss-Newton iterations.
+        Largest number of iterations (step trials), >= 1.
     tol : float
-        Tolerance on the Riemannian norm of the step.
+        Relative tolerance on :math:`\\|J\\|_F`, > 0.
+    return_info : bool
+        Return a :class:`FrechetMeanInfo` beside the mean instead of raising
+        when a mean does not converge; the caller then checks
+        ``info.converged``.
 
     Returns
     -------
-    ndarray, shape (m, m) or (..., m, m)
+    mean : ndarray, shape (m, m) or (..., m, m)
+    info : FrechetMeanInfo
+        Only with ``return_info=True``.
 
-    Warns
-    -----
-    ConvergenceWarning
-        If ``tol`` is not reached within ``max_iter`` iterations.
+    Raises
+    ------
+    ConvergenceError
+        Without ``return_info``, if a mean does not reach ``tol`` within
+        ``max_iter`` iterations.
+    ValueError
+        On invalid samples, weights or settings.
     """
     x = check_spd(x, "x")
     if x.ndim != 3 or x.shape[0] == 0:
         raise ValueError(f"x must have shape (N, m, m) with N >= 1; found {x.shape}")
-    n = x.shape[0]
+    n, m = x.shape[0], x.shape[-1]
     if weights is None:
         w = np.full(n, 1.0 / n)
     else:
-        w = np.asarray(weights, dtype=np.float64)
+        w = _real_array(weights, "weights")
         if w.ndim == 0 or w.shape[-1] != n:
             raise ValueError(
                 f"weights must have shape (N,) or (..., N) with N = {n}; found {w.shape}"
@@ -802,25 +1174,60 @@ def frechet_mean(
         if np.any(total <= 0):
             raise ValueError("weights must have a positive sum along the last axis")
         w = w / total
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1; found {max_iter!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1; found {max_iter!r}")
     _positive_scalar(tol, "tol")
 
-    logs = _apply(x, np.log)
-    mean = _apply(np.einsum("...n,nij->...ij", w, logs), np.exp, positive=False)
-    for _ in range(int(max_iter)):
-        root, inv_root = _sqrt_invsqrt(mean, "mean")
-        whitened = _congruence(inv_root[..., None, :, :], x)
-        step = np.einsum("...n,...nij->...ij", w, _apply(whitened, np.log))
-        mean = _congruence(root, _apply(step, np.exp, positive=False))
-        if np.max(np.linalg.norm(step, axis=(-2, -1))) < tol:
-            return mean
-    warnings.warn(
-        f"frechet_mean did not reach tol={tol:g} in max_iter={max_iter} iterations; "
-        "increase max_iter or tol",
-        ConvergenceWarning,
-        stacklevel=2,
+    batch = w.shape[:-1]
+    w = w.reshape(-1, n)
+    mean_log = np.einsum("kn,nij->kij", w, _apply(x, np.log))
+    factor = _apply(0.5 * mean_log, np.exp, positive=False)
+    log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
+    step, cost = _frechet_terms(x, w, factor, log_det)
+    gnorm = np.linalg.norm(step, axis=(-2, -1))
+    t = np.ones(w.shape[0])
+    done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    n_iter = 0
+    while not np.all(done) and n_iter < max_iter:
+        n_iter += 1
+        k = np.flatnonzero(~done)
+        # Exp_M(t F J F^T) = F expm(t J) F^T: the new factor is F expm(t J / 2)
+        half = 0.5 * t[k, None, None] * step[k]
+        t_factor = factor[k] @ _apply(half, np.exp, positive=False)
+        t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
+        t_step, t_cost = _frechet_terms(x, w[k], t_factor, t_log_det)
+        t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
+        # Near the mean f is flat to its round-off (which grows with the
+        # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):
+        # within sqrt(eps) of f, a smaller gradient norm decides.
+        slack = _SQRT_EPS * cost[k]
+        accept = (t_cost <= cost[k] - 2.0 * _ARMIJO * t[k] * gnorm[k] ** 2) | (
+            (t_cost <= cost[k] + slack) & (t_gnorm < gnorm[k])
+        )
+        # Curvature along J from the change of the gradient: J_t ~ (1 - t h) J,
+        # so 1 / h is the step that zeroes the linear model.
+        rho = np.einsum("kij,kij->k", t_step, step[k]) / np.maximum(gnorm[k] ** 2, _TINY)
+        newton = t[k] / np.maximum(1.0 - rho, 0.25)
+        a = k[accept]
+        factor[a], log_det[a], step[a] = t_factor[accept], t_log_det[accept], t_step[accept]
+        cost[a], gnorm[a] = t_cost[accept], t_gnorm[accept]
+        t[a] = np.minimum(1.0, newton[accept])
+        r = k[~accept]
+        t[r] = np.clip(newton[~accept], 0.1 * t[r], 0.5 * t[r])
+        done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    mean = _congruence(factor, np.eye(m)).reshape(batch + (m, m))
+    info = FrechetMeanInfo(
+        done.reshape(batch), n_iter, gnorm.reshape(batch), np.sqrt(cost).reshape(batch)
     )
+    if return_info:
+        return mean, info
+    if not np.all(done):
+        worst = float(np.max(gnorm / np.maximum(1.0, np.sqrt(cost))))
+        raise ConvergenceError(
+            f"frechet_mean did not reach tol={tol:g} in max_iter={max_iter} iterations "
+            f"(relative gradient norm {worst:.3g}); increase max_iter or tol, or pass "
+            "return_info=True to accept the inexact mean"
+        )
     return mean
 
 
@@ -852,19 +1259,31 @@ def random_spd(
     rng : numpy.random.Generator or int, optional
         Generator or seed; every draw comes from it.
     cond : float
-        Condition number, >= 1.
+        Condition number, in ``[1, 1e14]`` (:data:`MAX_RANDOM_COND`).
     scale : float
-        Smallest eigenvalue, > 0.
+        Smallest eigenvalue, > 0, with ``scale * cond`` finite.
 
     Returns
     -------
     ndarray, shape (*size, m, m)
     """
-    if not isinstance(m, (int, np.integer)) or m < 1:
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
         raise ValueError(f"m must be an integer >= 1; found {m!r}")
-    if not np.isfinite(cond) or cond < 1:
-        raise ValueError(f"cond must be a finite number >= 1; found {cond!r}")
+    cond_ok = isinstance(cond, (int, float, np.integer, np.floating)) and not isinstance(
+        cond, (bool, np.bool_)
+    )
+    if not cond_ok or not 1 <= float(cond) <= MAX_RANDOM_COND:
+        raise ValueError(
+            f"cond must be a number in [1, {MAX_RANDOM_COND:g}]; found {cond!r} (beyond about "
+            "1e15 the rounding of Q diag(w) Q^T loses the smallest eigenvalue and the draw "
+            "need not be positive definite)"
+        )
     _positive_scalar(scale, "scale")
+    if not np.isfinite(float(scale) * float(cond) * m):
+        raise ValueError(
+            f"scale * cond must stay below the float64 range; found scale={scale!r}, "
+            f"cond={cond!r}: the largest eigenvalue overflows (use a smaller scale)"
+        )
     gen = np.random.default_rng(rng)
     batch = () if size is None else (size,) if np.isscalar(size) else tuple(size)
     gauss = gen.standard_normal(batch + (m, m))

@@ -208,6 +208,31 @@ def _episode(
         env.close()
 
 
+def _log_euclidean_max(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest Log-Euclidean distance between SPD pairs ``a[l]``, ``b[l]`` (NaN if none).
+
+    Pairs with a sample off the SPD cone have no distance and are skipped;
+    ``non_spd_fraction`` counts those samples.
+    """
+    ok = np.asarray(manifold.is_spd(a)) & np.asarray(manifold.is_spd(b))
+    return float(manifold.log_euclidean(a[ok], b[ok]).max()) if ok.any() else float("nan")
+
+
+def _try_episode(
+    policy: Any, demo: Any, settings: Settings, seed: int, **kwargs: Any
+) -> tuple[pd.DataFrame | None, str]:
+    """:func:`_episode`, or None and the status saying why the environment stopped it.
+
+    An action the environment refuses (outside its stiffness bounds, or not
+    positive definite, as the entry-wise DMP's can be) is a result of the
+    method, not a failure of the experiment.
+    """
+    try:
+        return _episode(policy, demo, settings, seed, **kwargs), "ok"
+    except ValueError as exc:
+        return None, f"episode stopped: {exc}"
+
+
 def _tag(frame: pd.DataFrame, **labels: Any) -> pd.DataFrame:
     front = pd.DataFrame({k: [v] * len(frame) for k, v in labels.items()}, index=frame.index)
     return pd.concat([front, frame], axis=1)
@@ -239,16 +264,17 @@ def _reproduce_trial(
     demo = demonstration(settings, seed)
     policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     X_hat = policy.reproduce()
-    episode = _episode(policy, demo, settings, seed)
-    X_ep = _stiffness(episode, demo.dim)
+    episode, status = _try_episode(policy, demo, settings, seed)
+    X_ep = None if episode is None else _stiffness(episode, demo.dim)
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
+        if X is None:
+            continue
         err = error_table(demo.X, X, t=demo.t)
-        row = {"method": method, "setting": setting, "seed": seed, **err.summary.iloc[0]}
+        row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
+               **err.summary.iloc[0]}
         if setting == "episode":
-            row["act_vs_reproduce_log_euclidean_max"] = float(
-                manifold.log_euclidean(X_ep, X_hat).max()
-            )
+            row["act_vs_reproduce_log_euclidean_max"] = _log_euclidean_max(X_ep, X_hat)
             if demo.positions is not None:
                 dev = episode[[f"position_{k}" for k in range(demo.positions.shape[1])]]
                 row["position_deviation_max"] = float(
@@ -257,17 +283,20 @@ def _reproduce_trial(
             row["energy_injected_total"] = float(episode["energy_injected"].sum())
         summaries.append(row)
         per_time.append(_tag(err.per_time, method=method, setting=setting, seed=seed))
-    positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
-    profiles = pd.concat([
-        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
-        _profile_frame("reproduce", demo.t, X_hat, demo.positions),
-        _profile_frame("episode", demo.t, X_ep, positions),
-    ], ignore_index=True)
+    if episode is None:
+        summaries.append({"method": method, "setting": "episode", "seed": seed,
+                          "status": status})
+    frames = [_profile_frame("demonstration", demo.t, demo.X, demo.positions),
+              _profile_frame("reproduce", demo.t, X_hat, demo.positions)]
+    if episode is not None:
+        positions = episode[[c for c in episode.columns if c.startswith("position_")]]
+        frames.append(_profile_frame("episode", demo.t, X_ep, positions.to_numpy()))
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, method=method, seed=seed),
-        "episode": _tag(episode, method=method, seed=seed),
+        "profiles": _tag(pd.concat(frames, ignore_index=True), method=method, seed=seed),
+        "episode": pd.DataFrame() if episode is None else _tag(episode, method=method,
+                                                               seed=seed),
     }
 
 
@@ -322,7 +351,7 @@ def reproduce(
               for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
-    out = _collect("reproduce", results, ("method", "setting"))
+    out = _collect("reproduce", results, ("method", "setting", "status"))
     out.notes["reproduce_summary"] = (
         f"{_labels(specs)} vs the demonstration; errors are means over samples, then over "
         f"{len(seeds)} seed(s); 'episode' = the policy run in the environment"
@@ -355,42 +384,48 @@ def _goal_switch_trial(
                               "(supports_goal_switching is False)")
     policy.fit(demo)
     X_hat = policy.reproduce(goal_switch=(t_switch, new_goal))
-    episode = _episode(policy, demo, settings, seed, goal_switch=(t_switch, new_goal))
-    X_ep = _stiffness(episode, demo.dim)
+    episode, status = _try_episode(policy, demo, settings, seed,
+                                   goal_switch=(t_switch, new_goal))
+    X_ep = None if episode is None else _stiffness(episode, demo.dim)
     demo_step = float(manifold.log_euclidean(demo.X[1:], demo.X[:-1]).max())
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
+        if X is None:
+            continue
         d1 = error_table(demo.X[:index], X[:index], t=demo.t[:index])
         d2 = error_table(new_goal, X[index:], t=demo.t[index:])
         row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
                "t_switch": t_switch}
         row.update({f"d1_{k}": v for k, v in d1.summary.iloc[0].items() if not k.endswith("final")})
-        row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items() if k.endswith("final")})
-        row["max_step_ratio"] = float(manifold.log_euclidean(X[1:], X[:-1]).max()) / demo_step
+        # after the switch: where it ends, and whether the profile stayed on the cone
+        row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items()
+                    if k.endswith("final") or k in ("non_spd_fraction", "min_eigenvalue")})
+        row["max_step_ratio"] = _log_euclidean_max(X[1:], X[:-1]) / demo_step
         row["goal_reached"] = bool(
             d2.summary["log_euclidean_distance_final"].iloc[0] <= settings.goal_tolerance
         )
         if setting == "episode":
-            row["act_vs_reproduce_log_euclidean_max"] = float(
-                manifold.log_euclidean(X_ep, X_hat).max()
-            )
+            row["act_vs_reproduce_log_euclidean_max"] = _log_euclidean_max(X_ep, X_hat)
         summaries.append(row)
         for phase, err in (("d1", d1), ("d2", d2)):
             frame = err.per_time.copy()
             frame["step"] += 0 if phase == "d1" else index
             per_time.append(_tag(frame, method=method, setting=setting, seed=seed,
                                  distance=phase))
-    positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
-    profiles = pd.concat([
-        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
-        _profile_frame("reproduce", demo.t, X_hat, demo.positions),
-        _profile_frame("episode", demo.t, X_ep, positions),
-        _profile_frame("new_goal", demo.t[-1:], new_goal[None], None),
-    ], ignore_index=True)
+    if episode is None:
+        summaries.append({"method": method, "setting": "episode", "seed": seed,
+                          "status": status, "t_switch": t_switch})
+    frames = [_profile_frame("demonstration", demo.t, demo.X, demo.positions),
+              _profile_frame("reproduce", demo.t, X_hat, demo.positions)]
+    if episode is not None:
+        positions = episode[[c for c in episode.columns if c.startswith("position_")]]
+        frames.append(_profile_frame("episode", demo.t, X_ep, positions.to_numpy()))
+    frames.append(_profile_frame("new_goal", demo.t[-1:], new_goal[None], None))
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
+        "profiles": _tag(pd.concat(frames, ignore_index=True), method=method, seed=seed,
+                         t_switch=t_switch),
     }
 
 
@@ -429,7 +464,9 @@ def goal_switch(
     switch, d2 the distance to the new goal from the switch on.
     ``max_step_ratio`` is the largest Log-Euclidean step of the profile over
     the demonstration's largest step (smoothness); ``goal_reached`` says
-    whether the final d2 is within ``settings.goal_tolerance``. A method
+    whether the final d2 is within ``settings.goal_tolerance``;
+    ``d2_non_spd_fraction`` and ``d2_min_eigenvalue`` say whether the
+    profile left the SPD cone after the switch (the entry-wise DMP can). A method
     without goal switching gets rows with only ``status`` (why it was not run).
 
     Returns

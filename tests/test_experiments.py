@@ -109,6 +109,7 @@ def test_real_methods_meet_their_targets():
     sw = E.goal_switch(settings, seeds=[0]).tables["goal_switch"]
     assert sw["goal_reached"].all()
     assert sw["d2_log_euclidean_distance_final"].max() <= 1e-3
+    assert (sw["d2_non_spd_fraction"] == 0).all() and (sw["d2_min_eigenvalue"] > 0).all()
     assert sw["max_step_ratio"].max() <= 5.0
     cmp = E.compare(settings, seeds=[0], timing=False).summary["compare_summary"]
     errors = cmp.set_index("method")["log_euclidean_distance_mean"]
@@ -163,3 +164,22 @@ def test_default_methods_and_one_dmp_tuning():
     assert E.make_policy("log-euclidean-dmp", settings).alpha_z == 40.0
     assert E.make_policy("cholesky-dmp", settings).alpha_z == 30.0
     assert "alpha_z" not in E.policy_params("gmr-4", settings)
+
+
+def test_an_episode_the_environment_stops_is_a_row_not_a_crash():
+    # switched early, the entry-wise DMP leaves the cone: the environment refuses it
+    early = Settings(switch_fraction=0.3, timing_repeat=1)
+    rows = E.goal_switch(early, methods=["euclidean-dmp", "log-euclidean-dmp"],
+                         seeds=[0]).tables["goal_switch"].set_index(["method", "setting"])
+    stopped = rows.loc[("euclidean-dmp", "episode"), "status"]
+    assert stopped.startswith("episode stopped: action must have eigenvalues in [10, 1000]")
+    assert rows.loc[("euclidean-dmp", "reproduce"), "d2_non_spd_fraction"] > 0.1
+    assert rows.loc[("euclidean-dmp", "reproduce"), "d2_min_eigenvalue"] < 0
+    assert np.isfinite(rows.loc[("euclidean-dmp", "reproduce"), "max_step_ratio"])
+    assert (rows.loc["log-euclidean-dmp", "status"] == "ok").all()
+    # an environment whose bounds the demonstration itself violates stops every episode
+    soft = E.reproduce(Settings(env_params={"min_stiffness": 150.0}), methods=["spd-dmp"],
+                       seeds=[0]).summary["reproduce_summary"].set_index("setting")
+    assert soft.loc["reproduce", "status"] == "ok"
+    assert soft.loc["episode", "status"].startswith("episode stopped")
+    assert np.isnan(soft.loc["episode", "log_euclidean_distance_mean"])

@@ -50,10 +50,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float
 from methods.base import Policy, as_demonstrations
 from methods.dmp import SPDDMP
 from spd_envs import Demonstration
+from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 

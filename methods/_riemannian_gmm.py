@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import logsumexp
 
-from methods._validation import positive_float, positive_int
+from spd_envs._validation import positive_float, positive_int
 from spd_envs.manifold import (
     ConvergenceError,
     ConvergenceWarning,

@@ -35,9 +35,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
+from spd_envs._validation import positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
 

@@ -22,8 +22,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods._coordinate_dmp import SPD_DMP_DEFAULTS, CoordinateDMP
-from methods._validation import positive_float
 from methods.registry import register
+from spd_envs._validation import positive_float
 from spd_envs.manifold import project_spd
 from spd_envs.spaces import SPDSpace
 

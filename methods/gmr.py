@@ -14,9 +14,9 @@ from methods._riemannian_gmm import (
     fit_gmm,
     gmr,
 )
-from methods._validation import one_of, positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
+from spd_envs._validation import one_of, positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 

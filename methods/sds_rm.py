@@ -28,10 +28,10 @@ from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
 from methods import _sds_numerics as nx
-from methods._validation import positive_float, positive_int
 from methods.base import Policy, as_demonstrations
 from methods.registry import register
 from spd_envs import Demonstration
+from spd_envs._validation import positive_float, positive_int
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import (
     _apply,

@@ -46,12 +46,9 @@ from spd_envs import _spd2
 from spd_envs.manifold import (
     _apply,
     _congruence,
-    _geodesic_at,
-    _geodesic_factors,
     _mat,
     _sqrt_invsqrt,
     _vec,
-    congruence_matrix,
 )
 
 __all__ = [
@@ -61,7 +58,6 @@ __all__ = [
     "ridge_weights",
     "to_frame",
     "from_frame",
-    "frame_coordinates_matrix",
     "frame_velocities",
     "goal_terms",
     "forcing_targets",
@@ -70,8 +66,6 @@ __all__ = [
     "max_stable_step",
     "StepSizeWarning",
     "single_step",
-    "geodesic_factors",
-    "geodesic_at",
     "goal_filter_fractions",
 ]
 
@@ -258,13 +252,6 @@ def to_frame(x: NDArray[np.float64], inv_root_base: NDArray[np.float64]) -> NDAr
 def from_frame(y: NDArray[np.float64], root_base: NDArray[np.float64]) -> NDArray[np.float64]:
     """Back from the base frame: :math:`X = X_1^{1/2} Y X_1^{1/2}`."""
     return _congruence(root_base, y)
-
-
-#: Matrix taking whitened Mandel coordinates at the base to the paper's:
-#: ``vec(V) = A @ vec(X_1^{-1/2} V X_1^{-1/2})`` for ``A = frame_coordinates_matrix(X_1^{1/2})``
-#: (the congruence matrix of :math:`X_1^{1/2}`; see "Whitened tangent
-#: coordinates" in docs/conventions.md).
-frame_coordinates_matrix = congruence_matrix
 
 
 def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
@@ -745,40 +732,6 @@ def rollout(
 # ---------------------------------------------------------------------------
 # Goal filter
 # ---------------------------------------------------------------------------
-
-
-def geodesic_factors(
-    start: NDArray[np.float64], end: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
-    """Factors of the geodesics ``start -> end`` for :func:`geodesic_at`.
-
-    :math:`A^{1/2}` and the spectral decomposition of
-    :math:`\\log(A^{-1/2} B A^{-1/2})`, as :func:`spd_envs.manifold.geodesic`
-    computes them, so that :math:`\\gamma(u) = A^{1/2} (A^{-1/2} B A^{-1/2})^u
-    A^{1/2}` costs no decomposition per ``u``.
-    """
-    return _geodesic_factors(start, end, "goal")
-
-
-def geodesic_at(
-    factors: tuple[NDArray[np.float64], list[NDArray[np.float64]]], u: ArrayLike
-) -> NDArray[np.float64]:
-    """Points :math:`\\gamma(u)` of geodesics from :func:`geodesic_factors`.
-
-    Parameters
-    ----------
-    factors : tuple
-        From :func:`geodesic_factors` on ``(..., m, m)`` end points.
-    u : array_like, shape (K,)
-        Fractions of the way (0 at the start, 1 at the end).
-
-    Returns
-    -------
-    ndarray, shape (K, ..., m, m)
-    """
-    batch_ndim = factors[0].ndim - 2
-    u = np.asarray(u, dtype=np.float64).reshape((-1,) + (1,) * batch_ndim)
-    return _geodesic_at(factors, u)
 
 
 def goal_filter_fractions(c: ArrayLike) -> NDArray[np.float64]:

@@ -39,7 +39,14 @@ from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
-from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
+from spd_envs.manifold import (
+    _geodesic_at,
+    _geodesic_factors,
+    _sqrt_invsqrt,
+    check_spd,
+    congruence_matrix,
+    frechet_mean,
+)
 
 __all__ = ["SPDDMP"]
 
@@ -230,7 +237,7 @@ class SPDDMP(Policy):
             phases = nx.phase(t[:-1], tau=tau, alpha_x=alpha_x, t0=t[0])
             features.append(nx.forcing_features(phases, centers, widths))
         target = np.concatenate(targets)
-        coords = nx.frame_coordinates_matrix(root)
+        coords = congruence_matrix(root)
         if not self.whiten:
             target = target @ coords.T
         weights = nx.ridge_weights(np.concatenate(features), target, reg)
@@ -314,7 +321,7 @@ class SPDDMP(Policy):
         tau = positive_float(self.tau_, "tau_")
         if derived is None:
             root, inv_root = _sqrt_invsqrt(base, "base_")
-            coords = None if self.whiten else nx.frame_coordinates_matrix(root)
+            coords = None if self.whiten else congruence_matrix(root)
         else:
             root, inv_root, coords = derived
         if self.whiten:
@@ -446,11 +453,11 @@ class SPDDMP(Policy):
             if k < s.size:
                 new = nx.to_frame(switch[1], md.inv_root)
                 g, new = np.broadcast_arrays(g, new)
-                factors = nx.geodesic_factors(g, new)
+                factors = _geodesic_factors(g, new, "goal")
                 u = nx.goal_filter_fractions(alpha_g * s[k:-1])
                 goals = np.empty((s.size,) + batch + g.shape[-2:])
                 goals[: k + 1] = g
-                goals[k + 1 :] = nx.geodesic_at(factors, u)
+                goals[k + 1 :] = _geodesic_at(factors, u.reshape((-1,) + (1,) * len(batch)))
         y0 = nx.to_frame(start_x, md.inv_root)
         try:
             y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
@@ -560,7 +567,7 @@ class SPDDMP(Policy):
             raise nx._diverged() from None
         if state["factors"] is not None:
             state["remaining"] *= 1.0 - alpha_g * s
-            state["g"] = nx.geodesic_at(state["factors"], [1.0 - state["remaining"]])[0]
+            state["g"] = _geodesic_at(state["factors"], 1.0 - state["remaining"])
         state["k"] += 1
         return out
 
@@ -576,7 +583,7 @@ class SPDDMP(Policy):
         state = self._state("set_goal")
         md = state["model"]
         new = nx.to_frame(self._spd(goal, "goal", md, batch=False), md.inv_root)
-        state["factors"] = nx.geodesic_factors(state["g"], new)
+        state["factors"] = _geodesic_factors(state["g"], new, "goal")
         state["remaining"] = 1.0
 
     def set_state(self, X: ArrayLike) -> None:

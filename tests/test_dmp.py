@@ -169,6 +169,20 @@ def test_batched_starts_and_switches_equal_the_loop(demo, dmp):
         np.testing.assert_allclose(batch[b], single, rtol=1e-10)
 
 
+@pytest.mark.parametrize("m", [2, 3])
+def test_batched_starts_with_one_switched_goal_equal_the_loop(m):
+    """A batch of starts under one goal switch: the goal filter broadcasts over the batch."""
+    demo = _smooth_demo(m, n=60, seed=8)
+    dmp = SPDDMP(n_basis=15).fit(demo)
+    starts = mf.random_spd(m, (3,), rng=9, cond=4.0)
+    switch = (demo.t[30], mf.random_spd(m, rng=10, cond=4.0))
+    batch = dmp.reproduce(start=starts, goal_switch=switch)
+    assert batch.shape == (3, 60, m, m)
+    for b in range(3):
+        single = dmp.reproduce(start=starts[b], goal_switch=switch)
+        np.testing.assert_allclose(batch[b], single, rtol=1e-10)
+
+
 def test_batched_3x3_equals_the_loop():
     demo = _smooth_demo(3, n=60, seed=7)
     dmp = SPDDMP(n_basis=20).fit(demo)

@@ -119,12 +119,12 @@ def test_frame_round_trip(m):
 
 
 @pytest.mark.parametrize("m", SIZES)
-def test_frame_coordinates_matrix_maps_whitened_to_paper_coordinates(m):
+def test_congruence_matrix_of_the_root_maps_whitened_to_paper_coordinates(m):
     rng = np.random.default_rng(10 + m)
     base = mf.random_spd(m, rng=rng, cond=20.0)
     v = mf.logm(mf.random_spd(m, rng=rng))
     whitened = mf.vec(mf.invsqrtm(base) @ v @ mf.invsqrtm(base))
-    a = nx.frame_coordinates_matrix(mf.sqrtm(base))
+    a = mf.congruence_matrix(mf.sqrtm(base))
     np.testing.assert_allclose(a @ whitened, mf.vec(v), rtol=1e-10, atol=1e-10)
 
 
@@ -164,7 +164,7 @@ def test_integration_step_is_the_papers_exp_map_step(m):
     z = rng.standard_normal((3, n))
     forcing = rng.standard_normal(n)
     s, alpha_z, beta_z = 0.01, 25.0, 6.25
-    a = nx.frame_coordinates_matrix(mf.sqrtm(base))
+    a = mf.congruence_matrix(mf.sqrtm(base))
     # the paper's coordinates: vectors of T_X1 and their Mandel vectors
     goal_term = mf.vec(mf.transport(x, base, mf.log_map(x, goal)))
     z_paper = z @ a.T
@@ -256,18 +256,8 @@ def test_goal_filter_fractions_follow_the_exp_map_recursion(m):
     for cl in c:
         current = mf.exp_map(current, cl * mf.log_map(current, g_new))
         expected.append(current)
-    got = nx.geodesic_at(nx.geodesic_factors(g, g_new), nx.goal_filter_fractions(c))
+    got = mf._geodesic_at(mf._geodesic_factors(g, g_new), nx.goal_filter_fractions(c))
     np.testing.assert_allclose(got, np.array(expected), rtol=1e-9, atol=1e-10)
-
-
-def test_geodesic_at_matches_the_manifold_geodesic():
-    rng = np.random.default_rng(6)
-    a, b = mf.random_spd(3, (2,), rng=rng)
-    u = np.array([0.0, 0.3, 1.0])
-    got = nx.geodesic_at(nx.geodesic_factors(a, b), u)
-    np.testing.assert_allclose(got, mf.geodesic(a, b, u), rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(got[0], a, rtol=1e-10)
-    np.testing.assert_allclose(got[-1], b, rtol=1e-10)
 
 
 def test_blocked_gram_equals_the_product():

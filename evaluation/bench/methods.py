@@ -56,7 +56,7 @@ def paper_literal_error(demo: Demonstration, dmp: SPDDMP) -> float:
     tau = t[-1] - t[0]
     root, inv_root = mf.sqrtm(x[0]), mf.invsqrtm(x[0])
     y = nx.to_frame(x, inv_root)
-    velocity = nx._vec(nx.frame_velocities(y)) / np.diff(t)[:, None]
+    velocity = mf._vec(nx.frame_velocities(y)) / np.diff(t)[:, None]
     z = tau * np.vstack([np.zeros((1, velocity.shape[1])), velocity])
     target = tau * np.gradient(z, t, axis=0) - alpha_z * (beta_z * nx.goal_terms(y, y[-1]) - z)
     centers, widths = nx.rbf_basis(n_basis, alpha_x)

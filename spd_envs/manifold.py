@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs import _spd2
+from spd_envs._validation import finite_float, positive_float, positive_int
 
 __all__ = [
     "ConvergenceWarning",
@@ -70,6 +71,9 @@ SYMMETRY_RTOL = 1e-8
 #: (the rounding of ``Q diag(w) Q^T`` is ~``m eps cond`` relative to the
 #: smallest eigenvalue).
 MAX_RANDOM_COND = 1e14
+
+
+_RTOL_REMEDY = f"it bounds max|x - x^T| / max|x| (default {SYMMETRY_RTOL:g})"
 
 
 class ConvergenceWarning(UserWarning):
@@ -159,7 +163,7 @@ def check_symmetric(
     ValueError
         If ``x`` is not square, holds NaN or inf, or is not symmetric.
     """
-    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
+    rtol = positive_float(rtol, "rtol", allow_zero=True, remedy=_RTOL_REMEDY)
     arr = _as_square(x, name)
     asym, scale = _asymmetry(arr)
     scale = np.maximum(scale, np.finfo(float).tiny)
@@ -234,7 +238,7 @@ def is_spd(x: ArrayLike, *, rtol: float = SYMMETRY_RTOL) -> NDArray[np.bool_] | 
     -------
     bool or ndarray of bool, shape (...)
     """
-    rtol = _real_scalar(rtol, "rtol", lower=0.0, strict=False)
+    rtol = positive_float(rtol, "rtol", allow_zero=True, remedy=_RTOL_REMEDY)
     arr = _real_array(x, "x")
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(f"x must have shape (..., m, m); found shape {arr.shape}")
@@ -268,29 +272,10 @@ def project_spd(x: ArrayLike, min_eig: float = 1e-8) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., m, m)
     """
-    if not np.isfinite(min_eig) or min_eig <= 0:
-        raise ValueError(f"min_eig must be a finite number > 0; found {min_eig!r}")
+    min_eig = positive_float(min_eig, "min_eig", remedy="the floor of the eigenvalues, e.g. 1e-8")
     arr = _as_square(x, "x")
     sym = 0.5 * (arr + np.swapaxes(arr, -1, -2))
     return _apply(sym, lambda w: np.maximum(w, min_eig), positive=False)
-
-
-def _real_scalar(value: float, name: str, *, lower: float, strict: bool) -> float:
-    """``value`` as a float, or a ValueError unless it is a finite real > (>=) ``lower``."""
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-    if ok:
-        number = float(value)
-        ok = np.isfinite(number) and (number > lower if strict else number >= lower)
-    if not ok:
-        relation = ">" if strict else ">="
-        raise ValueError(f"{name} must be a finite number {relation} {lower:g}; found {value!r}")
-    return number
-
-
-def _positive_scalar(value: float, name: str) -> float:
-    return _real_scalar(value, name, lower=0.0, strict=True)
 
 
 # ---------------------------------------------------------------------------
@@ -444,18 +429,6 @@ def _checked_exp(what: str) -> Callable[[NDArray[np.float64]], NDArray[np.float6
     return fn
 
 
-def _finite_exponent(p: float, name: str) -> float:
-    if isinstance(p, bool) or not np.isscalar(p) or np.iscomplexobj(p):
-        raise ValueError(f"{name} must be a finite real number; found {p!r}")
-    try:
-        value = float(p)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number; found {p!r}") from None
-    if not np.isfinite(value):
-        raise ValueError(f"{name} must be a finite real number; found {p!r}")
-    return value
-
-
 def sqrtm(x: ArrayLike) -> NDArray[np.float64]:
     """Principal square root of SPD matrices, :math:`V \\Lambda^{1/2} V^T`.
 
@@ -532,7 +505,7 @@ def powm(x: ArrayLike, p: float) -> NDArray[np.float64]:
     ValueError
         If ``p`` is not a finite real number, or the result overflows.
     """
-    p = _finite_exponent(p, "p")
+    p = finite_float(p, "p")
     x = check_symmetric(x, "x")
     e = _exponent(x)
     offset = _per_matrix(p * e * _LN2, x.shape[-1])
@@ -1174,9 +1147,8 @@ def frechet_mean(
         if np.any(total <= 0):
             raise ValueError("weights must have a positive sum along the last axis")
         w = w / total
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter must be an integer >= 1; found {max_iter!r}")
-    _positive_scalar(tol, "tol")
+    max_iter = positive_int(max_iter, "max_iter", remedy="the default is 100")
+    tol = positive_float(tol, "tol", remedy="a relative gradient-norm tolerance, e.g. 1e-10")
 
     batch = w.shape[:-1]
     w = w.reshape(-1, n)
@@ -1267,19 +1239,16 @@ def random_spd(
     -------
     ndarray, shape (*size, m, m)
     """
-    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
-        raise ValueError(f"m must be an integer >= 1; found {m!r}")
-    cond_ok = isinstance(cond, (int, float, np.integer, np.floating)) and not isinstance(
-        cond, (bool, np.bool_)
+    m = positive_int(m, "m")
+    remedy = (
+        f"use a number in [1, {MAX_RANDOM_COND:g}]: beyond about 1e15 the rounding of "
+        "Q diag(w) Q^T loses the smallest eigenvalue and the draw need not be positive definite"
     )
-    if not cond_ok or not 1 <= float(cond) <= MAX_RANDOM_COND:
-        raise ValueError(
-            f"cond must be a number in [1, {MAX_RANDOM_COND:g}]; found {cond!r} (beyond about "
-            "1e15 the rounding of Q diag(w) Q^T loses the smallest eigenvalue and the draw "
-            "need not be positive definite)"
-        )
-    _positive_scalar(scale, "scale")
-    if not np.isfinite(float(scale) * float(cond) * m):
+    cond = finite_float(cond, "cond", remedy=remedy)
+    if not 1.0 <= cond <= MAX_RANDOM_COND:
+        raise ValueError(f"cond must be in [1, {MAX_RANDOM_COND:g}]; found {cond!r}; {remedy}")
+    scale = positive_float(scale, "scale")
+    if not np.isfinite(scale * cond * m):
         raise ValueError(
             f"scale * cond must stay below the float64 range; found scale={scale!r}, "
             f"cond={cond!r}: the largest eigenvalue overflows (use a smaller scale)"

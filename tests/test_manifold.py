@@ -631,7 +631,7 @@ def test_overflowing_results_raise_instead_of_returning_inf(call):
         call()
 
 
-@pytest.mark.parametrize("p", [np.nan, np.inf, -np.inf, "a", None, 1j, True])
+@pytest.mark.parametrize("p", [np.nan, np.inf, -np.inf, "a", "2", None, 1j, True])
 def test_powm_refuses_non_finite_or_non_real_exponents(p):
     with pytest.raises(ValueError, match="p must be a finite real number"):
         mf.powm(np.eye(2), p)
@@ -651,8 +651,10 @@ def test_random_spd_at_the_largest_condition_number_is_always_spd(m):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"cond": 1e20}, "cond must be a number in"),
-        ({"cond": np.inf}, "cond must be a number in"),
+        ({"cond": 1e20}, r"cond must be in \[1, 1e\+14\]; found 1e\+20; use a number"),
+        ({"cond": 0.5}, r"cond must be in \[1, 1e\+14\]; found 0.5"),
+        ({"cond": np.inf}, r"cond must be a finite real number; found inf .*\[1, 1e\+14\]"),
+        ({"cond": "10"}, r"cond must be a finite real number; found '10' \(str\)"),
         ({"cond": 1e10, "scale": 1e300}, "overflows"),
         ({"scale": np.inf}, "scale must be a finite number"),
     ],

@@ -60,8 +60,12 @@ class RiemannianGMR(Policy):
         Log-Euclidean features seeded by ``random_state``.
     random_state : int, optional
         Seed of the k-means initialization (the only random draw).
-    mean_max_iter : int, default 20
-        Gauss-Newton iterations of each weighted Fréchet mean (M-step).
+    mean_max_iter : int, default 100
+        Largest number of iterations (step trials) of each weighted Fréchet
+        mean of the M-step (:func:`spd_envs.manifold.frechet_mean`, whose
+        backtracking line search needs up to about 40 on spread components).
+        If a mean of the initial M-step does not converge within it, ``fit``
+        raises :class:`spd_envs.manifold.ConvergenceError`.
     mean_tol : float, default 1e-9
         Tolerance of the Fréchet means (Riemannian norm of the step).
     gmr_max_iter : int, default 50
@@ -125,7 +129,7 @@ class RiemannianGMR(Policy):
         reg: float = 1e-4,
         init: str = "time",
         random_state: int | None = None,
-        mean_max_iter: int = 20,
+        mean_max_iter: int = 100,
         mean_tol: float = 1e-9,
         gmr_max_iter: int = 50,
         gmr_tol: float = 1e-8,

@@ -14,7 +14,7 @@ from methods import GoalSwitchingNotSupported, NotFittedError, RiemannianGMR
 from methods.base import METADATA_KEY
 from spd_envs import Demonstration
 from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
-from spd_envs.manifold import is_spd, log_euclidean
+from spd_envs.manifold import ConvergenceError, affine_invariant, is_spd, log_euclidean, random_spd
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +125,21 @@ def test_kmeans_init_reproducible(demo):
 def test_query_outside_training_range(fitted, demo):
     out = fitted.reproduce(np.array([-1.0, demo.t[-1] + 1.0]))
     assert np.all(np.isfinite(out)) and np.all(is_spd(out))
+
+
+def test_default_mean_iterations_fit_spread_ill_conditioned_samples():
+    """Two 3x3 samples of condition 1e6, 18.7 apart: their Fréchet mean needs about 50
+    line-searched iterations, more than the 20 the M-step once allowed."""
+    a, b = random_spd(3, 2, rng=np.random.default_rng(4), cond=1e6)
+    demo = Demonstration(t=np.linspace(0.0, 1.0, 6), X=np.stack([a, b] * 3))
+    with pytest.raises(ConvergenceError, match="mean_max_iter=20"):
+        RiemannianGMR(n_states=1, mean_max_iter=20).fit(demo)
+    (mean,) = RiemannianGMR(n_states=1).fit(demo).means_X_
+    # the mean of two equally weighted points is their geodesic midpoint: equidistant,
+    # at half their distance (which round-off knows to ~1e-7 relative at this conditioning)
+    to_a, to_b = float(affine_invariant(mean, a)), float(affine_invariant(mean, b))
+    assert to_a == pytest.approx(to_b, abs=1e-8)
+    assert to_a + to_b == pytest.approx(float(affine_invariant(a, b)), rel=1e-6)
 
 
 # --------------------------------------------------------------------- bad input

@@ -23,7 +23,7 @@ How a method is rolled out (:func:`rollout`):
   takes it (Riemannian GMR does not: it has no start input, so its 4
   reproductions of a shape are the same);
 - state-driven, a :class:`~methods.Policy` whose class attribute
-  ``autonomous`` is True (an autonomous dynamical system, whose
+  :attr:`~methods.Policy.autonomous` is True (an autonomous dynamical system, whose
   ``reproduce(t, start=X_0)`` integrates it on the grid ``t``): integrated for
   1,000 steps of 0.003 s and cut at the first sample within
   :data:`CONVERGENCE_TOL` (Log-Euclidean) of the goal. RiemannianFlow's
@@ -66,7 +66,7 @@ from evaluation.rlasa_protocols import (
     wins,
 )
 from evaluation.settings import Settings
-from methods import registry
+from methods import Policy, registry
 from spd_envs import Demonstration, manifold
 
 __all__ = [
@@ -75,7 +75,6 @@ __all__ = [
     "QUICK_SHAPES",
     "add_arguments",
     "default_methods",
-    "is_autonomous",
     "options",
     "rlasa",
     "rollout",
@@ -113,26 +112,16 @@ def _label(spec: str) -> str:
         return spec
 
 
-def _make(spec: str, settings: Settings, random_state: int) -> Any:
+def _make(spec: str, settings: Settings, random_state: int) -> Policy:
     """An unfitted policy for ``spec`` with the settings' hyper-parameters and the trial's seed."""
     return make_policy(spec, settings, random_state)
 
 
-def is_autonomous(policy: Any) -> bool:
-    """Whether a policy is state-driven: its class sets ``autonomous = True``.
-
-    An autonomous policy is a dynamical system in the state alone (no phase or
-    clock): :func:`rollout` integrates it until it converges. Every other
-    policy is time-driven and is reproduced on the demonstration's grid.
-    """
-    return bool(getattr(type(policy), "autonomous", False))
-
-
-def _takes_start(policy: Any) -> bool:
+def _takes_start(policy: Policy) -> bool:
     return "start" in inspect.signature(policy.reproduce).parameters
 
 
-def rollout(policy: Any, demo: Demonstration) -> dict[str, np.ndarray | int | bool]:
+def rollout(policy: Policy, demo: Demonstration) -> dict[str, np.ndarray | int | bool]:
     """Reproduce ``demo`` from its first sample (module docstring: time- vs state-driven).
 
     Returns
@@ -146,7 +135,7 @@ def rollout(policy: Any, demo: Demonstration) -> dict[str, np.ndarray | int | bo
     """
     kwargs = {"start": demo.X[0]} if _takes_start(policy) else {}
     n = demo.n_samples
-    if not is_autonomous(policy):
+    if not policy.autonomous:
         X = np.asarray(policy.reproduce(demo.t, **kwargs))
         return {"grid": X, "paired": X, "n_steps": n - 1, "converged": None}
     if "start" not in kwargs:

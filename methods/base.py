@@ -110,9 +110,15 @@ class Policy(ABC):
     ----------
     supports_goal_switching : bool
         Whether :meth:`set_goal` and ``reproduce(goal_switch=...)`` are available.
+    autonomous : bool
+        Whether the policy is state-driven: an autonomous dynamical system in
+        the state alone (no phase or clock), as SDS-RM is, whose
+        ``reproduce(t, start=X_0)`` integrates it on the grid ``t``; the R-LASA
+        experiment integrates it until it converges. False (time-driven) by default.
     """
 
     supports_goal_switching: ClassVar[bool] = False
+    autonomous: ClassVar[bool] = False
     #: Key of the method in saved files: its name in :mod:`methods.registry`
     #: (the registered name when left empty).
     method: ClassVar[str] = ""

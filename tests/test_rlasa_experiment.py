@@ -88,7 +88,7 @@ def test_state_driven_rollout_stops_at_convergence_and_is_held():
     np.testing.assert_array_equal(out["paired"][out["n_steps"]:],
                                   np.repeat(out["paired"][out["n_steps"]][None], 1000 -
                                             out["n_steps"], axis=0))
-    assert rx.is_autonomous(GeodesicDecay()) and not rx.is_autonomous(MeanReplay())
+    assert GeodesicDecay().autonomous and not MeanReplay().autonomous
 
 
 @pytest.mark.usefixtures("standin_methods")

@@ -73,8 +73,12 @@ def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array | int]:
     return np.ldexp(a, -e), b, np.ldexp(d, -e), e
 
 
-def _product_error(x: Array, y: Array, p: Array) -> Array:
-    """The rounding error ``x y - fl(x y)``, exactly (Dekker 1971), for ``|x|, |y| < 1``."""
+def _product_error(x: Array | float, y: Array | float, p: Array | float) -> Array | float:
+    """The rounding error ``x y - fl(x y)``, exactly (Dekker 1971).
+
+    For arrays or Python floats (the scalar kernels use it too) whose
+    magnitudes stay below about ``1e150``, so that the split cannot overflow.
+    """
     t = _SPLIT * x
     xh = t - (t - x)
     xl = x - xh
@@ -253,16 +257,6 @@ def polar_rotation(f: Array) -> Array:
 # ---------------------------------------------------------------------------
 
 
-def _split_error(x: float, y: float, p: float) -> float:
-    t = _SPLIT * x
-    xh = t - (t - x)
-    xl = x - xh
-    t = _SPLIT * y
-    yh = t - (t - y)
-    yl = y - yh
-    return ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
-
-
 def eigh_scalar(a: float, b: float, d: float) -> tuple[float, float, float, float]:
     """Eigenvalues ``lo <= hi`` and the unit eigenvector ``(c, s)`` of ``hi``.
 
@@ -279,7 +273,7 @@ def eigh_scalar(a: float, b: float, d: float) -> tuple[float, float, float, floa
     dm = p - q
     if abs(dm) < _CANCELLATION * abs(p):
         # more than 10 bits cancel (cond above ~4000): the error-free determinant
-        dm += _split_error(a, d, p) - _split_error(b, b, q)
+        dm += _product_error(a, d, p) - _product_error(b, b, q)
     if mean >= 0.0:
         hi = mean + r
         lo = dm / hi if hi != 0.0 else 0.0

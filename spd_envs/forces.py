@@ -32,9 +32,6 @@ __all__ = [
 ]
 
 
-_positive = positive_float
-
-
 class ForceProfile:
     """Base class: ``sample(rng, times, dim)`` returns the forces at ``times``."""
 
@@ -97,10 +94,10 @@ class SmoothRandomForce(ForceProfile):
         self.max_frequency = max_frequency
 
     def validate(self, dim: int, n_times: int) -> None:
-        _positive(self.amplitude, "amplitude")
+        positive_float(self.amplitude, "amplitude")
         positive_int(self.n_components, "n_components")
-        _positive(self.min_frequency, "min_frequency")
-        _positive(self.max_frequency, "max_frequency")
+        positive_float(self.min_frequency, "min_frequency")
+        positive_float(self.max_frequency, "max_frequency")
         if self.min_frequency > self.max_frequency:
             raise ValueError(
                 f"min_frequency must be <= max_frequency; found {self.min_frequency!r} > "
@@ -162,8 +159,8 @@ class PulseForce(ForceProfile):
         return (np.arange(n) + 0.5) * end / n - 0.5 * float(self.width)
 
     def validate(self, dim: int, n_times: int) -> None:
-        _positive(self.amplitude, "amplitude")
-        _positive(self.width, "width")
+        positive_float(self.amplitude, "amplitude")
+        positive_float(self.width, "width")
         if self.times is None:
             positive_int(self.n_pulses, "n_pulses")
             count = int(self.n_pulses)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._validation import positive_float, positive_int
 from spd_envs.demonstration import Demonstration
 from spd_envs.forces import ForceLike
 
@@ -141,10 +142,8 @@ def rotating_stiffness(
         MassSpringDamperEnv,
     )
 
-    if int(n_samples) != n_samples or n_samples < 3:
-        raise ValueError(f"n_samples must be an integer >= 3; found {n_samples!r}")
-    if not np.isfinite(dt) or dt <= 0:
-        raise ValueError(f"dt must be a finite number > 0; found {dt!r}")
+    n_samples = positive_int(n_samples, "n_samples", minimum=3)
+    dt = positive_float(dt, "dt")
     t = dt * np.arange(int(n_samples))
     X = rotating_stiffness_profile(t, eigenvalues=eigenvalues, angle=angle)
     lam = np.asarray(eigenvalues, dtype=np.float64)

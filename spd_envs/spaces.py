@@ -19,6 +19,7 @@ from gymnasium.spaces import utils as space_utils
 from numpy.typing import NDArray
 
 from spd_envs._spd2 import eigh_scalar
+from spd_envs._validation import positive_float, positive_int
 from spd_envs.manifold import SYMMETRY_RTOL, _mandel_indices, _real_array
 
 __all__ = ["SPDSpace"]
@@ -74,11 +75,9 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
         max_eig: float,
         seed: int | np.random.Generator | None = None,
     ) -> None:
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
-            raise ValueError(f"m must be an integer >= 1; found {m!r}")
-        for name, value in (("min_eig", min_eig), ("max_eig", max_eig)):
-            if not np.isscalar(value) or not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
+        m = positive_int(m, "m")
+        min_eig = positive_float(min_eig, "min_eig")
+        max_eig = positive_float(max_eig, "max_eig")
         if min_eig > max_eig:
             raise ValueError(
                 f"min_eig must be <= max_eig; found min_eig={min_eig!r} > max_eig={max_eig!r}"

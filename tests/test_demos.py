@@ -90,7 +90,10 @@ def test_three_dof_and_custom_settings():
     "kwargs, words",
     [
         (dict(n_samples=2), "n_samples"),
+        (dict(n_samples="400"), r"n_samples must be an integer >= 3; found '400' \(str\)"),
+        (dict(n_samples=None), r"n_samples must be an integer >= 3; found None"),
         (dict(dt=0.0), "dt"),
+        (dict(dt="0.01"), r"dt must be a finite number > 0; found '0.01' \(str\)"),
         (dict(eigenvalues=(1.0,)), "eigenvalues"),
         (dict(env_kwargs={"horizon": 5}), "horizon"),
         (dict(force="gusts"), "force"),

@@ -78,10 +78,11 @@ def test_bounds_are_inclusive_up_to_round_off():
 
 @pytest.mark.parametrize(
     "args",
-    [(0, 1.0, 2.0), (2, 0.0, 2.0), (2, 3.0, 2.0), (2, 1.0, np.inf), (2.5, 1.0, 2.0)],
+    [(0, 1.0, 2.0), (2, 0.0, 2.0), (2, 3.0, 2.0), (2, 1.0, np.inf), (2.5, 1.0, 2.0),
+     (2, "1", 2.0), (True, 1.0, 2.0), (2, 1.0, None)],
 )
 def test_invalid_constructor_arguments(args):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="m must|min_eig must|max_eig must"):
         SPDSpace(*args)
 
 

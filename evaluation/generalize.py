@@ -112,6 +112,7 @@ from methods import registry
 from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
 from spd_envs import manifold
+from spd_envs._validation import positive_int
 from spd_envs.spaces import EIG_RTOL, SPDSpace
 
 __all__ = [
@@ -559,9 +560,8 @@ def generalize(
         n_goals = 10
     if n_episodes is None:
         n_episodes = 1 if quick else 5
-    for name, value, low in (("n_goals", n_goals, 1), ("n_episodes", n_episodes, 0)):
-        if isinstance(value, bool) or int(value) != value or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}; found {value!r}")
+    n_goals = positive_int(n_goals, "n_goals")
+    n_episodes = positive_int(n_episodes, "n_episodes", minimum=0)
     chosen = list(DEFAULT_METHODS if methods is None else methods)
     if len(set(chosen)) != len(chosen):
         raise ValueError(f"methods must be distinct; found {chosen}")

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from evaluation.datasets.rlasa import SHAPES
 from spd_envs import manifold
+from spd_envs._validation import positive_int
 
 __all__ = [
     "PROTOCOLS",
@@ -217,10 +218,8 @@ def sdsrm_indices(n: int, step: int = SDSRM_STEP) -> NDArray[np.intp]:
 
     MATLAB's ``[1:step:N N]``, 0-based; for ``n = 1000`` there are 101.
     """
-    if isinstance(n, bool) or int(n) != n or n < 2:
-        raise ValueError(f"n must be an integer >= 2; found {n!r}")
-    if isinstance(step, bool) or int(step) != step or step < 1:
-        raise ValueError(f"step must be an integer >= 1; found {step!r}")
+    n = positive_int(n, "n", minimum=2)
+    step = positive_int(step, "step")
     return np.r_[np.arange(0, n, step), n - 1].astype(np.intp)
 
 
@@ -284,8 +283,7 @@ def sdsrm_statistics(values: ArrayLike) -> dict[str, float]:
 
 def held_out_splits(n_demos: int) -> list[tuple[list[int], int]]:
     """``(train, test)`` for each demonstration held out in turn: all rotations."""
-    if isinstance(n_demos, bool) or int(n_demos) != n_demos or n_demos < 2:
-        raise ValueError(f"n_demos must be an integer >= 2 to hold one out; found {n_demos!r}")
+    n_demos = positive_int(n_demos, "n_demos", minimum=2, remedy="one is held out for testing")
     return [([j for j in range(n_demos) if j != k], k) for k in range(n_demos)]
 
 

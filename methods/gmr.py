@@ -266,12 +266,10 @@ class RiemannianGMR(Policy):
             )
         cov = check_spd(cov, "covariances_")
         loglik = real_array(self.loglik_, "loglik_")
-        n_iter = self.n_iter_
-        if isinstance(n_iter, (bool, np.bool_)) or not isinstance(n_iter, (int, np.integer)):
-            raise ValueError(f"n_iter_ must be an integer >= 0; found {n_iter!r}")
-        if n_iter < 0 or loglik.shape != (n_iter + 1,):
+        n_iter = positive_int(self.n_iter_, "n_iter_", minimum=0)
+        if loglik.shape != (n_iter + 1,):
             raise ValueError(
-                f"loglik_ must have shape (n_iter_ + 1,) with n_iter_ >= 0; found n_iter_ = "
+                f"loglik_ must have shape (n_iter_ + 1,); found n_iter_ = "
                 f"{n_iter} and loglik_ of shape {loglik.shape}"
             )
         if not isinstance(self.converged_, (bool, np.bool_)):

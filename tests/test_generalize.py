@@ -176,6 +176,7 @@ def test_methods_without_a_goal_are_left_out_and_named():
 @pytest.mark.parametrize(
     "kwargs, match",
     [({"n_goals": 0}, "n_goals"), ({"n_episodes": -1}, "n_episodes"),
+     ({"n_goals": "3"}, r"n_goals must be an integer >= 1; found '3' \(str\)"),
      ({"methods": ["spd-dmp", "spd-dmp"]}, "distinct"), ({"methods": ["nope"]}, "nope")],
 )
 def test_bad_arguments(kwargs, match):

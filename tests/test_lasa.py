@@ -153,8 +153,10 @@ def test_near_singular_ellipsoids_are_reported_not_dropped():
 def test_arm_parameters_are_validated():
     with pytest.raises(ValueError, match="link_lengths must be three finite lengths"):
         lasa.PlanarArm(link_lengths=(0.7, -0.6, 0.5))
-    with pytest.raises(ValueError, match=r"null_gain must be a finite number in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"null_gain must be a finite number > 0 and <= 1"):
         lasa.PlanarArm(null_gain=1.5)
+    with pytest.raises(ValueError, match=r"letter_scale must be a finite number > 0; found 'a'"):
+        lasa.PlanarArm(letter_scale="a")
 
 
 @needs_lasa

@@ -98,6 +98,8 @@ def test_sdsrm_indices():
     assert rp.sdsrm_indices(21).tolist() == [0, 10, 20, 20]  # MATLAB's [1:10:21 21]
     with pytest.raises(ValueError, match="n must be an integer >= 2"):
         rp.sdsrm_indices(1)
+    with pytest.raises(ValueError, match=r"step must be an integer >= 1; found None"):
+        rp.sdsrm_indices(21, None)
 
 
 def test_sdsrm_score_by_hand():

@@ -304,17 +304,10 @@ class PlanarArm:
                 raise ValueError(
                     f"{name} must be {shape[0]} finite numbers; found {getattr(self, name)!r}"
                 )
-        checks = (
-            ("letter_scale", self.letter_scale > 0, "> 0 (metres per LASA unit)"),
-            ("damping", self.damping >= 0, ">= 0 (metres)"),
-            ("null_gain", 0 < self.null_gain <= 1, "in (0, 1]"),
-            ("tol", self.tol > 0, "> 0"),
-        )
-        for name, ok, expected in checks:
-            if not (np.isfinite(getattr(self, name)) and ok):
-                raise ValueError(
-                    f"{name} must be a finite number {expected}; found {getattr(self, name)!r}"
-                )
+        positive_float(self.letter_scale, "letter_scale", remedy="in metres per LASA unit")
+        positive_float(self.damping, "damping", allow_zero=True, remedy="in metres")
+        positive_float(self.null_gain, "null_gain", maximum=1.0)
+        positive_float(self.tol, "tol")
         positive_int(self.max_iter, "max_iter")
 
     def hand_targets(self, positions: ArrayLike) -> NDArray[np.float64]:

@@ -14,8 +14,8 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
 
 =======================  ====================================================
-``reproduce``            errors of SPD-DMP, one row per setting x seed
-                         (``reproduce`` = :meth:`Policy.reproduce`,
+``reproduce``            errors of the four DMPs, one row per method x
+                         setting x seed (``reproduce`` = :meth:`Policy.reproduce`,
                          ``episode`` = run in the environment)
 ``reproduce_per_time``   Log-Euclidean distance and JBLD divergence per sample
 ``reproduce_profiles``   stiffness (Mandel) and positions: demonstration,
@@ -24,7 +24,7 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``goal_switch``          d1 / d2 summaries, smoothness, goal reached, per seed
 ``goal_switch_per_time`` d1 (before the switch) and d2 (after it) per sample
 ``goal_switch_profiles`` stiffness profiles and the new goal
-``compare``              errors of GMM/GMR (1, 4, 7, 10 states) and SPD-DMP
+``compare``              errors of GMM/GMR (1, 4, 7, 10 states) and the four DMPs
 ``compare_per_time``     their errors per sample
 ``compare_timing``       learning and reproduction times: median, min, max, IQR
 ``*_summary``            means over seeds (printed)
@@ -101,11 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     known = registry.experiments()
     experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
     in_all = [k for k, e in known.items() if e.in_all]
-    specs = []
-    for name in method_registry.available():
-        entry = method_registry.entry(name)
-        spec = f"{name}-<{entry.spec_param}>" if entry.spec_param else name
-        specs.append(f"  {spec:<16} {entry.label_for({})}")
+    entries = [(name, method_registry.entry(name)) for name in method_registry.available()]
+    spec_of = {n: f"{n}-<{e.spec_param}>" if e.spec_param else n for n, e in entries}
+    width = max(map(len, spec_of.values()), default=0)
+    specs = [f"  {spec_of[n]:<{width}}  {e.label_for({})}" for n, e in entries]
     parser = argparse.ArgumentParser(
         prog="spd-eval",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -132,8 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR",
-        help="output folder, created, or replaced if it holds an earlier run "
-        f"(default: {DEFAULT_OUT})",
+        help="output folder, created, or replaced if it holds an earlier spd-eval run "
+        "whose run.json lists every file in it (otherwise refused, nothing removed; "
+        f"default: {DEFAULT_OUT})",
     )
     parser.add_argument(
         "--seeds", nargs="+", type=_seed, metavar="SEED",

@@ -7,18 +7,21 @@ by ``spd-eval``) and whose ``summary`` tables are the ones printed and pasted
 into papers. Timings (``compare``) are measured afterwards in this process, one
 call at a time. The settings live in :mod:`evaluation.settings`.
 
-1. :func:`reproduce`: SPD-DMP learns the demonstration recorded in the
+1. :func:`reproduce`: each DMP learns the demonstration recorded in the
    environment, reproduces it, and drives the environment (Figs. 1 and 2).
 2. :func:`goal_switch`: the goal rotated by 90 degrees at the middle of the
    movement; d1 to the demonstration before the switch, d2 to the new goal
    after it (Figs. 3 and 4).
 3. :func:`compare`: SPD-DMP against the Riemannian GMM/GMR with 1, 4, 7 and 10
-   states: errors, learning and reproduction times beside the paper's Table I
-   (Fig. 5).
+   states and the three baseline DMPs: errors, learning and reproduction
+   times beside the paper's Table I (Fig. 5).
 
 Each takes ``methods=``, a list of method specs of the registry
 (:func:`methods.parse_spec`: ``"spd-dmp"``, ``"gmr-4"``, any registered
-name); the defaults are the paper's. A method that cannot run an experiment
+name); the defaults (:meth:`evaluation.settings.Settings.default_methods`)
+are the four DMPs of :data:`evaluation.settings.DMP_METHODS` (SPD-DMP and
+the Euclidean, Cholesky and Log-Euclidean DMPs), with the paper's GMM/GMR
+before them in ``compare``. A method that cannot run an experiment
 (goal switching without ``supports_goal_switching``) gets rows whose
 ``status`` says so, with no errors.
 """
@@ -35,7 +38,7 @@ from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
+from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, PAPER_TABLE_I, Settings
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import demos, manifold
@@ -86,13 +89,16 @@ def demonstration(settings: Settings, seed: int) -> Any:
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
 
 
-#: Methods of :func:`reproduce` and :func:`goal_switch` by default.
-DEFAULT_METHODS: tuple[str, ...] = ("spd-dmp",)
+#: Methods of :func:`reproduce` and :func:`goal_switch` by default: the four DMPs.
+DEFAULT_METHODS: tuple[str, ...] = DMP_METHODS
 
 
 def method_names(settings: Settings) -> list[str]:
-    """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then ``spd-dmp``."""
-    return [f"gmr-{k}" for k in settings.gmr_states] + ["spd-dmp"]
+    """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then the DMPs.
+
+    :meth:`Settings.default_methods` of ``"compare"``.
+    """
+    return settings.default_methods("compare")
 
 
 def policy_params(
@@ -202,6 +208,31 @@ def _episode(
         env.close()
 
 
+def _log_euclidean_max(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest Log-Euclidean distance between SPD pairs ``a[l]``, ``b[l]`` (NaN if none).
+
+    Pairs with a sample off the SPD cone have no distance and are skipped;
+    ``non_spd_fraction`` counts those samples.
+    """
+    ok = np.asarray(manifold.is_spd(a)) & np.asarray(manifold.is_spd(b))
+    return float(manifold.log_euclidean(a[ok], b[ok]).max()) if ok.any() else float("nan")
+
+
+def _try_episode(
+    policy: Any, demo: Any, settings: Settings, seed: int, **kwargs: Any
+) -> tuple[pd.DataFrame | None, str]:
+    """:func:`_episode`, or None and the status saying why the environment stopped it.
+
+    An action the environment refuses (outside its stiffness bounds, or not
+    positive definite, as the entry-wise DMP's can be) is a result of the
+    method, not a failure of the experiment.
+    """
+    try:
+        return _episode(policy, demo, settings, seed, **kwargs), "ok"
+    except ValueError as exc:
+        return None, f"episode stopped: {exc}"
+
+
 def _tag(frame: pd.DataFrame, **labels: Any) -> pd.DataFrame:
     front = pd.DataFrame({k: [v] * len(frame) for k, v in labels.items()}, index=frame.index)
     return pd.concat([front, frame], axis=1)
@@ -233,16 +264,17 @@ def _reproduce_trial(
     demo = demonstration(settings, seed)
     policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
     X_hat = policy.reproduce()
-    episode = _episode(policy, demo, settings, seed)
-    X_ep = _stiffness(episode, demo.dim)
+    episode, status = _try_episode(policy, demo, settings, seed)
+    X_ep = None if episode is None else _stiffness(episode, demo.dim)
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
+        if X is None:
+            continue
         err = error_table(demo.X, X, t=demo.t)
-        row = {"method": method, "setting": setting, "seed": seed, **err.summary.iloc[0]}
+        row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
+               **err.summary.iloc[0]}
         if setting == "episode":
-            row["act_vs_reproduce_log_euclidean_max"] = float(
-                manifold.log_euclidean(X_ep, X_hat).max()
-            )
+            row["act_vs_reproduce_log_euclidean_max"] = _log_euclidean_max(X_ep, X_hat)
             if demo.positions is not None:
                 dev = episode[[f"position_{k}" for k in range(demo.positions.shape[1])]]
                 row["position_deviation_max"] = float(
@@ -251,17 +283,20 @@ def _reproduce_trial(
             row["energy_injected_total"] = float(episode["energy_injected"].sum())
         summaries.append(row)
         per_time.append(_tag(err.per_time, method=method, setting=setting, seed=seed))
-    positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
-    profiles = pd.concat([
-        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
-        _profile_frame("reproduce", demo.t, X_hat, demo.positions),
-        _profile_frame("episode", demo.t, X_ep, positions),
-    ], ignore_index=True)
+    if episode is None:
+        summaries.append({"method": method, "setting": "episode", "seed": seed,
+                          "status": status})
+    frames = [_profile_frame("demonstration", demo.t, demo.X, demo.positions),
+              _profile_frame("reproduce", demo.t, X_hat, demo.positions)]
+    if episode is not None:
+        positions = episode[[c for c in episode.columns if c.startswith("position_")]]
+        frames.append(_profile_frame("episode", demo.t, X_ep, positions.to_numpy()))
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, method=method, seed=seed),
-        "episode": _tag(episode, method=method, seed=seed),
+        "profiles": _tag(pd.concat(frames, ignore_index=True), method=method, seed=seed),
+        "episode": pd.DataFrame() if episode is None else _tag(episode, method=method,
+                                                               seed=seed),
     }
 
 
@@ -294,8 +329,8 @@ def reproduce(
 ) -> ExperimentResult:
     """Experiment 1: learn and reproduce the demonstration; distances over time.
 
-    Per method and seed, the method (SPD-DMP by default, with the
-    hyper-parameters of ``settings``) is fitted on the demonstration,
+    Per method and seed, the method (by default each of the four DMPs,
+    with the hyper-parameters of ``settings``) is fitted on the demonstration,
     reproduced on its time grid (``setting="reproduce"``) and run in the
     environment through :func:`evaluation.episode.run_episode` under the
     demonstration's force profile (``setting="episode"``).
@@ -310,13 +345,13 @@ def reproduce(
         ``summary``: ``reproduce_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, DEFAULT_METHODS)
+    specs = check_methods(methods, settings.default_methods("reproduce"))
     trials = [Trial(f"reproduce/{m}", s, _reproduce_trial,
                     {"settings": settings, "seed": s, "method": m})
               for m in specs for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
-    out = _collect("reproduce", results, ("method", "setting"))
+    out = _collect("reproduce", results, ("method", "setting", "status"))
     out.notes["reproduce_summary"] = (
         f"{_labels(specs)} vs the demonstration; errors are means over samples, then over "
         f"{len(seeds)} seed(s); 'episode' = the policy run in the environment"
@@ -349,42 +384,48 @@ def _goal_switch_trial(
                               "(supports_goal_switching is False)")
     policy.fit(demo)
     X_hat = policy.reproduce(goal_switch=(t_switch, new_goal))
-    episode = _episode(policy, demo, settings, seed, goal_switch=(t_switch, new_goal))
-    X_ep = _stiffness(episode, demo.dim)
+    episode, status = _try_episode(policy, demo, settings, seed,
+                                   goal_switch=(t_switch, new_goal))
+    X_ep = None if episode is None else _stiffness(episode, demo.dim)
     demo_step = float(manifold.log_euclidean(demo.X[1:], demo.X[:-1]).max())
     summaries, per_time = [], []
     for setting, X in (("reproduce", X_hat), ("episode", X_ep)):
+        if X is None:
+            continue
         d1 = error_table(demo.X[:index], X[:index], t=demo.t[:index])
         d2 = error_table(new_goal, X[index:], t=demo.t[index:])
         row = {"method": method, "setting": setting, "seed": seed, "status": "ok",
                "t_switch": t_switch}
         row.update({f"d1_{k}": v for k, v in d1.summary.iloc[0].items() if not k.endswith("final")})
-        row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items() if k.endswith("final")})
-        row["max_step_ratio"] = float(manifold.log_euclidean(X[1:], X[:-1]).max()) / demo_step
+        # after the switch: where it ends, and whether the profile stayed on the cone
+        row.update({f"d2_{k}": v for k, v in d2.summary.iloc[0].items()
+                    if k.endswith("final") or k in ("non_spd_fraction", "min_eigenvalue")})
+        row["max_step_ratio"] = _log_euclidean_max(X[1:], X[:-1]) / demo_step
         row["goal_reached"] = bool(
             d2.summary["log_euclidean_distance_final"].iloc[0] <= settings.goal_tolerance
         )
         if setting == "episode":
-            row["act_vs_reproduce_log_euclidean_max"] = float(
-                manifold.log_euclidean(X_ep, X_hat).max()
-            )
+            row["act_vs_reproduce_log_euclidean_max"] = _log_euclidean_max(X_ep, X_hat)
         summaries.append(row)
         for phase, err in (("d1", d1), ("d2", d2)):
             frame = err.per_time.copy()
             frame["step"] += 0 if phase == "d1" else index
             per_time.append(_tag(frame, method=method, setting=setting, seed=seed,
                                  distance=phase))
-    positions = episode[[c for c in episode.columns if c.startswith("position_")]].to_numpy()
-    profiles = pd.concat([
-        _profile_frame("demonstration", demo.t, demo.X, demo.positions),
-        _profile_frame("reproduce", demo.t, X_hat, demo.positions),
-        _profile_frame("episode", demo.t, X_ep, positions),
-        _profile_frame("new_goal", demo.t[-1:], new_goal[None], None),
-    ], ignore_index=True)
+    if episode is None:
+        summaries.append({"method": method, "setting": "episode", "seed": seed,
+                          "status": status, "t_switch": t_switch})
+    frames = [_profile_frame("demonstration", demo.t, demo.X, demo.positions),
+              _profile_frame("reproduce", demo.t, X_hat, demo.positions)]
+    if episode is not None:
+        positions = episode[[c for c in episode.columns if c.startswith("position_")]]
+        frames.append(_profile_frame("episode", demo.t, X_ep, positions.to_numpy()))
+    frames.append(_profile_frame("new_goal", demo.t[-1:], new_goal[None], None))
     return {
         "summary": pd.DataFrame(summaries),
         "per_time": pd.concat(per_time, ignore_index=True),
-        "profiles": _tag(profiles, method=method, seed=seed, t_switch=t_switch),
+        "profiles": _tag(pd.concat(frames, ignore_index=True), method=method, seed=seed,
+                         t_switch=t_switch),
     }
 
 
@@ -423,7 +464,9 @@ def goal_switch(
     switch, d2 the distance to the new goal from the switch on.
     ``max_step_ratio`` is the largest Log-Euclidean step of the profile over
     the demonstration's largest step (smoothness); ``goal_reached`` says
-    whether the final d2 is within ``settings.goal_tolerance``. A method
+    whether the final d2 is within ``settings.goal_tolerance``;
+    ``d2_non_spd_fraction`` and ``d2_min_eigenvalue`` say whether the
+    profile left the SPD cone after the switch (the entry-wise DMP can). A method
     without goal switching gets rows with only ``status`` (why it was not run).
 
     Returns
@@ -434,7 +477,7 @@ def goal_switch(
         ``summary``: ``goal_switch_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, DEFAULT_METHODS)
+    specs = check_methods(methods, settings.default_methods("goal-switch"))
     trials = [Trial(f"goal-switch/{m}", s, _goal_switch_trial,
                     {"settings": settings, "seed": s, "method": m})
               for m in specs for s in seeds]
@@ -542,15 +585,16 @@ def compare(
     progress: Callable[[int, int], None] | None = None,
     timing: bool = True,
 ) -> ExperimentResult:
-    """Experiment 3: SPD-DMP against the Riemannian GMM/GMR on one demonstration.
+    """Experiment 3: SPD-DMP against the Riemannian GMM/GMR and the baseline DMPs.
 
     ``methods`` defaults to :func:`method_names` (GMR with each number of
-    states of ``settings.gmr_states``, then SPD-DMP); the paper's Table I
-    has no times for other methods (NaN), and the ``*_vs_spd_dmp`` ratios
-    need ``"spd-dmp"`` among them. Errors per method and seed run as parallel
-    trials. Learning (``fit``) and
-    reproduction (``reproduce`` on the demonstration's 400-sample grid) times
-    are then measured in this process, one call at a time, with
+    states of ``settings.gmr_states``, then SPD-DMP and the Euclidean,
+    Cholesky and Log-Euclidean DMPs); the paper's Table I has no times for
+    the baselines or other methods (NaN, printed blank), and the
+    ``*_vs_spd_dmp`` ratios need ``"spd-dmp"`` among them. Errors per method
+    and seed run as parallel trials. Learning (``fit``) and reproduction
+    (``reproduce`` on the demonstration's 400-sample grid) times are then
+    measured in this process, one call at a time, with
     :func:`evaluation.timing.time_call` (``settings.timing_repeat`` repeats after
     ``settings.timing_warmup`` warm-up calls) on the first seed's demonstration.
 
@@ -591,7 +635,8 @@ def compare(
 
 register_experiment(
     "reproduce", reproduce, in_all=True,
-    help="learn and reproduce the paper's stiffness demonstration (Figs. 1, 2)",
+    help="the four DMPs learn and reproduce the paper's stiffness demonstration "
+    "(Figs. 1, 2)",
 )
 register_experiment(
     "goal-switch", goal_switch, in_all=True,
@@ -599,5 +644,6 @@ register_experiment(
 )
 register_experiment(
     "compare", compare, in_all=True,
-    help="SPD-DMP vs Riemannian GMM/GMR with 1, 4, 7, 10 states, Table I (Fig. 5)",
+    help="SPD-DMP vs GMM/GMR with 1, 4, 7, 10 states and the baseline DMPs, Table I "
+    "(Fig. 5)",
 )

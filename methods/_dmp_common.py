@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._validation import positive_float, positive_int
+from spd_envs._validation import positive_float, positive_int
 from spd_envs.manifold import check_spd
 
 __all__ = ["check_matrix", "dmp_gains", "parse_switch", "run_tau", "warn_if_unstable"]

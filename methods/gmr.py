@@ -14,9 +14,9 @@ from methods._riemannian_gmm import (
     fit_gmm,
     gmr,
 )
-from methods._validation import one_of, positive_float, positive_int, real_array
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
+from spd_envs._validation import one_of, positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 
@@ -60,8 +60,12 @@ class RiemannianGMR(Policy):
         Log-Euclidean features seeded by ``random_state``.
     random_state : int, optional
         Seed of the k-means initialization (the only random draw).
-    mean_max_iter : int, default 20
-        Gauss-Newton iterations of each weighted Fréchet mean (M-step).
+    mean_max_iter : int, default 100
+        Largest number of iterations (step trials) of each weighted Fréchet
+        mean of the M-step (:func:`spd_envs.manifold.frechet_mean`, whose
+        backtracking line search needs up to about 40 on spread components).
+        If a mean of the initial M-step does not converge within it, ``fit``
+        raises :class:`spd_envs.manifold.ConvergenceError`.
     mean_tol : float, default 1e-9
         Tolerance of the Fréchet means (Riemannian norm of the step).
     gmr_max_iter : int, default 50
@@ -125,7 +129,7 @@ class RiemannianGMR(Policy):
         reg: float = 1e-4,
         init: str = "time",
         random_state: int | None = None,
-        mean_max_iter: int = 20,
+        mean_max_iter: int = 100,
         mean_tol: float = 1e-9,
         gmr_max_iter: int = 50,
         gmr_tol: float = 1e-8,
@@ -262,12 +266,10 @@ class RiemannianGMR(Policy):
             )
         cov = check_spd(cov, "covariances_")
         loglik = real_array(self.loglik_, "loglik_")
-        n_iter = self.n_iter_
-        if isinstance(n_iter, (bool, np.bool_)) or not isinstance(n_iter, (int, np.integer)):
-            raise ValueError(f"n_iter_ must be an integer >= 0; found {n_iter!r}")
-        if n_iter < 0 or loglik.shape != (n_iter + 1,):
+        n_iter = positive_int(self.n_iter_, "n_iter_", minimum=0)
+        if loglik.shape != (n_iter + 1,):
             raise ValueError(
-                f"loglik_ must have shape (n_iter_ + 1,) with n_iter_ >= 0; found n_iter_ = "
+                f"loglik_ must have shape (n_iter_ + 1,); found n_iter_ = "
                 f"{n_iter} and loglik_ of shape {loglik.shape}"
             )
         if not isinstance(self.converged_, (bool, np.bool_)):

@@ -1,8 +1,8 @@
 """Geometry-aware dynamic movement primitives for SPD matrices (SPD-DMP).
 
 The formulation of Section III of Abu-Dakka & Kyrki, "Geometry-aware Dynamic
-Movement Primitives", ICRA 2020, with the conventions and errata E1-E7 of
-``PAPER_NOTES.md``. As movement_primitives builds its Cartesian DMP from the
+Movement Primitives", ICRA 2020, with the conventions and departures from the
+paper's text of ``docs/conventions.md``. As movement_primitives builds its Cartesian DMP from the
 Euclidean one, the transformation system, canonical system and forcing term
 stay those of Ijspeert et al. (2013); the difference of two states becomes the
 transported Log map and the position update the Exp map:
@@ -17,8 +17,9 @@ transported Log map and the position update the Exp map:
     \\tau \\dot g = \\alpha_g \\mathrm{Log}_g(g_{new}),
 
 eqs. (3), (12)-(15) and (17) of the paper, with the scaled velocity :math:`z` as state
-(E1) and :math:`\\mathcal{F}(x) = \\sum_i W_i \\Psi_i(x) / \\sum_i \\Psi_i(x)\\, x`
-(eq. (14), unscaled, E2). The numerics are free functions in
+(docs/conventions.md, "State velocity") and
+:math:`\\mathcal{F}(x) = \\sum_i W_i \\Psi_i(x) / \\sum_i \\Psi_i(x)\\, x`
+(eq. (14), unscaled: "Forcing term scaling"). The numerics are free functions in
 :mod:`methods._dmp_numerics`.
 """
 
@@ -71,7 +72,7 @@ class SPDDMP(Policy):
         :math:`\\tau` the movement duration, the critically damped attractor
         has a time constant :math:`2\\tau / \\alpha_z` (1/32 of the movement),
         fast enough to settle on a goal switched at mid-movement before the
-        end (PAPER_NOTES, experiment 2). The Euler integration is stable for
+        end (docs/conventions.md, "Gains"). The Euler integration is stable for
         :math:`\\delta t / \\tau \\le 1.657 / \\alpha_z`
         (:func:`~methods._dmp_numerics.max_stable_step`), i.e. at least 40
         samples per :math:`\\tau` with the default; a coarser grid gives a
@@ -82,13 +83,14 @@ class SPDDMP(Policy):
         Decay rate of the phase :math:`x = \\exp(-\\alpha_x t / \\tau)`.
         Default 4: the phase is :math:`e^{-4} \\approx 0.018` at the end.
     alpha_g : float
-        Gain of the goal filter of E3, time constant :math:`\\tau / \\alpha_g`.
-        Default 50 (the authors' code, PAPER_NOTES E3): on the paper's
+        Gain of the goal filter (docs/conventions.md, "Goal filter"), time
+        constant :math:`\\tau / \\alpha_g`.
+        Default 50 (as in the authors' code): on the paper's
         demonstration (:math:`\\tau` = 3.99 s, 400 samples) the filter covers
         12.5 % of the remaining way per sample, 98 % within 0.3 s.
     whiten : bool
         Express tangent vectors at :math:`X_1` in whitened Mandel coordinates
-        :math:`vec(X_1^{-1/2} V X_1^{-1/2})` (E7) instead of the paper's
+        :math:`vec(X_1^{-1/2} V X_1^{-1/2})` ("Whitened tangent coordinates") instead of the paper's
         :math:`vec(V)`. The weights change by a linear map; the ridge
         regression is equivariant under it, so both give the same profile up
         to round-off. Default False (the paper).
@@ -121,12 +123,12 @@ class SPDDMP(Policy):
 
     Notes
     -----
-    Fitting uses forward differences consistent with the integrator (E6):
+    Fitting uses forward differences consistent with the integrator ("Discretization"):
     with :math:`z_0 = 0` and :math:`z_{l+1} = \\tau\\, vec(B_{X_l \\to X_1}
     (\\mathrm{Log}_{X_l}(X_{l+1}))) / \\delta t_l`, the semi-implicit Euler step
     of the reproduction returns the demonstration exactly when the forcing
     term matches its targets, so the error left is that of the basis.
-    The phase is the exact exponential in both (E5). The step updates the
+    The phase is the exact exponential in both ("Phase"). The step updates the
     scaled velocity first and moves the matrix with the new one, as
     movement_primitives' Euler step does; starting from rest is then part
     of the first target rather than an assumption on the demonstration.
@@ -136,7 +138,7 @@ class SPDDMP(Policy):
     than the remaining half of the movement to settle on a switched goal
     (end distance 0.06 instead of 6e-4 in experiment 2).
 
-    The forcing term is not scaled by the goal distance (E2): the scaling of
+    The forcing term is not scaled by the goal distance ("Forcing term scaling"): the scaling of
     the authors' later code divides by the Mandel components of
     :math:`\\mathrm{Log}_{X_1}(X_g)`, and for the paper's 90-degree rotation
     the off-diagonal component is exactly zero.
@@ -370,7 +372,7 @@ class SPDDMP(Policy):
             ``>= t_switch`` the goal moves to ``new_goal`` ((m, m) or
             (B, m, m)) through the goal filter
             :math:`g \\leftarrow \\mathrm{Exp}_g(\\alpha_g \\delta t / \\tau\\,
-            \\mathrm{Log}_g(g_{new}))` (E3).
+            \\mathrm{Log}_g(g_{new}))` (docs/conventions.md, "Goal filter").
         start : array_like, shape (m, m) or (B, m, m), optional
             Start (``start_`` by default), at rest.
         tau : float, optional

@@ -15,7 +15,7 @@ from gymnasium.envs.registration import register, registry
 from spd_envs import demos, forces, manifold, wrappers
 from spd_envs._version import __version__
 from spd_envs.demonstration import Demonstration
-from spd_envs.mass_spring_damper import DEFAULT_HORIZON, MassSpringDamperEnv
+from spd_envs.mass_spring_damper import MassSpringDamperEnv
 from spd_envs.spaces import SPDSpace
 
 __all__ = [
@@ -35,5 +35,5 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="spd_envs.mass_spring_damper:MassSpringDamperEnv",
-        max_episode_steps=DEFAULT_HORIZON,
+        vector_entry_point="spd_envs.vector_env:MassSpringDamperVectorEnv",
     )

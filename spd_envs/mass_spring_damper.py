@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spd_envs.demonstration import Demonstration
 from spd_envs.forces import ForceLike, make_force
-from spd_envs.manifold import _apply, check_spd
+from spd_envs.manifold import _apply, _mandel_indices, check_spd
 from spd_envs.spaces import SPDSpace
 
 __all__ = [
@@ -264,6 +264,14 @@ def _from_lists(w: list[float], vecs: list[list[float]]) -> NDArray[np.float64]:
     return 0.5 * (out + out.T)
 
 
+def _affine_invariant2(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Squared affine-invariant distance, the sum of the squared logs of the
+    generalized eigenvalues of ``(b, a)``."""
+    from scipy.linalg import eigvalsh
+
+    return float(np.sum(np.log(eigvalsh(b, a)) ** 2))
+
+
 def _positive(value: Any, name: str) -> float:
     if isinstance(value, bool) or not np.isscalar(value) or not np.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be a finite number > 0; found {value!r}")
@@ -392,10 +400,9 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     No terminal state (`terminated` is always False). The episode truncates after
     `horizon` steps (default 400 steps of 0.01 s, the paper-like 4 s
-    demonstration); the registered id also carries `max_episode_steps=400`
-    (`TimeLimit`). To change the length pass both, e.g.
-    `gym.make(id, horizon=800, max_episode_steps=800)`. Stepping past the horizon
-    raises a `RuntimeError`.
+    demonstration): the environment truncates by itself, so the registered id
+    carries no `TimeLimit` and `gym.make(id, horizon=800)` runs 800 steps.
+    Stepping past the horizon raises a `RuntimeError`.
 
     ## Arguments
 
@@ -418,6 +425,18 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     - `render_mode=None` or `"rgb_array"`: the mass trajectory with the current
       stiffness ellipse drawn at the mass (as in the paper's Fig. 1), matplotlib
       imported lazily.
+    - `energy_weight=0.0`, `rate_weight=0.0`: costs of varying the stiffness,
+      subtracted from the reward: `energy_weight * max(0, e^T (K - K_prev) e / 2)`
+      (J injected into the spring by the switch, `e` the displacement) and
+      `rate_weight * d_AI(K_prev, K)^2 / dt` (affine-invariant distance), in
+      `info["energy_cost"]` and `info["rate_cost"]`. When either is on, the
+      observation ends with the Mandel vector of `K_prev` (the stiffness held
+      over the last step, `initial_stiffness` after a reset), so the reward
+      stays a function of the observation and the action.
+    - `initial_stiffness=None`: `K_prev` after a reset,
+      `sqrt(min_stiffness max_stiffness) I` by default.
+    - `dtype=np.float64`: dtype of the observation (`np.float32` for RL
+      libraries); actions of any float dtype are accepted.
 
     ```python
     >>> import gymnasium as gym
@@ -454,6 +473,10 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         position_scale: float = 0.05,
         stiffness_weight: float = 1.0,
         render_mode: str | None = None,
+        energy_weight: float = 0.0,
+        rate_weight: float = 0.0,
+        initial_stiffness: ArrayLike | None = None,
+        dtype: type | str = np.float64,
     ) -> None:
         if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
             raise ValueError(f"dim must be an integer >= 1; found {dim!r}")
@@ -500,10 +523,11 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self.force.validate(m, self.horizon + 1)
         self.times = self.dt * np.arange(self.horizon + 1)
 
-        high = np.full(3 * m + 1, _UNBOUNDED)
+        self._init_stiffness_costs(energy_weight, rate_weight, initial_stiffness, dtype)
+        high = np.full(3 * m + 1 + self._n_previous, _UNBOUNDED, dtype=self.dtype)
         low = -high
-        low[-1], high[-1] = 0.0, 1.0
-        self.observation_space = spaces.Box(low=low, high=high, dtype=np.float64)
+        low[3 * m], high[3 * m] = 0.0, 1.0
+        self.observation_space = spaces.Box(low=low, high=high, dtype=self.dtype)
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -561,6 +585,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._eig = None
         self._trajectory = [list(self._position)] if self.render_mode else []
         self._stiffness_history = []
+        self._previous = self._initial_eig
         return self._get_obs(), {"time": 0.0}
 
     def step(
@@ -621,6 +646,8 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             distance = math.sqrt(total)
             info["reference_distance"] = distance
             info["reward_reference"] = reward = -distance
+        if self._costs_on:
+            reward -= self._stiffness_costs(w, vecs, e, info)
         truncated = self._step >= self.horizon
         return self._get_obs(), reward, False, truncated, info
 
@@ -630,7 +657,72 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             + self._velocity
             + self._force_rows[self._step]
             + [self._step / self.horizon]
+            + self._previous_mandel(),
+            dtype=self.dtype,
         )
+
+    # -- Costs of varying stiffness ------------------------------------------
+
+    def _init_stiffness_costs(
+        self,
+        energy_weight: float,
+        rate_weight: float,
+        initial_stiffness: ArrayLike | None,
+        dtype: type | str,
+    ) -> None:
+        """Validate the options of the stiffness-variation costs and the observation dtype."""
+        self.energy_weight = _non_negative(energy_weight, "energy_weight")
+        self.rate_weight = _non_negative(rate_weight, "rate_weight")
+        try:
+            self.dtype = np.dtype(dtype).type
+        except TypeError:
+            raise ValueError(f"dtype must be np.float64 or np.float32; found {dtype!r}") from None
+        if self.dtype not in (np.float64, np.float32):
+            raise ValueError(f"dtype must be np.float64 or np.float32; found {dtype!r}")
+        self._costs_on = self.energy_weight > 0.0 or self.rate_weight > 0.0
+        m = self.dim
+        if initial_stiffness is None:
+            initial_stiffness = math.sqrt(self.min_stiffness * self.max_stiffness) * np.eye(m)
+        self.initial_stiffness = self.action_space.check(
+            np.asarray(initial_stiffness, dtype=np.float64), "initial_stiffness"
+        )
+        self._initial_eig = self.action_space.eig_lists(self.initial_stiffness)
+        self._previous = self._initial_eig
+        self._n_previous = m * (m + 1) // 2 if self._costs_on else 0
+        self._mandel = _mandel_indices(m)
+
+    def _previous_mandel(self) -> list[float]:
+        """Mandel vector of the stiffness held over the last step (``initial_stiffness``
+        after a reset), observed when a stiffness-variation cost is on."""
+        if not self._costs_on:
+            return []
+        row, col, weight = self._mandel
+        k = _from_lists(*self._previous)
+        return (k[row, col] * weight).tolist()
+
+    def _stiffness_costs(
+        self, w: list[float], vecs: list[list[float]], e: list[float], info: dict[str, Any]
+    ) -> float:
+        """Costs of varying the stiffness from the observed previous one, added to ``info``.
+
+        .. math:: c_E = w_E \\max\\big(0, \\tfrac12 e^T (K - K_{prev}) e\\big), \\qquad
+                  c_R = w_R\\, d_{AI}(K_{prev}, K)^2 / \\delta t
+
+        ``e`` is the displacement at the switch (the energy the switch injects
+        into the spring) and :math:`d_{AI}` the affine-invariant distance, so
+        :math:`c_R` sums to :math:`w_R \\int \\|\\dot K\\|_K^2 dt`.
+        """
+        previous = self._previous
+        self._previous = (w, vecs)
+        injected = 0.5 * (_quad(w, vecs, e) - _quad(*previous, e))
+        energy_cost = self.energy_weight * max(injected, 0.0)
+        rate_cost = 0.0
+        if self.rate_weight > 0.0:
+            d2 = _affine_invariant2(_from_lists(*previous), _from_lists(w, vecs))
+            rate_cost = self.rate_weight * d2 / self.dt
+        info["energy_cost"] = energy_cost
+        info["rate_cost"] = rate_cost
+        return energy_cost + rate_cost
 
     # -- State accessors ----------------------------------------------------
 

@@ -317,7 +317,8 @@ def test_check_env_passes_without_warnings(kwargs):
 def test_make_with_and_without_import_and_time_limit():
     env = gym.make("spd_envs:" + ENV_ID)
     assert isinstance(env.unwrapped, MassSpringDamperEnv)
-    assert env.spec.max_episode_steps == 400
+    # the environment truncates by itself at its horizon: no TimeLimit to override horizon=
+    assert env.spec.max_episode_steps is None
     env.reset(seed=0)
     k = 200.0 * np.eye(2)
     truncations = [env.step(k)[3] for _ in range(400)]

@@ -123,7 +123,9 @@ def test_check_env_on_the_tangent_wrapped_env(dim):
 
 
 def test_tangent_action_in_a_vector_env_and_seeded_episodes():
-    envs = gym.make_vec(ENV_ID, num_envs=4, wrappers=[TangentAction])
+    envs = gym.make_vec(
+        ENV_ID, num_envs=4, vectorization_mode="sync", wrappers=[TangentAction]
+    )
     assert envs.single_action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float64)
     envs.reset(seed=0)
     obs, reward, *_ = envs.step(envs.action_space.sample())

@@ -1,0 +1,89 @@
+"""Benchmark of the natively vectorized environment against ``SyncVectorEnv``.
+
+Run ``python -m evaluation.bench_vector_env [--num-envs N ...] [--steps S] [--repeat R]``;
+prints the median environment steps per second (sub-environment steps, ``N`` per
+vector step) of ``gym.make_vec(..., vectorization_mode=...)`` for the modes
+``"vector_entry_point"`` and ``"sync"``, stepping constant valid stiffness
+batches (autoreset included when ``S`` exceeds the horizon).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import spd_envs
+from evaluation.report import machine_info
+from evaluation.timing import time_call
+
+__all__ = ["steps_per_second", "main"]
+
+
+def _batch_env(mode: str, num_envs: int, **env_kwargs: Any) -> tuple[gym.vector.VectorEnv, Any]:
+    envs = gym.make_vec(spd_envs.ENV_ID, num_envs=num_envs, vectorization_mode=mode, **env_kwargs)
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(0.0, np.pi, num_envs)
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    actions = rot @ np.diag([400.0, 100.0]) @ np.swapaxes(rot, -1, -2)
+    envs.reset(seed=0)
+    return envs, 0.5 * (actions + np.swapaxes(actions, -1, -2))
+
+
+def steps_per_second(
+    num_envs: int, steps: int = 200, repeat: int = 5, **env_kwargs: Any
+) -> dict[str, float]:
+    """Median sub-environment steps per second of each mode, repeats interleaved.
+
+    ``vector_entry_point`` runs ``steps`` vector steps per repeat, ``sync``
+    ``steps // 10`` (it is an order of magnitude slower); the two alternate, so
+    that the load of a shared machine weighs on both alike.
+    """
+    runs = {
+        "vector_entry_point": (_batch_env("vector_entry_point", num_envs, **env_kwargs), steps),
+        "sync": (_batch_env("sync", num_envs, **env_kwargs), max(1, steps // 10)),
+    }
+    rates: dict[str, list[float]] = {mode: [] for mode in runs}
+    for _ in range(repeat):
+        for mode, ((envs, actions), n_steps) in runs.items():
+
+            def run() -> None:
+                for _ in range(n_steps):
+                    envs.step(actions)
+
+            timing = time_call(run, repeat=1, warmup=1)
+            rates[mode].append(num_envs * n_steps / timing.median)
+    for (envs, _), _ in runs.values():
+        envs.close()
+    return {mode: float(np.median(r)) for mode, r in rates.items()}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench_vector_env")
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[16, 256])
+    parser.add_argument("--steps", type=int, default=200, help="vector steps per repeat")
+    parser.add_argument("--repeat", type=int, default=5, help="timed repeats after a warm-up")
+    args = parser.parse_args(argv)
+    machine = machine_info()
+    print(
+        f"machine: {machine['cpu_model']}, {machine['usable_cpus']} usable cores, "
+        f"numpy {np.__version__}, gymnasium {gym.__version__}"
+    )
+    print(
+        f"sub-environment steps per second, median of {args.repeat} repeats of "
+        f"{args.steps} steps"
+    )
+    print("{:>6} {:>20} {:>14} {:>9}".format("N", "vector_entry_point", "sync", "speed-up"))
+    for n in args.num_envs:
+        rates = steps_per_second(n, args.steps, args.repeat)
+        fast, slow = rates["vector_entry_point"], rates["sync"]
+        print(f"{n:>6} {fast:>20.0f} {slow:>14.0f} {fast / slow:>8.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,458 @@
+"""A natively vectorized mass-spring-damper: N masses stepped by one numpy call.
+
+``gym.make_vec("spd_envs/MassSpringDamper-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` builds a
+:class:`MassSpringDamperVectorEnv`; it gives the dynamics, rewards, infos and
+autoreset of ``vectorization_mode="sync"`` (N copies of
+:class:`~spd_envs.MassSpringDamperEnv` in a
+:class:`~gymnasium.vector.SyncVectorEnv`), without a Python loop over the
+environments in :meth:`~MassSpringDamperVectorEnv.step`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from spd_envs.mass_spring_damper import MassSpringDamperEnv
+from spd_envs.spaces import EIG_RTOL, SYMMETRY_RTOL
+
+__all__ = ["MassSpringDamperVectorEnv", "batched_eigh", "batched_mode_coefficients"]
+
+
+def batched_eigh(k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eigenvalues (ascending) and eigenvectors (columns) of a batch of symmetric matrices.
+
+    For 2x2 the closed form of :meth:`spd_envs.SPDSpace.eig_lists`:
+    :math:`\\lambda = (a + d)/2 \\mp \\sqrt{((a - d)/2)^2 + b^2}`, the major axis
+    at :math:`\\theta = \\tfrac12 \\operatorname{atan2}(b, (a - d)/2)`; ``eigh``
+    otherwise.
+
+    Parameters
+    ----------
+    k : ndarray, shape (N, m, m)
+
+    Returns
+    -------
+    w : ndarray, shape (N, m)
+    v : ndarray, shape (N, m, m)
+    """
+    if k.shape[-1] != 2:
+        return np.linalg.eigh(0.5 * (k + np.swapaxes(k, -1, -2)))
+    a, d = k[:, 0, 0], k[:, 1, 1]
+    b = 0.5 * (k[:, 0, 1] + k[:, 1, 0])
+    half = 0.5 * (a - d)
+    mean = 0.5 * (a + d)
+    r = np.hypot(half, b)
+    theta = 0.5 * np.arctan2(b, half)
+    c, s = np.cos(theta), np.sin(theta)
+    w = np.stack([mean - r, mean + r], axis=-1)
+    v = np.empty(k.shape)
+    v[:, 0, 0], v[:, 1, 0] = -s, c
+    v[:, 0, 1], v[:, 1, 1] = c, s
+    return w, v
+
+
+def batched_mode_coefficients(
+    omega2: NDArray[np.float64], a: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], ...]:
+    """:func:`~spd_envs.mass_spring_damper.zoh_modal_coefficients` on arrays of modes.
+
+    The same formulas, both branches evaluated where they apply (under-damped
+    :math:`q = a^2 - \\omega^2 \\le 0`: :math:`e^{-ah}\\cos x`,
+    :math:`e^{-ah} \\sin(x)/x`; over-damped: the factored slow exponential and
+    ``expm1``), without division by zero on the branch not taken.
+
+    Returns
+    -------
+    phi11, phi12, phi21, phi22, gain_e, gain_v : ndarray
+    """
+    q = a * a - omega2
+    over = q > 0.0
+    ec = np.empty_like(q)
+    esh = np.empty_like(q)
+    if over.all():
+        ec, esh = _overdamped(omega2, a, q, h)
+    elif not over.any():
+        ec, esh = _underdamped(a, q, h)
+    else:
+        ec[over], esh[over] = _overdamped(omega2[over], a[over], q[over], h)
+        under = ~over
+        ec[under], esh[under] = _underdamped(a[under], q[under], h)
+    s = h * esh
+    phi11 = ec + a * s
+    return phi11, s, -omega2 * s, ec - a * s, (1.0 - phi11) / omega2, s
+
+
+def _overdamped(
+    omega2: NDArray[np.float64], a: NDArray[np.float64], q: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``e^{-ah} C`` and ``e^{-ah} S / h`` of over-damped modes (q > 0)."""
+    root_q = np.sqrt(q)
+    x = root_q * h
+    slow = np.exp(-h * omega2 / (root_q + a))
+    t = np.expm1(-2.0 * x)
+    positive = x > 0.0
+    ratio = np.where(positive, -t / (2.0 * np.where(positive, x, 1.0)), 1.0)
+    return 0.5 * slow * (2.0 + t), slow * ratio
+
+
+def _underdamped(
+    a: NDArray[np.float64], q: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``e^{-ah} C`` and ``e^{-ah} S / h`` of under- or critically damped modes (q <= 0)."""
+    x = np.sqrt(-q) * h
+    decay = np.exp(-a * h)
+    positive = x > 0.0
+    ratio = np.where(positive, np.sin(x) / np.where(positive, x, 1.0), 1.0)
+    return decay * np.cos(x), decay * ratio
+
+
+def _quad(k: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``e^T K e`` for a batch."""
+    if k.shape[-1] == 2:
+        e0, e1 = e[:, 0], e[:, 1]
+        return k[:, 0, 0] * e0 * e0 + (k[:, 0, 1] + k[:, 1, 0]) * e0 * e1 + k[:, 1, 1] * e1 * e1
+    return np.einsum("bi,bij,bj->b", e, k, e)
+
+
+class MassSpringDamperVectorEnv(VectorEnv):
+    """``num_envs`` mass-spring-dampers stepped together, one numpy call per step.
+
+    Each sub-environment is the :class:`~spd_envs.MassSpringDamperEnv` built
+    from the same keyword arguments: same exact zero-order-hold step (modal,
+    the 2x2 eigendecomposition in closed form over the batch; one matrix
+    exponential per environment for a full damping matrix), same reward, same
+    ``info`` keys. ``reset(seed=s)`` seeds environment ``i`` with ``s + i`` as
+    :class:`~gymnasium.vector.SyncVectorEnv` does, so both give the same
+    episodes. Autoreset is Gymnasium's ``NEXT_STEP``: the step after an episode
+    ends resets that environment (its action is ignored) and returns its first
+    observation with reward 0; ``info`` holds the batched keys with their
+    ``_key`` masks, as ``SyncVectorEnv`` builds them.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments ``N``, >= 1.
+    max_episode_steps : int, optional
+        Passed by ``gym.make_vec``; must equal the horizon when given (the
+        environment truncates by itself after ``horizon`` steps).
+    **kwargs
+        The arguments of :class:`~spd_envs.MassSpringDamperEnv` (``render_mode``
+        is not supported).
+
+    Notes
+    -----
+    The action is a batch of stiffness matrices, an ``(N, m, m)`` array (or a
+    sequence of ``N`` matrices): the action space is the batch of the
+    :class:`~spd_envs.SPDSpace` (a ``Tuple``). An invalid matrix raises a
+    ``ValueError`` naming the environment; nothing is clipped.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any):
+        integer = isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool)
+        if not integer or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1; found {num_envs!r}")
+        if kwargs.get("render_mode") is not None:
+            raise ValueError(
+                "render_mode is not supported by the vectorized environment; use "
+                'vectorization_mode="sync" to render'
+            )
+        kwargs.pop("render_mode", None)
+        proto = MassSpringDamperEnv(**kwargs)
+        if max_episode_steps is not None and max_episode_steps != proto.horizon:
+            raise ValueError(
+                f"max_episode_steps must equal the horizon ({proto.horizon}); found "
+                f"{max_episode_steps!r} (pass horizon={max_episode_steps} instead)"
+            )
+        self.proto = proto
+        self.num_envs = n = int(num_envs)
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(proto.observation_space, n)
+        self.action_space = batch_space(proto.action_space, n)
+        self.metadata = dict(self.metadata)
+        self.render_mode = None
+        m = self.dim = proto.dim
+        self.horizon = proto.horizon
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._forces = np.zeros((n, self.horizon + 1, m))
+        self._position = np.broadcast_to(proto.rest_position, (n, m)).copy()
+        self._velocity = np.zeros((n, m))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._has_previous = np.zeros(n, dtype=bool)
+        self._previous = np.zeros((n, m, m))
+        self._cost_previous = np.broadcast_to(proto.initial_stiffness, (n, m, m)).copy()
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._mandel = proto._mandel
+        self._arange = np.arange(n)
+
+    # -- reset ---------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[Any], dict[str, Any]]:
+        """Reset every environment; ``seed`` an int (``seed + i`` for env ``i``) or a list."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int or a list of {n} seeds; found {seed!r}")
+        self._start(np.ones(n, dtype=bool), seeds, options)
+        self._autoreset[:] = False
+        infos = {"time": np.zeros(n), "_time": np.ones(n, dtype=bool)}
+        return self._observe(), infos
+
+    def _start(
+        self, mask: NDArray[np.bool_], seeds: list[int | None], options: dict[str, Any] | None
+    ) -> None:
+        proto, m = self.proto, self.dim
+        options = {} if options is None else dict(options)
+        unknown = set(options) - {"position", "velocity"}
+        if unknown:
+            raise ValueError(
+                f"options accepts 'position' and 'velocity'; found unknown keys {sorted(unknown)}"
+            )
+        index = np.flatnonzero(mask)
+        for key, default in (("position", proto.rest_position), ("velocity", np.zeros(m))):
+            value = np.array(options.get(key, default), dtype=np.float64)
+            if value.shape not in ((m,), (self.num_envs, m)) or not np.all(np.isfinite(value)):
+                raise ValueError(
+                    f"options[{key!r}] must be a finite ({m},) or ({self.num_envs}, {m}) array; "
+                    f"found {value!r}"
+                )
+            target = self._position if key == "position" else self._velocity
+            target[index] = np.broadcast_to(value, (self.num_envs, m))[index]
+        for i, s in zip(index, seeds):
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+            forces = np.asarray(
+                proto.force.sample(self._rngs[i], proto.times, m), dtype=np.float64
+            )
+            if forces.shape != (self.horizon + 1, m) or not np.all(np.isfinite(forces)):
+                raise ValueError(
+                    f"force profile {proto.force!r} must give finite forces of shape "
+                    f"({self.horizon + 1}, {m}); found shape {forces.shape}"
+                )
+            self._forces[i] = forces
+        self._steps[index] = 0
+        self._has_previous[index] = False
+        self._cost_previous[index] = proto.initial_stiffness
+
+    # -- step ----------------------------------------------------------------
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[NDArray[Any], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
+        """Step every environment with its stiffness (autoreset ones are reset instead)."""
+        proto, n, m = self.proto, self.num_envs, self.dim
+        k_all = self._as_batch(actions)
+        resetting = self._autoreset.copy()
+        active = ~resetting
+        idx = np.flatnonzero(active)
+        # all active (the common case): basic slicing, no copies
+        sel: slice | NDArray[np.intp] = slice(None) if idx.size == n else idx
+        k = k_all[sel]
+        w, v = self._check(k, idx)
+        steps = self._steps[sel].copy()
+        rest = proto.rest_position
+        e = self._position[sel] - rest
+        vel = self._velocity[sel]
+        f = self._forces[idx, steps]
+        energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
+        if not self._has_previous[sel].all():
+            energy = np.where(self._has_previous[sel], energy, 0.0)
+        e_new, v_new = self._integrate(k, w, v, e, vel, f)
+        self._position[sel] = rest + e_new
+        self._velocity[sel] = v_new
+        self._previous[sel] = k
+        self._has_previous[sel] = True
+        self._steps[sel] = steps + 1
+
+        error2 = np.sum(e_new * e_new, axis=-1)
+        stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
+        reward_impedance = -(error2 / proto.position_scale**2 + stiffness_cost)
+        reward = reward_impedance
+        values: dict[str, NDArray[np.float64]] = {
+            "time": (steps + 1) * proto.dt,
+            "tracking_error": np.sqrt(error2),
+            "stiffness_cost": stiffness_cost,
+            "reward_impedance": reward_impedance,
+            "energy_injected": energy,
+        }
+        if proto._reference_log is not None:
+            log_k = np.einsum("bij,bj,bkj->bik", v, np.log(w), v)
+            distance = np.sqrt(
+                np.sum((log_k - proto._reference_log[steps]) ** 2, axis=(-2, -1))
+            )
+            values["reference_distance"] = distance
+            values["reward_reference"] = reward = -distance
+        if proto._costs_on:
+            reward = reward - self._costs(k, e, idx, values)
+
+        rewards = np.zeros(n)
+        rewards[sel] = reward
+        truncations = np.zeros(n, dtype=bool)
+        truncations[sel] = self._steps[sel] >= self.horizon
+        terminations = np.zeros(n, dtype=bool)
+        infos: dict[str, Any] = {}
+        for key, value in values.items() if idx.size else ():
+            if idx.size == n:
+                infos[key], infos["_" + key] = np.asarray(value, dtype=np.float64), active.copy()
+                continue
+            full = np.zeros(n)
+            full[sel] = value
+            infos[key], infos["_" + key] = full, active.copy()
+        if resetting.any():
+            self._start(resetting, [None] * int(resetting.sum()), None)
+            if "time" not in infos:
+                infos["time"], infos["_time"] = np.zeros(n), np.zeros(n, dtype=bool)
+            infos["time"][resetting] = 0.0
+            infos["_time"][resetting] = True
+        self._autoreset = truncations | terminations
+        return self._observe(), rewards, terminations, truncations, infos
+
+    def _as_batch(self, actions: ArrayLike) -> NDArray[np.float64]:
+        n, m = self.num_envs, self.dim
+        try:
+            k = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"actions must be a real ({n}, {m}, {m}) array; {exc}") from None
+        if k.shape != (n, m, m):
+            raise ValueError(
+                f"actions must be a batch of {n} stiffness matrices, shape ({n}, {m}, {m}); "
+                f"found shape {k.shape}"
+            )
+        return k
+
+    def _check(
+        self, k: NDArray[np.float64], idx: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Eigendecomposition of valid actions; the single environment's error otherwise."""
+        space = self.proto.action_space
+        flat = k.reshape(k.shape[0], k.shape[1] * k.shape[2])
+        finite = np.isfinite(flat).all(axis=-1)
+        if k.shape[-1] == 2:
+            scale = np.abs(flat).max(axis=-1)
+            asym = np.abs(flat[:, 1] - flat[:, 2])
+        else:
+            scale = np.abs(flat).max(axis=-1)
+            asym = np.abs(flat - np.swapaxes(k, -1, -2).reshape(flat.shape)).max(axis=-1)
+        ok = finite & (asym <= SYMMETRY_RTOL * scale)
+        w, v = batched_eigh(k if ok.all() else np.where(ok[:, None, None], k, 1.0))
+        ok &= (
+            (w[:, 0] > 0.0)
+            & (w[:, 0] >= space.min_eig * (1.0 - EIG_RTOL))
+            & (w[:, -1] <= space.max_eig * (1.0 + EIG_RTOL))
+        )
+        if not ok.all():
+            bad = int(np.flatnonzero(~ok)[0])
+            space.eig(k[bad], f"actions[{int(idx[bad])}]")
+            raise ValueError(f"actions[{int(idx[bad])}] is not a valid stiffness")
+        return w, v
+
+    def _integrate(
+        self,
+        k: NDArray[np.float64],
+        w: NDArray[np.float64],
+        v: NDArray[np.float64],
+        e: NDArray[np.float64],
+        vel: NDArray[np.float64],
+        f: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Exact ZOH step in each eigenbasis (or by the matrix exponential)."""
+        proto = self.proto
+        mass, dt = proto.mass, proto.dt
+        if proto._damping_matrix is not None:
+            from spd_envs.mass_spring_damper import _expm_step
+
+            out = [
+                _expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
+                for ki, ei, vi, fi in zip(k, e, vel, f)
+            ]
+            shape = e.shape
+            return (
+                np.array([o[0] for o in out]).reshape(shape),
+                np.array([o[1] for o in out]).reshape(shape),
+            )
+        omega2 = w / mass
+        if proto._damping_scalar is None:
+            a = proto.damping_ratio * np.sqrt(omega2)
+        else:
+            a = np.full_like(omega2, 0.5 * proto._damping_scalar / mass)
+        p11, p12, p21, p22, ge, gv = batched_mode_coefficients(omega2, a, dt)
+        if self.dim == 2:
+            # eigenvectors (-s, c) and (c, s) of the closed form
+            sn, cs = v[:, 1, 1], v[:, 0, 1]
+            e0, e1, v0, v1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1]
+            f0, f1 = f[:, 0] / mass, f[:, 1] / mass
+            em = np.stack([cs * e1 - sn * e0, cs * e0 + sn * e1], axis=-1)
+            vm = np.stack([cs * v1 - sn * v0, cs * v0 + sn * v1], axis=-1)
+            um = np.stack([cs * f1 - sn * f0, cs * f0 + sn * f1], axis=-1)
+            en = p11 * em + p12 * vm + ge * um
+            vn = p21 * em + p22 * vm + gv * um
+            out_e = np.stack([cs * en[:, 1] - sn * en[:, 0], sn * en[:, 1] + cs * en[:, 0]], -1)
+            out_v = np.stack([cs * vn[:, 1] - sn * vn[:, 0], sn * vn[:, 1] + cs * vn[:, 0]], -1)
+            return out_e, out_v
+        em = np.einsum("bij,bi->bj", v, e)
+        vm = np.einsum("bij,bi->bj", v, vel)
+        um = np.einsum("bij,bi->bj", v, f) / mass
+        en = p11 * em + p12 * vm + ge * um
+        vn = p21 * em + p22 * vm + gv * um
+        return np.einsum("bij,bj->bi", v, en), np.einsum("bij,bj->bi", v, vn)
+
+    def _costs(
+        self,
+        k: NDArray[np.float64],
+        e: NDArray[np.float64],
+        idx: NDArray[np.intp],
+        values: dict[str, NDArray[np.float64]],
+    ) -> NDArray[np.float64]:
+        """Batched :meth:`MassSpringDamperEnv._stiffness_costs`."""
+        proto = self.proto
+        prev = self._cost_previous[idx]
+        injected = 0.5 * np.einsum("bi,bij,bj->b", e, k - prev, e)
+        energy_cost = proto.energy_weight * np.maximum(injected, 0.0)
+        rate_cost = np.zeros(len(idx))
+        if proto.rate_weight > 0.0:
+            # generalized eigenvalues of (K, K_prev): eigenvalues of L^-1 K L^-T
+            chol = np.linalg.cholesky(prev)
+            inv = np.linalg.inv(chol)
+            mu = np.linalg.eigvalsh(inv @ k @ np.swapaxes(inv, -1, -2))
+            rate_cost = proto.rate_weight * np.sum(np.log(mu) ** 2, axis=-1) / proto.dt
+        self._cost_previous[idx] = k
+        values["energy_cost"] = energy_cost
+        values["rate_cost"] = rate_cost
+        return energy_cost + rate_cost
+
+    # -- observation -----------------------------------------------------------
+
+    def _observe(self) -> NDArray[Any]:
+        proto, n, m = self.proto, self.num_envs, self.dim
+        out = np.empty((n, self.single_observation_space.shape[0]))
+        out[:, :m] = self._position
+        out[:, m : 2 * m] = self._velocity
+        out[:, 2 * m : 3 * m] = self._forces[self._arange, self._steps]
+        out[:, 3 * m] = self._steps / self.horizon
+        if proto._costs_on:
+            row, col, weight = self._mandel
+            out[:, 3 * m + 1 :] = self._cost_previous[:, row, col] * weight
+        return out.astype(proto.dtype, copy=False)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release."""
+
+    def __repr__(self) -> str:
+        return f"MassSpringDamperVectorEnv(num_envs={self.num_envs}, dim={self.dim})"
+

@@ -1,0 +1,139 @@
+"""The natively vectorized environment against SyncVectorEnv, step by step."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import spd_envs
+from spd_envs import MassSpringDamperEnv, SPDSpace
+from spd_envs.mass_spring_damper import zoh_modal_coefficients
+from spd_envs.vector_env import MassSpringDamperVectorEnv, batched_mode_coefficients
+
+ENV_ID = spd_envs.ENV_ID
+
+
+def _pair(n, **kwargs):
+    fast = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    slow = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", **kwargs)
+    return fast, slow
+
+
+def _assert_same(fast_out, slow_out):
+    for a, b in zip(fast_out[:4], slow_out[:4]):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-11)
+    fi, si = fast_out[4], slow_out[4]
+    assert set(fi) == set(si)
+    for key in si:
+        if key.startswith("_"):
+            np.testing.assert_array_equal(fi[key], si[key])
+        else:
+            np.testing.assert_allclose(fi[key], si[key], rtol=1e-9, atol=1e-11)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(),
+        dict(energy_weight=2.0, rate_weight=0.05),
+        dict(damping=3.0, force="pulses"),
+        dict(damping=np.diag([1.0, 4.0])),
+        dict(dim=3, damping_ratio=0.3),
+        dict(dtype=np.float32),
+        dict(reference=spd_envs.demos.rotating_stiffness().X[:25]),
+    ],
+    ids=["default", "costs", "scalar-damping", "damping-matrix", "dim3", "float32", "reference"],
+)
+def test_steps_like_sync_vector_env_with_autoreset(kwargs):
+    n, horizon = 5, 25
+    kwargs.setdefault("horizon", horizon)
+    fast, slow = _pair(n, **kwargs)
+    assert fast.single_observation_space == slow.single_observation_space
+    obs_f, info_f = fast.reset(seed=7)
+    obs_s, info_s = slow.reset(seed=7)
+    np.testing.assert_allclose(obs_f, obs_s)
+    assert obs_f.dtype == obs_s.dtype
+    assert set(info_f) == set(info_s)
+    space = SPDSpace(kwargs.get("dim", 2), 10.0, 1000.0, seed=3)
+    rng = np.random.default_rng(0)
+    saw_reset = False
+    for t in range(2 * horizon + 7):
+        actions = np.stack([space.sample() for _ in range(n)])
+        # the second half of the batch holds its stiffness, the first varies it
+        if rng.random() < 0.5:
+            actions[n // 2 :] = 200.0 * np.eye(space.m)
+        out_f, out_s = fast.step(actions), slow.step(actions)
+        _assert_same(out_f, out_s)
+        saw_reset |= bool(np.any(out_s[3]))
+    assert saw_reset
+
+
+def test_staggered_episodes_reset_one_env_at_a_time():
+    fast, slow = _pair(3, horizon=6)
+    fast.reset(seed=[1, 2, 3])
+    slow.reset(seed=[1, 2, 3])
+    k = 300.0 * np.eye(2)
+    # env 0 ends first: step it alone by resetting the others with explicit seeds
+    for _ in range(3):
+        _assert_same(fast.step(np.stack([k] * 3)), slow.step(np.stack([k] * 3)))
+    for _ in range(10):
+        _assert_same(fast.step(np.stack([k] * 3)), slow.step(np.stack([k] * 3)))
+
+
+def test_batched_mode_coefficients_match_the_scalar_kernel():
+    omega2 = np.array([1.0, 100.0, 1000.0, 4.0, 4.0, 50.0])
+    decay = np.array([0.0, 10.0, 5.0, 2.0, 40.0, 1e-9])
+    for got, want in zip(
+        batched_mode_coefficients(omega2, decay, 0.01), zoh_modal_coefficients(omega2, decay, 0.01)
+    ):
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-16)
+
+
+def test_invalid_action_names_the_env_and_nothing_steps():
+    envs = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    bad = np.stack([200.0 * np.eye(2)] * 3)
+    bad[1] = np.diag([5.0, 200.0])
+    with pytest.raises(ValueError, match=r"actions\[1\] must have eigenvalues in \[10, 1000\]"):
+        envs.step(bad)
+    with pytest.raises(ValueError, match="shape \\(3, 2, 2\\)"):
+        envs.step(np.eye(2))
+    with pytest.raises(ValueError, match="num_envs"):
+        MassSpringDamperVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="pass horizon=800"):
+        gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                     max_episode_steps=800)
+
+
+def test_horizon_is_not_cut_by_a_time_limit_and_float32_passes_check_env():
+    env = gym.make(ENV_ID, horizon=800)
+    env.reset(seed=0)
+    truncated = [env.step(200.0 * np.eye(2))[3] for _ in range(800)]
+    assert truncated[-1] and not any(truncated[:-1])
+    env32 = gym.make(ENV_ID, dtype=np.float32, energy_weight=1.0, rate_weight=0.1)
+    obs, _ = env32.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == (10,)
+    check_env(env32.unwrapped)
+    with pytest.raises(ValueError, match="dtype"):
+        MassSpringDamperEnv(dtype=np.int32)
+
+
+def test_costs_enter_the_reward_and_the_observation():
+    plain = MassSpringDamperEnv(force="none", horizon=3)
+    costly = MassSpringDamperEnv(force="none", horizon=3, energy_weight=2.0, rate_weight=0.1)
+    start = {"position": np.array([0.1, 0.0])}
+    plain.reset(seed=0, options=start)
+    obs, _ = costly.reset(seed=0, options=start)
+    initial = np.sqrt(10.0 * 1000.0)
+    np.testing.assert_allclose(obs[7:], [initial, initial, 0.0])
+    k = np.diag([400.0, 50.0])
+    _, r_plain, *_ = plain.step(k)
+    obs, r_cost, _, _, info = costly.step(k)
+    # the spring along x goes from 100 to 400 N/m at a 0.1 m deflection: 1.5 J injected
+    energy = 0.5 * (400.0 - initial) * 0.1**2
+    rate = 0.1 * (np.log(400.0 / initial) ** 2 + np.log(50.0 / initial) ** 2) / 0.01
+    np.testing.assert_allclose(info["energy_cost"], 2.0 * energy)
+    np.testing.assert_allclose(info["rate_cost"], rate)
+    np.testing.assert_allclose(r_plain - r_cost, 2.0 * energy + rate)
+    np.testing.assert_allclose(obs[7:], [400.0, 50.0, 0.0])

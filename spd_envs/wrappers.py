@@ -3,6 +3,8 @@
 - :class:`TangentAction`: a ``Box(-1, 1, (n,))`` action for RL libraries,
   mapped onto the SPD action space through the Exp map, every Box action
   giving a valid stiffness.
+- :class:`SpectralAction`: a ``Box(-1, 1, (n,))`` action that covers the
+  whole action space (log-eigenvalues between the bounds and a rotation).
 - :class:`ProjectAction`: the opt-in remedy for actions outside the space:
   projects them (nearest valid stiffness in Frobenius norm) and reports how
   far they were.
@@ -21,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from spd_envs.manifold import _apply, _congruence, _mandel_indices, check_spd
 from spd_envs.spaces import SPDSpace
 
-__all__ = ["TangentAction", "ProjectAction", "safe_tangent_scale"]
+__all__ = ["TangentAction", "ProjectAction", "SpectralAction", "safe_tangent_scale"]
 
 
 def _spd_action_space(env: gym.Env) -> SPDSpace:
@@ -94,6 +96,15 @@ class TangentAction(
         :math:`\\sqrt{\\lambda_{lo} \\lambda_{hi}}\\, I` by default.
     scale : float, optional
         ``s``, at most the safe scale (the default).
+
+    Notes
+    -----
+    The Box is a ball around ``B``, not the whole space: with the default
+    bounds (10 and 1000 N/m) and base (100 N/m times the identity), an
+    isotropic stiffness is limited to [26, 385] N/m, and the reach depends on
+    the orientation (the largest eigenvalue is 385 N/m for an ellipse aligned
+    with the axes, the 1000 N/m bound only at 45 degrees, at a corner of the
+    Box). :class:`SpectralAction` covers the whole space.
     """
 
     def __init__(
@@ -217,3 +228,151 @@ class ProjectAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info = dict(info)
         info["action_projection"] = distance
         return obs, reward, terminated, truncated, info
+
+
+class SpectralAction(
+    gym.ActionWrapper[Any, NDArray[Any], NDArray[np.float64]],
+    gym.utils.RecordConstructorArgs,
+):
+    """``Box(-1, 1, (n,))`` actions that cover the whole SPD action space.
+
+    The first ``m`` coordinates are the log-eigenvalues scaled between the
+    bounds, the last ``m (m - 1) / 2`` the generator of the eigenvector
+    rotation:
+
+    .. math:: K(a) = R\\, \\mathrm{diag}(\\lambda)\\, R^T,\\quad
+              \\log \\lambda_i = c + \\rho\\, a_i,\\quad
+              R = \\exp(\\pi\\, \\Omega(a_{m+1:})),
+
+    with :math:`c = (\\log \\lambda_{lo} + \\log \\lambda_{hi}) / 2`,
+    :math:`\\rho = (\\log \\lambda_{hi} - \\log \\lambda_{lo}) / 2` and
+    :math:`\\Omega` the skew-symmetric matrix whose strict upper triangle
+    holds the coordinates (superdiagonal by superdiagonal, the Mandel order).
+    For ``m = 2``, :math:`R` is the rotation by :math:`\\pi a_3`.
+
+    Every Box action is a valid stiffness (eigenvalues exactly in the bounds,
+    up to round-off), and every stiffness of the space has Box coordinates
+    (:meth:`reverse_action`): a rotation has a principal logarithm with
+    angles in :math:`[-\\pi, \\pi]`, whose entries are bounded by its spectral
+    norm. The map is many-to-one (eigenvalue order, rotations by multiples of
+    the symmetry of the ellipsoid), and :meth:`reverse_action` picks the
+    preimage with ascending eigenvalues. Actions outside the Box raise a
+    ``ValueError`` (RL libraries clip to the Box before stepping).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        An environment with an :class:`~spd_envs.SPDSpace` action space.
+    dtype : numpy dtype
+        Of the Box: ``np.float64`` (default) or ``np.float32`` for RL libraries.
+    """
+
+    def __init__(self, env: gym.Env, dtype: Any = np.float64) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, dtype=dtype)
+        gym.ActionWrapper.__init__(self, env)
+        spd = _spd_action_space(env)
+        if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"dtype must be np.float64 or np.float32; found {dtype!r}")
+        self._m = m = spd.m
+        self._spd = spd
+        self._centre = 0.5 * (math.log(spd.min_eig) + math.log(spd.max_eig))
+        self._radius = 0.5 * (math.log(spd.max_eig) - math.log(spd.min_eig))
+        row, col, _ = _mandel_indices(m)
+        self._upper = (row[m:], col[m:])
+        self.action_space = spaces.Box(-1.0, 1.0, (spd.n,), dtype=np.dtype(dtype).type)
+
+    def _check_box(self, action: ArrayLike) -> NDArray[np.float64]:
+        a = np.asarray(action, dtype=np.float64)
+        n = self.action_space.shape[0]
+        if a.shape != (n,):
+            raise ValueError(f"action must have shape ({n},); found shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite; found {a.tolist()!r}")
+        largest = float(np.max(np.abs(a)))
+        if largest > 1.0:
+            raise ValueError(
+                f"action must lie in [-1, 1]; found max |a| = {largest:.6g} "
+                "(clip it to the Box, as RL libraries do)"
+            )
+        return a
+
+    def action(self, action: ArrayLike) -> NDArray[np.float64]:
+        """The stiffness :math:`K(a)` of a Box action ``a``.
+
+        Raises
+        ------
+        ValueError
+            If ``a`` has the wrong shape, is not finite or leaves ``[-1, 1]``.
+        """
+        a = self._check_box(action)
+        m = self._m
+        lo, hi = self._spd.min_eig, self._spd.max_eig
+        # exp(c +- rho) may miss the bound by an ulp
+        lam = np.clip(np.exp(self._centre + self._radius * a[:m]), lo, hi)
+        if m == 2:
+            theta = math.pi * float(a[2])
+            c, s = math.cos(theta), math.sin(theta)
+            l1, l2 = float(lam[0]), float(lam[1])
+            k11 = l1 * c * c + l2 * s * s
+            k22 = l1 * s * s + l2 * c * c
+            k12 = (l1 - l2) * c * s
+            return np.array([[k11, k12], [k12, k22]])
+        omega = np.zeros((m, m))
+        omega[self._upper] = math.pi * a[m:]
+        omega -= omega.T
+        rot = _rotation_exp(omega)
+        k = (rot * lam) @ rot.T
+        return 0.5 * (k + k.T)
+
+    def reverse_action(self, action: ArrayLike) -> NDArray[np.float64]:
+        """The Box coordinates of a stiffness of the space (ascending eigenvalues).
+
+        .. math:: a_i = (\\log \\lambda_i - c) / \\rho, \\quad
+                  a_{m+1:} = \\mathrm{upper}(\\log R) / \\pi
+
+        with :math:`R` the eigenvectors as a rotation (``det R = 1``).
+        Eigenvalues at a bound may leave ``[-1, 1]`` by round-off; they are
+        returned as computed. Raises a ``ValueError`` for a matrix outside the
+        space.
+        """
+        m = self._m
+        _, w, v = self._spd.eig(action, "action")
+        u = (np.log(w) - self._centre) / self._radius
+        if m == 2:
+            # eigenvector of the first eigenvalue (c, s) = (cos theta, sin theta)
+            theta = math.atan2(float(v[1, 0]), float(v[0, 0]))
+            if theta > 0.5 * math.pi:
+                theta -= math.pi
+            elif theta <= -0.5 * math.pi:
+                theta += math.pi
+            return np.array([u[0], u[1], theta / math.pi])
+        if np.linalg.det(v) < 0:
+            v = v.copy()
+            v[:, 0] = -v[:, 0]
+        omega = _rotation_log(v)
+        return np.concatenate([u, omega[self._upper] / math.pi])
+
+
+def _rotation_exp(omega: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation ``exp(omega)`` of a skew-symmetric matrix (Rodrigues' formula for m = 3)."""
+    if omega.shape[0] == 3:
+        from scipy.spatial.transform import Rotation
+
+        rotvec = np.array([omega[2, 1], omega[0, 2], omega[1, 0]])
+        return Rotation.from_rotvec(rotvec).as_matrix()
+    from scipy.linalg import expm
+
+    return expm(omega)
+
+
+def _rotation_log(rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Principal logarithm of a rotation (angles in ``[-pi, pi]``), skew-symmetric."""
+    if rot.shape[0] == 3:
+        from scipy.spatial.transform import Rotation
+
+        w1, w2, w3 = Rotation.from_matrix(rot).as_rotvec()
+        return np.array([[0.0, -w3, w2], [w3, 0.0, -w1], [-w2, w1, 0.0]])
+    from scipy.linalg import logm
+
+    omega = np.real(logm(rot))
+    return 0.5 * (omega - omega.T)

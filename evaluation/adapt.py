@@ -38,14 +38,10 @@ import pandas as pd
 
 from evaluation.episode import stiffness_columns
 from evaluation.parallel import MissingExtraError, Trial, run_trials, trial_seed_sequence
+from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import Settings
 from spd_envs.forces import ForceProfile, SmoothRandomForce
 from spd_envs.manifold import vec
-
-try:  # the registry, once merged
-    from evaluation.registry import ExperimentResult
-except ImportError:  # pragma: no cover - until the registry exists
-    from evaluation.experiments import ExperimentResult
 
 __all__ = ["AdaptSettings", "DirectionalForce", "adapt", "force_aligned_stiffness", "LEARNERS"]
 
@@ -424,6 +420,7 @@ def adapt(
     progress: Callable[[int, int], None] | None = None,
     quick: bool = False,
     iterations: int = 100,
+    learners: Sequence[str] | None = None,
     adapt_settings: AdaptSettings | None = None,
 ) -> ExperimentResult:
     """Adapt the imitated SPD-DMP to a stronger disturbance along x by policy search.
@@ -434,8 +431,11 @@ def adapt(
         The demonstration, environment and DMP settings shared with the other
         experiments (:class:`evaluation.settings.Settings`).
     methods : sequence of str, optional
-        Learners among ``"pibb"``, ``"cma"`` (the ``cma`` extra) and ``"ppo"``
-        (the ``rl`` extra; opt-in: its matched budget takes minutes). Default:
+        The imitated method: only ``["spd-dmp"]`` (the default), whose forcing
+        term the searches explore.
+    learners : sequence of str, optional
+        Among ``"pibb"``, ``"cma"`` (the ``cma`` extra) and ``"ppo"`` (the
+        ``rl`` extra; opt-in: its matched budget takes minutes). Default:
         ``pibb`` and, when installed, ``cma``. The references are always run.
     seeds : sequence of int
         User seeds; each gives its own demonstration recording, training
@@ -464,12 +464,18 @@ def adapt(
         if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1; found {iterations!r}")
         a = replace(a, iterations=int(iterations))
-    if methods is None:
-        methods = ["pibb"] + (["cma"] if _cma_available() else [])
-    methods = list(methods)
+    if methods is not None and list(methods) != ["spd-dmp"]:
+        raise ValueError(
+            f"methods of the adapt experiment must be ['spd-dmp'] (the imitated skill whose "
+            f"forcing term is searched); found {list(methods)} (choose learners with learners=)"
+        )
+    if learners is None:
+        learners = ["pibb"] + (["cma"] if _cma_available() else [])
+    methods = list(learners)
     unknown = [m for m in methods if m not in LEARNERS]
-    if unknown:
-        raise ValueError(f"methods must be among {list(LEARNERS)}; found {unknown}")
+    if unknown or len(set(methods)) != len(methods):
+        raise ValueError(f"learners must be distinct names among {list(LEARNERS)}; "
+                         f"found {methods}")
     if "cma" in methods and not _cma_available():
         raise MissingExtraError("the cma method needs the cma package: pip install 'spd-dmp[cma]'")
     if "ppo" in methods and not _ppo_available():
@@ -509,3 +515,35 @@ def adapt(
         f"{a.train_episodes} fresh training episode(s) each"
     )
     return out
+
+
+def add_arguments(group: Any) -> None:
+    """``spd-eval adapt`` options: ``--learners``, ``--iterations``."""
+    group.add_argument("--learners", nargs="+", choices=LEARNERS, metavar="LEARNER",
+                       help="adapt: pibb, cma (cma extra), ppo (rl extra; minutes); "
+                       "default pibb and cma when installed")
+    group.add_argument("--iterations", type=int, default=100,
+                       help="adapt: policy-search iterations (default 100)")
+
+
+def options(args: Any) -> dict[str, Any]:
+    """Parsed arguments -> :func:`adapt` options."""
+    learners = getattr(args, "learners", None)
+    iterations = getattr(args, "iterations", 100)
+    if iterations is None or iterations < 1:
+        raise ValueError(f"--iterations must be >= 1; found {iterations}")
+    if learners and "cma" in learners and not _cma_available():
+        raise MissingExtraError("the cma learner needs the cma package: "
+                                "pip install 'spd-dmp[cma]'")
+    if learners and "ppo" in learners and not _ppo_available():
+        raise MissingExtraError(_PPO_MISSING)
+    return {"learners": learners, "iterations": iterations, "quick": bool(args.quick)}
+
+
+register_experiment(
+    "adapt", adapt, add_arguments=add_arguments, options=options,
+    help="policy search adapts the imitated SPD-DMP to a stronger disturbance along x, vs "
+    "the best constant and a force-aligned stiffness (not run by all)",
+)
+
+import evaluation.plots_adapt  # noqa: E402, F401 - registers the figures

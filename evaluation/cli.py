@@ -41,6 +41,7 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
+import evaluation.adapt  # noqa: F401 - registers adapt
 import evaluation.experiments  # noqa: F401 - registers reproduce, goal-switch, compare
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 from evaluation import registry

@@ -1,8 +1,7 @@
 """Figures of the ``adapt`` experiment: learning curves and adapted stiffness ellipses.
 
-Registered into :data:`evaluation.plots.FIGURES` under ``"adapt"`` at import
-(``evaluation.plots`` imports nothing from here, so importing this module is
-what adds the entry).
+Registered with :func:`evaluation.plots.register_figures` under ``"adapt"``
+when :mod:`evaluation.adapt` is imported.
 """
 
 from __future__ import annotations
@@ -13,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.episode import stiffness_columns
-from evaluation.plots import FIGURES, draw_ellipses, require_matplotlib
+from evaluation.plots import draw_ellipses, register_figures, require_matplotlib
 from spd_envs import manifold
 
 __all__ = ["figure_adapt_learning_curves", "figure_adapt_ellipses"]
@@ -92,7 +91,11 @@ def figure_adapt_ellipses(tables: dict[str, pd.DataFrame], every: int = 40) -> A
     return fig
 
 
-FIGURES["adapt"] = [
-    ("adapt_learning_curves", figure_adapt_learning_curves, False),
-    ("adapt_ellipses", figure_adapt_ellipses, True),
-]
+register_figures(
+    "adapt",
+    [
+        ("adapt_learning_curves", figure_adapt_learning_curves, False),
+        ("adapt_ellipses", figure_adapt_ellipses, True),
+    ],
+    overwrite=True,
+)

@@ -127,23 +127,25 @@ class DMPParameters:
             raise ValueError(f"width must be > 0; found {width!r}")
         self.bounds = bounds
         self.width = float(width)
-        alpha_z, beta_z, alpha_x, _ = dmp._gain
+        model = dmp._model()
+        self._model = model
+        _, alpha_z, beta_z, alpha_x, _, _ = model.gains
         self._gains = (alpha_z, beta_z)
-        tau = dmp.tau_
+        tau = model.tau
         self._s = np.diff(self.t) / tau
         phases = nx.phase(self.t[:-1], tau=tau, alpha_x=alpha_x, t0=self.t[0])
-        self._features = nx.forcing_features(phases, dmp._centers, dmp._widths)
-        self._scale = dmp._centers[:, None] / (alpha_z * beta_z)
-        self.shape = dmp._frame_weights.shape
+        self._features = nx.forcing_features(phases, model.centers, model.widths)
+        self._scale = model.centers[:, None] / (alpha_z * beta_z)
+        self.shape = model.frame_weights.shape
         self.size = int(np.prod(self.shape))
-        self._m = dmp._m
-        self._y0 = nx.to_frame(dmp.start_, dmp._inv_root)
-        self._goal = nx.to_frame(dmp.goal_, dmp._inv_root)
+        self._m = model.m
+        self._y0 = nx.to_frame(model.start, model.inv_root)
+        self._goal = nx.to_frame(model.goal, model.inv_root)
 
     @property
     def theta0(self) -> NDArray[np.float64]:
         """The imitated DMP's parameter vector, shape ``(n_basis * n,)``."""
-        return (self.dmp._frame_weights * self._scale).ravel()
+        return (self._model.frame_weights * self._scale).ravel()
 
     def frame_weights(self, theta: ArrayLike) -> NDArray[np.float64]:
         """Base-frame weights of one parameter vector or a batch, ``(..., n_basis, n)``."""
@@ -156,10 +158,10 @@ class DMPParameters:
         if w.ndim != 2:
             raise ValueError("to_dmp takes one parameter vector, not a batch")
         out = copy.deepcopy(self.dmp)
-        if out.whiten:
+        if self._model.whiten:
             out.weights_ = w
         else:
-            out.weights_ = w @ nx.frame_coordinates_matrix(out._root).T
+            out.weights_ = w @ nx.frame_coordinates_matrix(self._model.root).T
         out._restore()
         return out
 
@@ -197,7 +199,7 @@ class DMPParameters:
                 [nx.rollout(self._y0, self._goal[None], f, self._s, alpha_z, beta_z)[0]
                  for f in forcing]
             )
-        out = nx.from_frame(y, self.dmp._root)
+        out = nx.from_frame(y, self._model.root)
         if self.bounds is not None:
             out = self.bound(out)
         return out[0] if single else out

@@ -73,7 +73,9 @@ def batched_mode_coefficients(
     phi11, phi12, phi21, phi22, gain_e, gain_v : ndarray
     """
     q = a * a - omega2
-    over = q > 0.0
+    # |q| of a few ulps (critical damping, a = sqrt(omega2)): both branches agree
+    # to round-off there, and the under-damped one needs no square root of q
+    over = q > 1e-12 * omega2
     ec = np.empty_like(q)
     esh = np.empty_like(q)
     if over.all():
@@ -106,11 +108,52 @@ def _underdamped(
     a: NDArray[np.float64], q: NDArray[np.float64], h: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``e^{-ah} C`` and ``e^{-ah} S / h`` of under- or critically damped modes (q <= 0)."""
-    x = np.sqrt(-q) * h
+    x = np.sqrt(np.maximum(-q, 0.0)) * h
     decay = np.exp(-a * h)
     positive = x > 0.0
     ratio = np.where(positive, np.sin(x) / np.where(positive, x, 1.0), 1.0)
     return decay * np.cos(x), decay * ratio
+
+
+def _modal2(
+    cs: NDArray[np.float64],
+    sn: NDArray[np.float64],
+    e: NDArray[np.float64],
+    vel: NDArray[np.float64],
+    u: NDArray[np.float64],
+    coefficients: tuple[NDArray[np.float64], ...],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The modal step of 2x2 stiffness matrices, mode by mode on component arrays."""
+    p11, p12, p21, p22, ge, gv = (c.T for c in coefficients)
+    e0, e1, v0, v1, u0, u1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1], u[:, 0], u[:, 1]
+    # coordinates along (-s, c) (first eigenvalue) and (c, s)
+    em1, em2 = cs * e1 - sn * e0, cs * e0 + sn * e1
+    vm1, vm2 = cs * v1 - sn * v0, cs * v0 + sn * v1
+    um1, um2 = cs * u1 - sn * u0, cs * u0 + sn * u1
+    en1 = p11[0] * em1 + p12[0] * vm1 + ge[0] * um1
+    en2 = p11[1] * em2 + p12[1] * vm2 + ge[1] * um2
+    vn1 = p21[0] * em1 + p22[0] * vm1 + gv[0] * um1
+    vn2 = p21[1] * em2 + p22[1] * vm2 + gv[1] * um2
+    out_e = np.empty_like(e)
+    out_v = np.empty_like(e)
+    out_e[:, 0] = cs * en2 - sn * en1
+    out_e[:, 1] = cs * en1 + sn * en2
+    out_v[:, 0] = cs * vn2 - sn * vn1
+    out_v[:, 1] = cs * vn1 + sn * vn2
+    return out_e, out_v
+
+
+def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:
+    """``V diag(log w) V^T`` (``v = (cos, sin)`` for 2x2)."""
+    lw = np.log(w)
+    if isinstance(v, tuple):
+        cs, sn = v
+        out = np.empty((len(w), 2, 2))
+        out[:, 0, 0] = sn * sn * lw[:, 0] + cs * cs * lw[:, 1]
+        out[:, 1, 1] = cs * cs * lw[:, 0] + sn * sn * lw[:, 1]
+        out[:, 0, 1] = out[:, 1, 0] = cs * sn * (lw[:, 1] - lw[:, 0])
+        return out
+    return np.einsum("bij,bj,bkj->bik", v, lw, v)
 
 
 def _quad(k: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -292,7 +335,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
             "energy_injected": energy,
         }
         if proto._reference_log is not None:
-            log_k = np.einsum("bij,bj,bkj->bik", v, np.log(w), v)
+            log_k = _log_from_eig(w, v)
             distance = np.sqrt(
                 np.sum((log_k - proto._reference_log[steps]) ** 2, axis=(-2, -1))
             )
@@ -336,19 +379,39 @@ class MassSpringDamperVectorEnv(VectorEnv):
             )
         return k
 
-    def _check(
-        self, k: NDArray[np.float64], idx: NDArray[np.intp]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Eigendecomposition of valid actions; the single environment's error otherwise."""
+    def _check(self, k: NDArray[np.float64], idx: NDArray[np.intp]) -> tuple[Any, Any]:
+        """Eigendecomposition of valid actions; the single environment's error otherwise.
+
+        For 2x2 the eigenvectors are returned as ``(cos, sin)`` of the major axis
+        (:func:`batched_eigh`'s closed form), otherwise as an ``(N, m, m)`` array.
+        """
         space = self.proto.action_space
-        flat = k.reshape(k.shape[0], k.shape[1] * k.shape[2])
+        n, m = k.shape[0], k.shape[-1]
+        flat = k.reshape(n, m * m)
+        if m == 2 and n and np.isfinite(flat).all():
+            a, d = flat[:, 0], flat[:, 3]
+            b = 0.5 * (flat[:, 1] + flat[:, 2])
+            scale = np.abs(flat).max(axis=1)
+            if (np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * scale).all():
+                half = 0.5 * (a - d)
+                mean = 0.5 * (a + d)
+                r = np.hypot(half, b)
+                w = np.empty((n, 2))
+                np.subtract(mean, r, out=w[:, 0])
+                np.add(mean, r, out=w[:, 1])
+                if (
+                    w[:, 0].min() > 0.0
+                    and w[:, 0].min() >= space.min_eig * (1.0 - EIG_RTOL)
+                    and w[:, 1].max() <= space.max_eig * (1.0 + EIG_RTOL)
+                ):
+                    theta = 0.5 * np.arctan2(b, half)
+                    return w, (np.cos(theta), np.sin(theta))
         finite = np.isfinite(flat).all(axis=-1)
-        if k.shape[-1] == 2:
-            scale = np.abs(flat).max(axis=-1)
-            asym = np.abs(flat[:, 1] - flat[:, 2])
-        else:
-            scale = np.abs(flat).max(axis=-1)
-            asym = np.abs(flat - np.swapaxes(k, -1, -2).reshape(flat.shape)).max(axis=-1)
+        scale = np.abs(flat).max(axis=-1) if n else np.zeros(0)
+        asym = (
+            np.abs(flat - np.swapaxes(k, -1, -2).reshape(flat.shape)).max(axis=-1)
+            if n else np.zeros(0)
+        )
         ok = finite & (asym <= SYMMETRY_RTOL * scale)
         w, v = batched_eigh(k if ok.all() else np.where(ok[:, None, None], k, 1.0))
         ok &= (
@@ -360,6 +423,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
             bad = int(np.flatnonzero(~ok)[0])
             space.eig(k[bad], f"actions[{int(idx[bad])}]")
             raise ValueError(f"actions[{int(idx[bad])}] is not a valid stiffness")
+        if m == 2:
+            return w, (v[:, 0, 1], v[:, 1, 1])
         return w, v
 
     def _integrate(
@@ -394,17 +459,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
         p11, p12, p21, p22, ge, gv = batched_mode_coefficients(omega2, a, dt)
         if self.dim == 2:
             # eigenvectors (-s, c) and (c, s) of the closed form
-            sn, cs = v[:, 1, 1], v[:, 0, 1]
-            e0, e1, v0, v1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1]
-            f0, f1 = f[:, 0] / mass, f[:, 1] / mass
-            em = np.stack([cs * e1 - sn * e0, cs * e0 + sn * e1], axis=-1)
-            vm = np.stack([cs * v1 - sn * v0, cs * v0 + sn * v1], axis=-1)
-            um = np.stack([cs * f1 - sn * f0, cs * f0 + sn * f1], axis=-1)
-            en = p11 * em + p12 * vm + ge * um
-            vn = p21 * em + p22 * vm + gv * um
-            out_e = np.stack([cs * en[:, 1] - sn * en[:, 0], sn * en[:, 1] + cs * en[:, 0]], -1)
-            out_v = np.stack([cs * vn[:, 1] - sn * vn[:, 0], sn * vn[:, 1] + cs * vn[:, 0]], -1)
-            return out_e, out_v
+            cs, sn = v
+            return _modal2(cs, sn, e, vel, f / mass, (p11, p12, p21, p22, ge, gv))
         em = np.einsum("bij,bi->bj", v, e)
         vm = np.einsum("bij,bi->bj", v, vel)
         um = np.einsum("bij,bi->bj", v, f) / mass

@@ -10,7 +10,7 @@ Starting from the imitated SPD-DMP, policy search on its forcing term
 
 - ``imitated``: the imitated DMP itself;
 - ``constant``: the best constant stiffness, searched on a grid (eigenvalues
-  log-spaced between the bounds, orientations every 15 degrees) on training
+  log-spaced between the bounds, orientations every 22.5 degrees) on training
   episodes, then evaluated like the others;
 - ``force-aligned``: the stiffness derived by hand from the reward, axis by
   axis, for a quasi-static deflection :math:`e_i = f_i / k_i`:
@@ -128,8 +128,8 @@ class AdaptSettings:
     sigma: float = 0.3
     decay: float = 0.98
     h: float = 10.0
-    grid_eigenvalues: int = 13
-    grid_angles: int = 12
+    grid_eigenvalues: int = 9
+    grid_angles: int = 8
     grid_episodes: int = 4
 
     @classmethod

@@ -65,7 +65,7 @@ def figure_adapt_ellipses(tables: dict[str, pd.DataFrame], every: int = 40) -> A
     profiles = profiles[profiles["seed"] == seed]
     methods = [m for m in ("imitated", "pibb", "cma", "ppo (seed 0 episode)", "constant",
                            "force-aligned") if m in set(profiles["method"])]
-    fig = Figure(figsize=(10, 1.0 + 0.75 * len(methods)), layout="constrained")
+    fig = Figure(figsize=(10, 0.9 + 0.42 * len(methods)), layout="constrained")
     ax = fig.subplots()
     biggest = max(float(np.linalg.eigvalsh(_matrices(profiles)[:, :2, :2]).max()), 1.0)
     t_all = np.unique(profiles["t"].to_numpy())

@@ -302,10 +302,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
         proto, n, m = self.proto, self.num_envs, self.dim
         k_all = self._as_batch(actions)
         resetting = self._autoreset.copy()
+        everyone = not resetting.any()
         active = ~resetting
-        idx = np.flatnonzero(active)
         # all active (the common case): basic slicing, no copies
-        sel: slice | NDArray[np.intp] = slice(None) if idx.size == n else idx
+        idx = self._arange if everyone else np.flatnonzero(active)
+        sel: slice | NDArray[np.intp] = slice(None) if everyone else idx
         k = k_all[sel]
         w, v = self._check(k, idx)
         steps = self._steps[sel].copy()
@@ -314,8 +315,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
         vel = self._velocity[sel]
         f = self._forces[idx, steps]
         energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
-        if not self._has_previous[sel].all():
-            energy = np.where(self._has_previous[sel], energy, 0.0)
+        has_previous = self._has_previous[sel]
+        if not has_previous.all():
+            energy = np.where(has_previous, energy, 0.0)
         e_new, v_new = self._integrate(k, w, v, e, vel, f)
         self._position[sel] = rest + e_new
         self._velocity[sel] = v_new
@@ -344,16 +346,20 @@ class MassSpringDamperVectorEnv(VectorEnv):
         if proto._costs_on:
             reward = reward - self._costs(k, e, idx, values)
 
+        terminations = np.zeros(n, dtype=bool)
+        infos: dict[str, Any] = {}
+        if everyone:
+            rewards = np.array(reward, dtype=np.float64)
+            truncations = self._steps >= self.horizon
+            for key, value in values.items():
+                infos[key], infos["_" + key] = value, np.ones(n, dtype=bool)
+            self._autoreset = truncations.copy()
+            return self._observe(), rewards, terminations, truncations, infos
         rewards = np.zeros(n)
         rewards[sel] = reward
         truncations = np.zeros(n, dtype=bool)
         truncations[sel] = self._steps[sel] >= self.horizon
-        terminations = np.zeros(n, dtype=bool)
-        infos: dict[str, Any] = {}
         for key, value in values.items() if idx.size else ():
-            if idx.size == n:
-                infos[key], infos["_" + key] = np.asarray(value, dtype=np.float64), active.copy()
-                continue
             full = np.zeros(n)
             full[sel] = value
             infos[key], infos["_" + key] = full, active.copy()

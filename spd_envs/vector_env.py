@@ -110,6 +110,9 @@ def _underdamped(
     """``e^{-ah} C`` and ``e^{-ah} S / h`` of under- or critically damped modes (q <= 0)."""
     x = np.sqrt(np.maximum(-q, 0.0)) * h
     decay = np.exp(-a * h)
+    if not x.any():
+        # critically damped modes (the tied damping): cos 0 = sin(x)/x = 1
+        return decay, decay
     positive = x > 0.0
     ratio = np.where(positive, np.sin(x) / np.where(positive, x, 1.0), 1.0)
     return decay * np.cos(x), decay * ratio

@@ -505,7 +505,9 @@ def _rollout2_batched(
     y0, z0 : ndarray, shape (B, 3)
         Start states and scaled velocities (Pauli coordinates).
     goals : ndarray, shape (K or 1, B, 3)
-    forcing : ndarray, shape (K, 3)
+    forcing : ndarray, shape (K, 3) or (K, B, 3)
+        One forcing term for the whole batch, or one per rollout (a population of
+        DMPs with different weights).
     s : ndarray, shape (K,)
     alpha_z, beta_z : float
 
@@ -522,7 +524,8 @@ def _rollout2_batched(
     goal_per_step = goals.shape[0] == k
     for j in range(k):
         g = goals[j] if goal_per_step else goals[0]
-        y, z = _step_pauli(y, z, tuple(g.T), tuple(forcing[j]), s[j], az, azbz, _spd2.ArrayOps)
+        f = tuple(np.moveaxis(forcing[j], -1, 0))
+        y, z = _step_pauli(y, z, tuple(g.T), f, s[j], az, azbz, _spd2.ArrayOps)
         out[j + 1] = y
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
 

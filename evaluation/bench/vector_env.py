@@ -1,6 +1,6 @@
 """Benchmark of the natively vectorized environment against ``SyncVectorEnv``.
 
-Run ``python -m evaluation.bench_vector_env [--num-envs N ...] [--steps S] [--repeat R]``;
+Run ``python -m evaluation.bench.vector_env [--num-envs N ...] [--steps S] [--repeat R]``;
 prints the median environment steps per second (sub-environment steps, ``N`` per
 vector step) of ``gym.make_vec(..., vectorization_mode=...)`` for the modes
 ``"vector_entry_point"`` and ``"sync"``, stepping constant valid stiffness
@@ -63,7 +63,7 @@ def steps_per_second(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m evaluation.bench_vector_env")
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.vector_env")
     parser.add_argument("--num-envs", type=int, nargs="+", default=[16, 256])
     parser.add_argument("--steps", type=int, default=200, help="vector steps per repeat")
     parser.add_argument("--repeat", type=int, default=5, help="timed repeats after a warm-up")

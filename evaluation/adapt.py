@@ -33,15 +33,24 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 
+import spd_envs
+from evaluation import plots_adapt
 from evaluation.episode import stiffness_columns
+from evaluation.experiments import demonstration
 from evaluation.parallel import MissingExtraError, Trial, run_trials, trial_seed_sequence
+from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import Settings
+from methods.dmp import SPDDMP
+from methods.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
+from spd_envs import MassSpringDamperEnv
 from spd_envs.forces import ForceProfile, SmoothRandomForce
 from spd_envs.manifold import vec
+from spd_envs.wrappers import SpectralAction
 
 __all__ = ["AdaptSettings", "DirectionalForce", "adapt", "force_aligned_stiffness", "LEARNERS"]
 
@@ -174,13 +183,9 @@ def _train_seeds(rng: np.random.Generator, n: int) -> list[int]:
 
 
 def _setup(settings: Settings, adapt_settings: AdaptSettings, seed: int) -> tuple[Any, Any]:
-    from evaluation.experiments import demonstration
-    from methods.dmp import SPDDMP
-    from methods.policy_search import DMPParameters
 
     demo = demonstration(settings, seed)
     dmp = SPDDMP(**settings.dmp_params).fit(demo)
-    from spd_envs import MassSpringDamperEnv
 
     proto = MassSpringDamperEnv(**_env_kwargs(settings, adapt_settings, demo))
     params = DMPParameters(dmp, t=demo.t, bounds=(proto.min_stiffness, proto.max_stiffness))
@@ -204,7 +209,6 @@ def _profile_rows(method: str, seed: int, t: np.ndarray, profile: np.ndarray) ->
 
 def _score(method: str, seed: int, profile: np.ndarray, eval_seeds: list[int],
            env_kwargs: dict[str, Any], **extra: Any) -> dict[str, Any]:
-    from methods.policy_search import evaluate_profiles
 
     out = evaluate_profiles(profile[None], eval_seeds, env_kwargs)
     return {"method": method, "seed": seed, "return": float(out["return"][0]),
@@ -214,7 +218,6 @@ def _score(method: str, seed: int, profile: np.ndarray, eval_seeds: list[int],
 
 def _references_trial(ss: np.random.SeedSequence, *, settings: Settings,
                       adapt_settings: AdaptSettings, seed: int) -> dict[str, Any]:
-    from methods.policy_search import evaluate_profiles
 
     a = adapt_settings
     demo, params = _setup(settings, a, seed)
@@ -252,7 +255,6 @@ def _references_trial(ss: np.random.SeedSequence, *, settings: Settings,
                        iterations=0))
     profiles.append(_profile_rows("constant", seed, demo.t, constant))
 
-    from spd_envs import MassSpringDamperEnv
 
     proto = MassSpringDamperEnv(**env_kwargs)
     aligned = force_aligned_stiffness(
@@ -268,7 +270,6 @@ def _references_trial(ss: np.random.SeedSequence, *, settings: Settings,
 
 def _search_trial(ss: np.random.SeedSequence, *, settings: Settings,
                   adapt_settings: AdaptSettings, seed: int, method: str) -> dict[str, Any]:
-    from methods.policy_search import cma_search, evaluate_profiles, pibb
 
     a = adapt_settings
     demo, params = _setup(settings, a, seed)
@@ -308,10 +309,6 @@ def _ppo_trial(ss: np.random.SeedSequence, *, settings: Settings, adapt_settings
         from stable_baselines3.common.monitor import Monitor
     except ImportError:  # pragma: no cover - checked before the trials start
         raise MissingExtraError(_PPO_MISSING) from None
-    import gymnasium as gym
-
-    import spd_envs
-    from spd_envs.wrappers import SpectralAction
 
     a = adapt_settings
     demo, _ = _setup(settings, a, seed)
@@ -545,5 +542,7 @@ register_experiment(
     help="policy search adapts the imitated SPD-DMP to a stronger disturbance along x, vs "
     "the best constant and a force-aligned stiffness (not run by all)",
 )
-
-import evaluation.plots_adapt  # noqa: E402, F401 - registers the figures
+register_figures("adapt", [
+    ("adapt_learning_curves", plots_adapt.figure_adapt_learning_curves, False),
+    ("adapt_ellipses", plots_adapt.figure_adapt_ellipses, True),
+])

@@ -111,8 +111,9 @@ from evaluation.settings import DEFAULT_SEEDS, Settings
 from methods import registry
 from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
-from spd_envs import manifold
+from spd_envs import demos, manifold
 from spd_envs._validation import positive_int
+from spd_envs.mass_spring_damper import DEFAULT_MAX_STIFFNESS, DEFAULT_MIN_STIFFNESS
 from spd_envs.spaces import EIG_RTOL, SPDSpace
 
 __all__ = [
@@ -325,8 +326,6 @@ def _episode(env: _EnergyLog, policy: Any, seed: int, **kwargs: Any) -> dict[str
 
 def _make_env(demo: Any, settings: Settings, seed: int) -> tuple[_EnergyLog, int, SPDSpace]:
     """The episodes' environment, its reset seed, and the space the targets come from."""
-    from spd_envs import demos
-    from spd_envs.mass_spring_damper import DEFAULT_MAX_STIFFNESS, DEFAULT_MIN_STIFFNESS
 
     recording = _demo_kwargs(settings, seed)
     params = {

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.episode import stiffness_columns
-from evaluation.plots import draw_ellipses, register_figures, require_matplotlib
+from evaluation.plots import draw_ellipses, require_matplotlib
 from spd_envs import manifold
 
 __all__ = ["figure_adapt_learning_curves", "figure_adapt_ellipses"]
@@ -90,12 +90,3 @@ def figure_adapt_ellipses(tables: dict[str, pd.DataFrame], every: int = 40) -> A
                  fontsize=10)
     return fig
 
-
-register_figures(
-    "adapt",
-    [
-        ("adapt_learning_curves", figure_adapt_learning_curves, False),
-        ("adapt_ellipses", figure_adapt_ellipses, True),
-    ],
-    overwrite=True,
-)

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.plots import require_matplotlib
+from evaluation.rlasa_protocols import published_riemannianflow
 
 __all__ = ["figure_rlasa_shape", "figure_rlasa_shapes", "figure_rlasa_summary"]
 
@@ -104,7 +105,6 @@ def figure_rlasa_shape(tables: dict[str, pd.DataFrame], shape: str) -> Any:
 def figure_rlasa_summary(tables: dict[str, pd.DataFrame]) -> Any:
     """Per shape, RiemannianFlow's published mean error beside ours, and the held-out error."""
     Figure = _figure_class()
-    from evaluation.rlasa_protocols import published_riemannianflow
 
     rows = tables["rlasa"]
     shapes = list(dict.fromkeys(rows["shape"]))

@@ -39,6 +39,7 @@ from methods import _dmp_numerics as nx
 from methods.dmp import SPDDMP
 from spd_envs import _spd2
 from spd_envs.manifold import congruence_matrix
+from spd_envs.vector_env import MassSpringDamperVectorEnv
 
 __all__ = [
     "DMPParameters",
@@ -433,7 +434,6 @@ def evaluate_profiles(
         ``"returns"`` (K, len(seeds)), ``"energy"`` (K,) mean positive energy
         injected by stiffness changes (J), ``"steps"`` environment steps used.
     """
-    from spd_envs.vector_env import MassSpringDamperVectorEnv
 
     profiles = np.asarray(profiles, dtype=np.float64)
     if profiles.ndim != 4:

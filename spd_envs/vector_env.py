@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.mass_spring_damper import MassSpringDamperEnv
+from spd_envs.mass_spring_damper import MassSpringDamperEnv, _expm_step
 from spd_envs.spaces import EIG_RTOL, SYMMETRY_RTOL
 
 __all__ = ["MassSpringDamperVectorEnv", "batched_eigh", "batched_mode_coefficients"]
@@ -449,8 +449,6 @@ class MassSpringDamperVectorEnv(VectorEnv):
         proto = self.proto
         mass, dt = proto.mass, proto.dt
         if proto._damping_matrix is not None:
-            from spd_envs.mass_spring_damper import _expm_step
-
             out = [
                 _expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
                 for ki, ei, vi, fi in zip(k, e, vel, f)

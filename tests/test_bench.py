@@ -22,6 +22,7 @@ COLUMNS = {
     "bench_slopes": ["method", "operation", "variable", "sizes", "slope", "slope_two_largest",
                      "slope_two_largest_cpu"],
     "bench_env": ["case", "steps_per_episode", "step_s_median", "step_s_min", "step_s_max"],
+    "bench_vector_env": ["num_envs", "vector_steps_per_s", "sync_steps_per_s", "speedup"],
     "bench_memory": ["case", "peak_rss_mib", "rss_before_case_mib", "tracemalloc_peak_mib",
                      "rss_source"],
     "bench_machine": ["item", "value"],
@@ -75,6 +76,28 @@ def test_quick_bench_rows_cover_the_configuration(quick):
     assert table_one.loc["spd-dmp", "reproduction_vs_spd_dmp"] == 1.0
     items = set(tables["bench_machine"]["item"])
     assert {"cpu_model", "logical_cpus", "numpy"} <= items
+    vector = tables["bench_vector_env"]
+    assert vector["num_envs"].tolist() == list(cfg.vector_envs)
+    assert np.allclose(vector["speedup"], vector["vector_steps_per_s"] / vector["sync_steps_per_s"])
+
+
+def test_a_speed_up_target_is_met_from_above():
+    tables = {
+        "bench_methods": pd.DataFrame({"method": ["spd-dmp"], "learning_s_median": [1e-3],
+                                       "reproduction_s_median": [1e-3]}),
+        "bench_scaling_B": pd.DataFrame({"B": [1000], "batched": [True],
+                                         "reproduction_s_median": [0.5]}),
+        "bench_env": pd.DataFrame({"case": ["raw 2-DoF"], "step_s_median": [1e-5]}),
+        "bench_vector_env": pd.DataFrame({"num_envs": [256], "speedup": [31.0]}),
+        "bench_slopes": pd.DataFrame(),
+    }
+    targets = bench._targets(tables, bench.BenchConfig()).set_index("target")
+    assert targets.loc["vectorized environment, 256 envs, steps/s over sync", "met"]
+    assert targets.loc["SPD-DMP fit, 400 samples 2x2", "met"]
+    tables["bench_vector_env"]["speedup"] = 29.0
+    targets = bench._targets(tables, bench.BenchConfig()).set_index("target")
+    assert not targets.loc["vectorized environment, 256 envs, steps/s over sync", "met"]
+    assert pd.isna(targets.loc["Euclidean DMP fit, 400 samples 2x2", "met"])  # not run
 
 
 def test_loglog_slope_recovers_the_exponent():

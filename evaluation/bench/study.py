@@ -16,7 +16,9 @@ min and max over repeats):
    with the matrix size m (the rotating stiffness with ``m`` eigenvalues
    from 400 to 100 N/m), and, for SPD-DMP, with the batch of goals B
    reproduced together; log-log slopes;
-3. one environment step (:func:`evaluation.bench.env.time_steps`);
+3. one environment step (:func:`evaluation.bench.env.time_steps`), and the
+   natively vectorized environment against ``vectorization_mode="sync"``
+   (:func:`evaluation.bench.vector_env.steps_per_second`);
 4. the peak memory of the largest cases, each run in a fresh child process:
    the child's peak resident set size (``resource.getrusage(RUSAGE_SELF)
    .ru_maxrss``, the kernel's high-water mark, which includes the interpreter
@@ -26,8 +28,9 @@ min and max over repeats):
 5. the machine: cores, CPU model, numpy and its BLAS, and the load average,
    since other processes running meanwhile slow every figure down.
 
-The speed targets (medians on a 2-core machine, :data:`TARGETS`) are checked
-in the table ``bench_targets``. A method that fails on a case (say, a matrix
+The speed targets (medians on a 2-core machine, :data:`TARGETS`; times are upper
+bounds, speed-ups in :data:`AT_LEAST_UNITS` lower bounds) are checked in the
+table ``bench_targets``. A method that fails on a case (say, a matrix
 size it does not handle) gets a row whose ``status`` gives the error.
 """
 
@@ -52,6 +55,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.bench.env import time_steps
+from evaluation.bench.vector_env import steps_per_second
 from evaluation.experiments import check_methods, make_policy, table_one
 from evaluation.parallel import MissingExtraError
 from evaluation.plots import require_matplotlib
@@ -72,7 +76,7 @@ from spd_envs import ENV_ID, MassSpringDamperEnv, manifold
 from spd_envs.demos import rotating_stiffness
 
 __all__ = [
-    "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope", "machine_table",
+    "AT_LEAST_UNITS", "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope", "machine_table",
     "default_methods", "main", "peak_rss_kib", "report_text", "run_bench",
 ]
 
@@ -86,7 +90,17 @@ TARGETS: dict[str, tuple[float, str]] = {
     "GMR 10 states fit": (0.1, "s"),
     "GMR 10 states prediction, 400 steps": (10e-3, "s"),
     "environment step (raw 2-DoF)": (50e-6, "s"),
+    "Euclidean DMP fit, 400 samples 2x2": (2e-3, "s"),
+    "Euclidean DMP reproduction, 400 steps": (5e-3, "s"),
+    "Cholesky DMP fit, 400 samples 2x2": (2e-3, "s"),
+    "Cholesky DMP reproduction, 400 steps": (5e-3, "s"),
+    "Log-Euclidean DMP fit, 400 samples 2x2": (2e-3, "s"),
+    "Log-Euclidean DMP reproduction, 400 steps": (5e-3, "s"),
+    "vectorized environment, 256 envs, steps/s over sync": (30.0, "x"),
 }
+
+#: Units of targets that are lower bounds (a speed-up), not upper bounds (a time).
+AT_LEAST_UNITS = frozenset({"x"})
 
 #: "Linear growth in T": the log-log slope of the median wall time between the two
 #: largest T at most this. A smaller slope means fixed per-call costs not yet amortized
@@ -127,6 +141,12 @@ class BenchConfig:
         GMM states of the ``gmr`` method in the scaling study.
     env_steps : int
         Steps of one timed environment episode.
+    vector_envs : tuple of int
+        Numbers of environments N of the vectorized environment against
+        ``vectorization_mode="sync"``.
+    vector_steps : int
+        Vector steps per timed repeat of the vectorized environment (a tenth
+        of them for sync).
     """
 
     repeat: int = 15
@@ -141,6 +161,8 @@ class BenchConfig:
     duration: float = 3.99
     scaling_states: int = 10
     env_steps: int = 400
+    vector_envs: tuple[int, ...] = (16, 256)
+    vector_steps: int = 200
 
     @classmethod
     def quick(cls) -> BenchConfig:
@@ -148,7 +170,7 @@ class BenchConfig:
         return replace(
             cls(), repeat=2, warmup=1, budget=0.2, min_repeat=2, states=(1, 4),
             samples=(50, 100, 200), sizes=(2, 3), batches=(1, 10), base_samples=100,
-            scaling_states=4, env_steps=50,
+            scaling_states=4, env_steps=50, vector_envs=(16,), vector_steps=20,
         )
 
 
@@ -344,6 +366,17 @@ def _env_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _vector_env_table(cfg: BenchConfig, say: Callable[[str], None]) -> pd.DataFrame:
+    rows = []
+    for n in cfg.vector_envs:
+        say(f"vectorized environment: N = {n}")
+        rates = steps_per_second(n, steps=cfg.vector_steps, repeat=cfg.repeat)
+        rows.append({"num_envs": n, "vector_steps_per_s": rates["vector_entry_point"],
+                     "sync_steps_per_s": rates["sync"],
+                     "speedup": rates["vector_entry_point"] / rates["sync"]})
+    return pd.DataFrame(rows)
+
+
 # --------------------------------------------------------------------------- memory
 
 
@@ -456,6 +489,8 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
     scaling_b = tables["bench_scaling_B"]
     batch = scaling_b[scaling_b["batched"]].set_index("B")
     env = tables["bench_env"].set_index("case")
+    vector = tables["bench_vector_env"].set_index("num_envs")
+    n_vec = 256 if 256 in vector.index else (int(vector.index.max()) if len(vector) else 256)
     gmr = "gmr-10" if "gmr-10" in meth.index else f"gmr-{max(cfg.states)}"
     b = 1000 if 1000 in batch.index else (int(batch.index.max()) if len(batch) else 1000)
     t, steps = cfg.base_samples, cfg.env_steps
@@ -475,14 +510,23 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
             (f"{gmr} reproduce, T={t}", at(meth, gmr, "reproduction_s_median")),
         "environment step (raw 2-DoF)":
             (f"raw 2-DoF, {steps}-step episodes", at(env, "raw 2-DoF", "step_s_median")),
+        "vectorized environment, 256 envs, steps/s over sync":
+            (f"vector_entry_point / sync, N={n_vec}", at(vector, n_vec, "speedup")),
     }
+    for spec, name in (("euclidean-dmp", "Euclidean DMP"), ("cholesky-dmp", "Cholesky DMP"),
+                       ("log-euclidean-dmp", "Log-Euclidean DMP")):
+        measured[f"{name} fit, 400 samples 2x2"] = (
+            f"{spec} fit, T={t}, m=2", at(meth, spec, "learning_s_median"))
+        measured[f"{name} reproduction, 400 steps"] = (
+            f"{spec} reproduce, T={t}", at(meth, spec, "reproduction_s_median"))
     rows = []
     for name, (limit, unit) in TARGETS.items():
         case, value = measured[name]
         if math.isnan(value):
             case = f"not run: {case.split(',')[0].split()[0]} is not among the methods"
+        met = value >= limit if unit in AT_LEAST_UNITS else value <= limit
         rows.append({"target": name, "case": case, "measured": value, "limit": limit,
-                     "unit": unit, "met": pd.NA if math.isnan(value) else value <= limit})
+                     "unit": unit, "met": pd.NA if math.isnan(value) else met})
     slopes = tables["bench_slopes"]
     for r in slopes[slopes["variable"] == "T"].itertuples() if len(slopes) else ():
         largest = r.sizes.split()[-2:]
@@ -549,6 +593,9 @@ NOTES: dict[str, str] = {
     "process CPU time, less sensitive to other processes' load).",
     "bench_env": "Seconds per step of spd_envs MassSpringDamper, one episode per repeat "
     "(evaluation.bench.env.time_steps), reset excluded.",
+    "bench_vector_env": "Sub-environment steps per second of gym.make_vec(..., "
+    "vectorization_mode='vector_entry_point') against 'sync' at N environments, medians of "
+    "interleaved repeats (evaluation.bench.vector_env.steps_per_second).",
     "bench_memory": "Each case in a fresh child process. peak_rss: the child's peak resident "
     "set size after the case (VmHWM of /proc/self/status, else getrusage ru_maxrss; includes "
     "the interpreter and imports); rss_before_case: the same after set-up; tracemalloc_peak: "
@@ -667,7 +714,8 @@ def run_bench(
     dict of str to pandas.DataFrame
         ``bench_targets``, ``bench_methods``, ``bench_table_one``,
         ``bench_scaling_T``, ``bench_scaling_m``, ``bench_scaling_B``,
-        ``bench_slopes``, ``bench_env``, ``bench_memory``, ``bench_machine``.
+        ``bench_slopes``, ``bench_env``, ``bench_vector_env``, ``bench_memory``,
+        ``bench_machine``.
     """
     cfg = config or (BenchConfig.quick() if quick else BenchConfig())
     specs = check_methods(methods, default_methods(cfg))
@@ -684,6 +732,7 @@ def run_bench(
     tables["bench_scaling_B"] = _scaling_batch(specs, cfg, say)
     tables["bench_slopes"] = _slopes(tables["bench_scaling_T"], tables["bench_scaling_B"])
     tables["bench_env"] = _env_table(cfg, say)
+    tables["bench_vector_env"] = _vector_env_table(cfg, say)
     tables["bench_memory"] = _memory_table(specs, cfg, say)
     machine = machine_table()
     load = machine_before["item"] == "load_average_1_5_15_min"

@@ -76,8 +76,8 @@ from spd_envs import ENV_ID, MassSpringDamperEnv, manifold
 from spd_envs.demos import rotating_stiffness
 
 __all__ = [
-    "AT_LEAST_UNITS", "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope", "machine_table",
-    "default_methods", "main", "peak_rss_kib", "report_text", "run_bench",
+    "AT_LEAST_UNITS", "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope",
+    "machine_table", "default_methods", "main", "peak_rss_kib", "report_text", "run_bench",
 ]
 
 DEFAULT_OUT = "spd-eval-bench"

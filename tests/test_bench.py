@@ -23,6 +23,8 @@ COLUMNS = {
     "bench_env": ["case", "steps_per_episode", "step_s_median", "step_s_min", "step_s_max"],
     "bench_memory": ["case", "peak_rss_mib", "rss_before_case_mib", "tracemalloc_peak_mib",
                      "rss_source"],
+    "bench_sds_rm": ["method", "n_demos", "n_samples", "fit_s_median", "reproduce_s_median",
+                     "act_1000_s_median"],
     "bench_machine": ["item", "value"],
 }
 
@@ -147,3 +149,14 @@ def test_method_benchmarks_print_their_figures(capsys):
     out = bench_methods.benchmark_dmp(repeats=1, batch=3)
     assert out["error_mean"] <= 1e-4 and out["switch_end_distance"] <= 1e-3
     assert "target <= 2 ms" in capsys.readouterr().out
+
+
+def test_quick_bench_checks_the_sds_rm_targets(quick):
+    tables, _ = quick
+    row = tables["bench_sds_rm"].iloc[0]
+    assert (row["method"], row["n_demos"], row["n_samples"]) == ("sds-rm", 4, 1000)
+    targets = tables["bench_targets"].set_index("target")
+    for name, column in (("SDS-RM fit, 4 x 1000 samples 2x2", "fit_s_median"),
+                         ("SDS-RM rollout, 1000 steps", "reproduce_s_median")):
+        assert targets.loc[name, "measured"] == row[column] > 0
+        assert targets.loc[name, "met"] == (row[column] <= bench.TARGETS[name][0])

@@ -7,6 +7,7 @@
 ``python -m evaluation.bench.methods``   SPD-DMP and GMR on the paper's demonstration
 ``python -m evaluation.bench.baselines`` the four DMPs (SPD-DMP and the baselines)
 ``python -m evaluation.bench.env``       the environment's step
+``python -m evaluation.bench.sds_rm``    SDS-RM at the size of an R-LASA shape
 ``python -m evaluation.bench.runs``      ``spd-eval --quick`` and ``spd-eval`` end to end
 =============================  ==============================================
 """

@@ -21,7 +21,9 @@ min and max over repeats):
    and the imports) before and after the case, and the peak of the memory
    allocated during the case as traced by :mod:`tracemalloc` (numpy reports its
    array buffers to it), in a second, traced run of the same case;
-5. the machine: cores, CPU model, numpy and its BLAS, and the load average,
+5. with an ``sds-rm`` spec among the methods, SDS-RM's fit and 1,000-step
+   rollout at the size of an R-LASA shape (:mod:`evaluation.bench.sds_rm`);
+6. the machine: cores, CPU model, numpy and its BLAS, and the load average,
    since other processes running meanwhile slow every figure down.
 
 The speed targets (medians on a 2-core machine, :data:`TARGETS`) are checked
@@ -50,6 +52,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.bench.env import time_steps
+from evaluation.bench.sds_rm import bench_sds_rm
 from evaluation.experiments import check_methods, make_policy, table_one
 from evaluation.parallel import MissingExtraError
 from evaluation.plots import require_matplotlib
@@ -84,6 +87,8 @@ TARGETS: dict[str, tuple[float, str]] = {
     "GMR 10 states fit": (0.1, "s"),
     "GMR 10 states prediction, 400 steps": (10e-3, "s"),
     "environment step (raw 2-DoF)": (50e-6, "s"),
+    "SDS-RM fit, 4 x 1000 samples 2x2": (1.0, "s"),
+    "SDS-RM rollout, 1000 steps": (20e-3, "s"),
 }
 
 #: "Linear growth in T": the log-log slope of the median wall time between the two
@@ -453,6 +458,7 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
     scaling_b = tables["bench_scaling_B"]
     batch = scaling_b[scaling_b["batched"]].set_index("B")
     env = tables["bench_env"].set_index("case")
+    sds = tables.get("bench_sds_rm", pd.DataFrame({"method": []})).set_index("method")
     gmr = "gmr-10" if "gmr-10" in meth.index else f"gmr-{max(cfg.states)}"
     b = 1000 if 1000 in batch.index else (int(batch.index.max()) if len(batch) else 1000)
     t, steps = cfg.base_samples, cfg.env_steps
@@ -472,6 +478,10 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
             (f"{gmr} reproduce, T={t}", at(meth, gmr, "reproduction_s_median")),
         "environment step (raw 2-DoF)":
             (f"raw 2-DoF, {steps}-step episodes", at(env, "raw 2-DoF", "step_s_median")),
+        "SDS-RM fit, 4 x 1000 samples 2x2":
+            ("sds-rm fit, 4 x 1000 samples, m=2", at(sds, "sds-rm", "fit_s_median")),
+        "SDS-RM rollout, 1000 steps":
+            ("sds-rm reproduce, 1000 steps", at(sds, "sds-rm", "reproduce_s_median")),
     }
     rows = []
     for name, (limit, unit) in TARGETS.items():
@@ -550,6 +560,9 @@ NOTES: dict[str, str] = {
     "set size after the case (VmHWM of /proc/self/status, else getrusage ru_maxrss; includes "
     "the interpreter and imports); rss_before_case: the same after set-up; tracemalloc_peak: "
     "peak of the allocations traced by tracemalloc during a second, traced run of the case.",
+    "bench_sds_rm": "SDS-RM (defaults) at the size of an R-LASA shape: 4 synthetic "
+    "demonstrations of 1000 samples of 2x2 (evaluation.bench.sds_rm); seconds, medians; "
+    "act_1000: reset + 1000 online act calls.",
     "bench_targets": "Speed targets (medians, 2-core machine); met is empty for a target "
     "whose method was not run.",
     "bench_machine": "Load average: other processes running meanwhile slow every figure.",
@@ -664,7 +677,8 @@ def run_bench(
     dict of str to pandas.DataFrame
         ``bench_targets``, ``bench_methods``, ``bench_table_one``,
         ``bench_scaling_T``, ``bench_scaling_m``, ``bench_scaling_B``,
-        ``bench_slopes``, ``bench_env``, ``bench_memory``, ``bench_machine``.
+        ``bench_slopes``, ``bench_env``, ``bench_memory``, ``bench_sds_rm`` (when an
+        ``sds-rm`` spec is among the methods), ``bench_machine``.
     """
     cfg = config or (BenchConfig.quick() if quick else BenchConfig())
     specs = check_methods(methods, default_methods(cfg))
@@ -682,6 +696,9 @@ def run_bench(
     tables["bench_slopes"] = _slopes(tables["bench_scaling_T"], tables["bench_scaling_B"])
     tables["bench_env"] = _env_table(cfg, say)
     tables["bench_memory"] = _memory_table(specs, cfg, say)
+    if "sds-rm" in {registry.parse_spec(s)[0] for s in specs}:
+        say("sds-rm: 4 x 1000 samples")
+        tables["bench_sds_rm"] = bench_sds_rm(repeat=max(cfg.min_repeat, cfg.repeat // 3))
     machine = machine_table()
     load = machine_before["item"] == "load_average_1_5_15_min"
     if load.any():

@@ -55,11 +55,11 @@ _START_STATES = ("identity", "inverse")
 class SDSRM(Policy):
     """Stable SPD skill: a GMR diffeomorphism of a linear system at the goal.
 
-    Fitting: each demonstration, subsampled every ``subsample`` samples (and
-    its last), is expressed in whitened Mandel coordinates :math:`y_i` at the
-    goal and paired with the base-system sample :math:`s_i = e^{-k (t_i -
-    t_0)} y_0` started at its first sample (plus ``rest_pairs`` pairs at
-    rest at the goal); a GMM with ``n_components``
+    Fitting: each demonstration, subsampled every ``subsample`` samples (the
+    last ``dense_end`` fraction of its samples all kept), is expressed in whitened Mandel
+    coordinates :math:`y_i` at the goal and paired with the base-system
+    sample :math:`s_i = e^{-k (t_i - t_0)} y_0` started at its first sample
+    (plus ``rest_pairs`` pairs at rest at the goal); a GMM with ``n_components``
     full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
     :math:`(s_i, y_i)`, its last component's mean pinned to the goal pair
     :math:`(0, 0)`. The diffeomorphism is the GMR mean shifted to fix the
@@ -69,9 +69,10 @@ class SDSRM(Policy):
     Reproduction from a start :math:`X_0`: a base state :math:`s_0`
     (``start_state``: :math:`y_0` itself, or :math:`\\phi^{-1}(y_0)` by
     Newton's method with the analytic Jacobian) and
-    :math:`y(t) = \\phi(e^{-k t} s_0) + e^{-k t} r_0` with
-    :math:`r_0 = y_0 - \\phi(s_0)`, so the rollout starts exactly at
-    :math:`X_0` and the remainder decays with the base system (GMR is not
+    :math:`y(t) = \\phi(e^{-k t} s_0) + e^{-c k t} r_0` with
+    :math:`r_0 = y_0 - \\phi(s_0)` and :math:`c` = ``remainder_decay``, so
+    the rollout starts exactly at :math:`X_0` and the remainder decays
+    :math:`c` times faster than the base system (GMR is not
     guaranteed to be invertible). With :math:`r_0 = 0` this is the
     exact flow of the system of the module docstring, sampled on the grid
     rather than Euler-stepped; every sample is SPD by construction, and the
@@ -122,6 +123,19 @@ class SDSRM(Policy):
         between the base system's end value and the origin, so the pinned
         component and :math:`\\phi(0) = 0` agree with the data (measured in
         docs/stable-skills.md; 0 turns them off).
+    dense_end : float, default 0.05
+        The last ``dense_end`` fraction of each demonstration's samples are
+        all training pairs (50 of R-LASA's 1000). A demonstration's final approach (the last few percent of its
+        samples, where it drops to the goal) is paired with a base state that
+        barely moves (it keeps 16 % of its start), so the map is steepest
+        there; with every 10th sample only, the GMR smooths the drop and the
+        rollout ends short of the goal (docs/stable-skills.md). 0: every
+        ``subsample``-th sample only, as the authors do.
+    remainder_decay : float, default 3.0
+        :math:`c`: the remainder :math:`r_0` (the start's mismatch with the
+        map's image) decays as :math:`e^{-c k t}`. The authors' rollout
+        drops it after the first step; 1 lets it decay with the base system
+        (16 % of it left at the end of the demonstration).
 
     Attributes
     ----------
@@ -184,6 +198,8 @@ class SDSRM(Policy):
         residual: bool = False,
         start_state: str = "identity",
         rest_pairs: int = 10,
+        dense_end: float = 0.05,
+        remainder_decay: float = 3.0,
     ) -> None:
         self.n_components = n_components
         self.gain = gain
@@ -196,6 +212,8 @@ class SDSRM(Policy):
         self.residual = residual
         self.start_state = start_state
         self.rest_pairs = rest_pairs
+        self.dense_end = dense_end
+        self.remainder_decay = remainder_decay
 
     # ------------------------------------------------------------------ parameters
 
@@ -214,6 +232,16 @@ class SDSRM(Policy):
             or self.rest_pairs < 0
         ):
             raise ValueError(f"rest_pairs must be an integer >= 0; found {self.rest_pairs!r}")
+        if (
+            isinstance(self.dense_end, bool)
+            or not isinstance(self.dense_end, (int, float, np.integer, np.floating))
+            or not 0.0 <= self.dense_end <= 1.0
+        ):
+            raise ValueError(
+                f"dense_end must be a fraction in [0, 1] of a demonstration's samples; "
+                f"found {self.dense_end!r}"
+            )
+        positive_float(self.remainder_decay, "remainder_decay")
         if not isinstance(self.residual, (bool, np.bool_)):
             raise ValueError(f"residual must be True or False; found {self.residual!r}")
         if self.start_state not in _START_STATES:
@@ -261,7 +289,9 @@ class SDSRM(Policy):
         gain = _DEFAULT_DECAY / float(np.mean(durations)) if self.gain is None else float(self.gain)
         base, target = [], []
         for demo in items:
-            idx = np.unique(np.r_[np.arange(0, demo.n_samples, self.subsample), demo.n_samples - 1])
+            n = demo.n_samples
+            idx = np.unique(np.r_[np.arange(0, n, self.subsample), n - 1,
+                                  np.arange(n - int(round(self.dense_end * n)), n)])
             y = _tangent(demo.X[idx], inv_root)
             decay = np.exp(-gain * (demo.t[idx] - demo.t[0]))
             base.append(decay[:, None] * y[0])
@@ -417,7 +447,7 @@ class SDSRM(Policy):
     def tangent_velocity(
         self, X: ArrayLike, *, goal: ArrayLike | None = None
     ) -> NDArray[np.float64]:
-        """:math:`\\dot y = J_\\phi(s) (-k s) - k r` at the matrix ``X``.
+        """:math:`\\dot y = J_\\phi(s) (-k s) - c k r` at the matrix ``X``.
 
         The base velocity pushed forward by the Jacobian of the
         diffeomorphism, in whitened Mandel coordinates at the goal.
@@ -438,7 +468,7 @@ class SDSRM(Policy):
         y = _tangent(self._spd(X, "X")[None], inv_root)[0]
         s, r = self._base_state(y)
         _, jac = self.diffeomorphism(s, jacobian=True)
-        return -self.gain_ * (jac @ s + r)
+        return -self.gain_ * (jac @ s + self.remainder_decay * r)
 
     # ------------------------------------------------------------------ helpers
 
@@ -466,7 +496,7 @@ class SDSRM(Policy):
     ) -> NDArray[np.float64]:
         """``y`` at the elapsed times, shape (T, n)."""
         decay = np.exp(-self.gain_ * elapsed)[:, None]
-        return self._phi(decay * s0) + decay * r0
+        return self._phi(decay * s0) + decay**self.remainder_decay * r0
 
     # ------------------------------------------------------------------ reproduction
 
@@ -566,6 +596,7 @@ class SDSRM(Policy):
         s, r = self._base_state(_tangent(x0[None], inv_root)[0])
         self._online = {
             "factor": math.exp(-self.gain_ * dt),
+            "remainder_factor": math.exp(-self.remainder_decay * self.gain_ * dt),
             "roots": (root, inv_root),
             "s": s,
             "r": r,
@@ -590,7 +621,7 @@ class SDSRM(Policy):
         state = self._state("act")
         out = self._current(state)
         state["s"] = state["s"] * state["factor"]
-        state["r"] = state["r"] * state["factor"]
+        state["r"] = state["r"] * state["remainder_factor"]
         return out
 
     def set_state(self, X: ArrayLike) -> None:

@@ -289,9 +289,7 @@ class SDSRM(Policy):
         gain = _DEFAULT_DECAY / float(np.mean(durations)) if self.gain is None else float(self.gain)
         base, target = [], []
         for demo in items:
-            n = demo.n_samples
-            idx = np.unique(np.r_[np.arange(0, n, self.subsample), n - 1,
-                                  np.arange(n - int(round(self.dense_end * n)), n)])
+            idx = self._pair_indices(demo.n_samples)
             y = _tangent(demo.X[idx], inv_root)
             decay = np.exp(-gain * (demo.t[idx] - demo.t[0]))
             base.append(decay[:, None] * y[0])
@@ -333,6 +331,11 @@ class SDSRM(Policy):
         self.converged_ = converged
         self._derive()
         return self
+
+    def _pair_indices(self, n: int) -> NDArray[np.intp]:
+        """Samples of an ``n``-sample demonstration that become training pairs."""
+        return np.unique(np.r_[np.arange(0, n, self.subsample), n - 1,
+                               np.arange(n - int(round(self.dense_end * n)), n)])
 
     def _restore(self) -> None:
         """Validate the attributes read by :meth:`load`, then derive the rest."""

@@ -129,6 +129,31 @@ def test_reproduces_the_demonstrations(model, demos):
     assert max(errors) < 0.15 * min(distances)
 
 
+def test_dense_end_keeps_the_last_samples():
+    every_5th = np.r_[np.arange(0, 200, 5), 199]
+    np.testing.assert_array_equal(
+        SDSRM(subsample=5, dense_end=0.0)._pair_indices(200), every_5th
+    )
+    np.testing.assert_array_equal(
+        SDSRM(subsample=5, dense_end=0.1)._pair_indices(200),
+        np.union1d(every_5th, np.arange(180, 200)),
+    )
+
+
+def test_remainder_decays_at_its_own_rate(demos):
+    slow = SDSRM(n_components=3, remainder_decay=1.0).fit(demos)
+    fast = SDSRM(n_components=3, remainder_decay=4.0).fit(demos)
+    x0 = demos[0].X[0]
+    t = np.array([0.0, 1.0])
+    for m, c in ((slow, 1.0), (fast, 4.0)):
+        inv_root = np.linalg.inv(sqrtm(m.goal_))
+        s0, r0 = m._base_state(_whitened(x0, inv_root))
+        assert np.linalg.norm(r0) > 1e-3  # the start is not on the map's image
+        expected = m.diffeomorphism(np.exp(-m.gain_) * s0) + np.exp(-c * m.gain_) * r0
+        np.testing.assert_allclose(_whitened(m.reproduce(t, start=x0)[1], inv_root), expected,
+                                   atol=1e-8)
+
+
 def test_tangent_velocity_is_the_rollout_derivative(model, demos):
     t = np.array([0.0, 1e-6])
     X = model.reproduce(t, start=demos[0].X[0])
@@ -291,6 +316,9 @@ def test_load_rejects_bad_params(model, tmp_path):
         ({"start_state": "zero"}, "start_state"),
         ({"residual": "yes"}, "residual"),
         ({"n_components": 500}, "training pairs"),
+        ({"dense_end": 1.5}, "dense_end"),
+        ({"dense_end": True}, "dense_end"),
+        ({"remainder_decay": 0.0}, "remainder_decay"),
     ],
 )
 def test_bad_hyper_parameters(demos, params, match):

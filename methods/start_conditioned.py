@@ -1,0 +1,264 @@
+"""A start-conditioned mean skill: the demonstrations' mean, regressed on the start.
+
+In whitened Mandel coordinates at the goal :math:`G`,
+:math:`y = vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))`, the demonstrations
+:math:`y_d(u)` (on a common phase :math:`u = (t - t_0) / T_d \\in [0, 1]`)
+are modelled as their mean plus a linear function of their start's
+deviation, fitted at every phase by ridge regression across demonstrations
+(the conditional mean of a Gaussian over whole trajectories given the first
+sample, as a ProMP conditioned on its start, with the sample covariance
+shrunk towards a multiple of the identity):
+
+.. math::
+
+    \\hat y(u) = \\bar y(u) + B(u)\\, \\delta, \\qquad \\delta = y_0 - \\bar y(0),
+    \\qquad B(u) = C(u) \\big(S + \\lambda \\tfrac{\\mathrm{tr} S}{n} I\\big)^{-1},
+
+with :math:`C(u) = \\frac1D \\sum_d (y_d(u) - \\bar y(u)) \\delta_d^T` and
+:math:`S = \\frac1D \\sum_d \\delta_d \\delta_d^T`. A new start moves the
+whole skill by what the demonstrations say a start's offset does at each
+phase, which is what generalizes to an unseen start (docs/stable-skills.md);
+the shrinkage :math:`\\lambda` keeps a model of 3 or 4 demonstrations from
+interpolating them exactly (which would be memorization). The output is
+:math:`X = G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2}`, SPD by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from methods._validation import positive_float
+from methods.base import Policy, as_demonstrations
+from methods.registry import register
+from methods.sds_rm import _tangent, _to_spd
+from spd_envs import Demonstration
+from spd_envs.demonstration import check_times
+from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
+
+__all__ = ["StartConditionedMean"]
+
+
+class StartConditionedMean(Policy):
+    """The demonstrations' mean trajectory, shifted by a ridge regression on the start.
+
+    Reproduction from a start :math:`X_0` on the times ``t``: with
+    :math:`u = \\min((t - t_0) / T, 1)` and :math:`T` the mean duration,
+
+    .. math::
+
+        y(u) = \\bar y(u) + B(u) \\delta + w(u)\\, r - u\\, e, \\qquad
+        w(u) = (1 - u)\\, e^{-5 u},
+
+    where :math:`r = y_0 - \\bar y(0) - B(0) \\delta` (what the shrunk
+    regression misses of the start) fades within the first fifth of the
+    movement, so the rollout starts exactly at :math:`X_0`, and :math:`e =
+    \\bar y(1) + B(1) \\delta` (the demonstrations' spread around the goal at
+    their end) is removed linearly, so it ends exactly at the goal and stays
+    there. The skill is time-driven (a phase, not a state feedback).
+
+    Parameters
+    ----------
+    shrinkage : float, default 1.0
+        :math:`\\lambda`. Large values give :math:`B \\to 0` (the mean
+        trajectory from every start, plus the fading start term); small
+        values interpolate the demonstrations.
+    n_phase : int, optional
+        Phase samples of the stored model; the first demonstration's number
+        of samples by default.
+
+    Attributes
+    ----------
+    mean_ : ndarray, shape (P, n)
+        :math:`\\bar y` on the phase grid ``phase_``.
+    regression_ : ndarray, shape (P, n, n)
+        :math:`B`.
+    phase_ : ndarray, shape (P,)
+    goal_, start_ : ndarray, shape (m, m)
+        Fréchet means of the last and first samples.
+    duration_ : float
+        :math:`T`, the mean duration of the demonstrations.
+    t_ : ndarray
+        The first demonstration's times, the default grid of :meth:`reproduce`.
+
+    Notes
+    -----
+    A new goal :math:`G'` (``goal``, ``reset(goal=...)``) carries the skill
+    by the congruence :math:`X \\mapsto G'^{1/2} G^{-1/2} X G^{-1/2} G'^{1/2}`
+    (same shape relative to the goal), as :class:`methods.SDSRM` does; a
+    switch during the movement is not supported.
+    """
+
+    method: ClassVar[str] = "start-conditioned"
+    _fitted_attributes: ClassVar[tuple[str, ...]] = (
+        "mean_", "regression_", "phase_", "goal_", "start_", "duration_", "t_",
+    )
+
+    def __init__(self, shrinkage: float = 1.0, *, n_phase: int | None = None) -> None:
+        self.shrinkage = shrinkage
+        self.n_phase = n_phase
+
+    def _check_params(self) -> None:
+        positive_float(self.shrinkage, "shrinkage")
+        if self.n_phase is not None and (
+            isinstance(self.n_phase, bool)
+            or not isinstance(self.n_phase, (int, np.integer))
+            or self.n_phase < 2
+        ):
+            raise ValueError(f"n_phase must be None or an integer >= 2; found {self.n_phase!r}")
+
+    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> StartConditionedMean:
+        """Learn the mean and the start regression from one demonstration or several.
+
+        With one demonstration, or starts that all coincide, :math:`B = 0`.
+
+        Raises
+        ------
+        ValueError
+            On bad hyper-parameters or mixed matrix sizes.
+        """
+        self._check_params()
+        items = as_demonstrations(demos, min_samples=2)
+        goal = frechet_mean(np.stack([d.X[-1] for d in items]))
+        start = frechet_mean(np.stack([d.X[0] for d in items]))
+        _, inv_root = _sqrt_invsqrt(goal, "goal")
+        n_phase = items[0].n_samples if self.n_phase is None else int(self.n_phase)
+        phase = np.linspace(0.0, 1.0, n_phase)
+        ys = []
+        for d in items:
+            u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
+            y = _tangent(d.X, inv_root)
+            ys.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
+        Y = np.stack(ys)
+        mean = Y.mean(axis=0)
+        dev = Y - mean
+        delta = dev[:, 0]
+        n = Y.shape[2]
+        scatter = delta.T @ delta / len(items)
+        level = np.trace(scatter) / n
+        if level > 0:
+            cross = np.einsum("dpi,dj->pij", dev, delta) / len(items)
+            regression = cross @ np.linalg.inv(scatter + self.shrinkage * level * np.eye(n))
+        else:
+            regression = np.zeros((n_phase, n, n))
+        self.mean_, self.regression_, self.phase_ = mean, regression, phase
+        self.goal_, self.start_ = goal, start
+        self.duration_ = float(np.mean([d.t[-1] - d.t[0] for d in items]))
+        self.t_ = np.array(items[0].t)
+        self._derive()
+        return self
+
+    def _restore(self) -> None:
+        self._check_params()
+        goal = check_spd(self.goal_, "goal_")
+        m = goal.shape[-1]
+        n = m * (m + 1) // 2
+        if goal.shape != (m, m) or check_spd(self.start_, "start_").shape != (m, m):
+            raise ValueError(f"goal_ and start_ must have shape (m, m); found {goal.shape}")
+        phase = np.asarray(self.phase_, dtype=np.float64)
+        p = phase.shape[0] if phase.ndim == 1 else -1
+        if p < 2 or phase[0] != 0.0 or phase[-1] != 1.0 or np.any(np.diff(phase) <= 0):
+            raise ValueError("phase_ must increase strictly from 0 to 1")
+        for name, shape in (("mean_", (p, n)), ("regression_", (p, n, n))):
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"{name} must be a finite array of shape {shape}; found {arr.shape}"
+                )
+        positive_float(self.duration_, "duration_")
+        check_times(self.t_, "t_")
+        self._derive()
+
+    def _derive(self) -> None:
+        self._m = self.goal_.shape[-1]
+        self._roots = _sqrt_invsqrt(self.goal_, "goal_")
+        self._online: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ reproduction
+
+    def _spd(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
+        m = self._m
+        if np.shape(value) != (m, m):
+            raise ValueError(
+                f"{name} must have shape ({m}, {m}), matching the demonstrations; "
+                f"found shape {np.shape(value)}"
+            )
+        return check_spd(value, name)
+
+    def _at(self, u: NDArray[np.float64], table: NDArray[np.float64]) -> NDArray[np.float64]:
+        flat = table.reshape(table.shape[0], -1)
+        out = np.stack([np.interp(u, self.phase_, flat[:, i]) for i in range(flat.shape[1])], 1)
+        return out.reshape((u.size,) + table.shape[1:])
+
+    def _curve(self, y0: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        delta = y0 - self.mean_[0]
+        r = y0 - self.mean_[0] - self.regression_[0] @ delta
+        e = self.mean_[-1] + self.regression_[-1] @ delta
+        y = self._at(u, self.mean_) + self._at(u, self.regression_) @ delta
+        w = (1.0 - u) * np.exp(-5.0 * u)
+        return y + w[:, None] * r - u[:, None] * e
+
+    def reproduce(
+        self,
+        t: ArrayLike | None = None,
+        *,
+        start: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        goal_switch: tuple[float, ArrayLike] | None = None,
+    ) -> NDArray[np.float64]:
+        """The skill from ``start`` on the times ``t`` (class docstring), shape (T, m, m).
+
+        Parameters
+        ----------
+        t : array_like, optional
+            Strictly increasing times; ``t_`` by default. Only ``t - t[0]`` matters.
+        start : array_like, shape (m, m), optional
+            ``start_`` by default.
+        goal : array_like, shape (m, m), optional
+            The goal (class Notes); ``goal_`` by default.
+        goal_switch
+            Not supported (a ValueError).
+        """
+        self._check_fitted()
+        if goal_switch is not None:
+            raise ValueError(
+                "goal_switch is not supported by StartConditionedMean (a time-indexed skill "
+                "has no attractor to move mid-movement); use methods.SDSRM or methods.SPDDMP"
+            )
+        grid = self.t_ if t is None else check_times(t, "t")
+        x0 = self.start_ if start is None else self._spd(start, "start")
+        root, inv_root = self._goal_roots(goal)
+        u = np.minimum((grid - grid[0]) / self.duration_, 1.0)
+        return _to_spd(self._curve(_tangent(x0[None], inv_root)[0], u), root)
+
+    def _goal_roots(self, goal: ArrayLike | None) -> tuple[NDArray, NDArray]:
+        return self._roots if goal is None else _sqrt_invsqrt(self._spd(goal, "goal"), "goal")
+
+    # ------------------------------------------------------------------ online
+
+    def reset(
+        self, *, dt: float, goal: ArrayLike | None = None, start: ArrayLike | None = None
+    ) -> None:
+        """Start an online rollout: :meth:`act` returns ``reproduce(dt * arange(T), ...)``."""
+        self._check_fitted()
+        dt = positive_float(dt, "dt")
+        root, inv_root = self._goal_roots(goal)
+        x0 = self.start_ if start is None else self._spd(start, "start")
+        self._online = {"dt": dt, "k": 0, "root": root,
+                        "y0": _tangent(x0[None], inv_root)[0]}
+
+    def act(self, observation: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The matrix of the current control period; ``observation`` is ignored."""
+        self._check_fitted()
+        state = self._online
+        if state is None:
+            raise RuntimeError("call reset(dt=...) before act")
+        u = np.array([min(state["k"] * state["dt"] / self.duration_, 1.0)])
+        state["k"] += 1
+        return _to_spd(self._curve(state["y0"], u), state["root"])[0]
+
+
+register("start-conditioned", StartConditionedMean, label="Start-conditioned mean")

@@ -23,7 +23,8 @@ def _skill(start):
 
 
 def _starts(count, seed):
-    return np.array([0.6, -0.4, 0.3]) + 0.2 * np.random.default_rng(seed).standard_normal((count, 3))
+    rng = np.random.default_rng(seed)
+    return np.array([0.6, -0.4, 0.3]) + 0.2 * rng.standard_normal((count, 3))
 
 
 def test_registered():

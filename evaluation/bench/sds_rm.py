@@ -1,9 +1,10 @@
 """Speed of SDS-RM at the size of an R-LASA shape.
 
-Run ``python -m evaluation.bench.sds_rm`` (``--repeat N``, ``--spec SPEC``):
-fits SDS-RM (``sds-rm`` with its defaults, or another spec such as
-``sds-rm-15``) to 4 demonstrations of 1,000 2x2 samples (seeded curved
-approaches to a goal, the size of an R-LASA shape, no extra needed) and
+Run ``python -m evaluation.bench.sds_rm`` (``--repeat N``, ``--spec SPEC``,
+``--shape NAME``): fits SDS-RM (``sds-rm`` with its defaults, or another
+spec such as ``sds-rm-15``) to 4 demonstrations of 1,000 2x2 samples (seeded
+curved approaches to a goal, the size of an R-LASA shape, no extra needed;
+or the R-LASA shape ``NAME``, which needs the ``lasa`` extra) and
 prints the median wall-clock times (:func:`evaluation.timing.time_call`, one
 call at a time in this process) of ``fit``, of a 1,000-step ``reproduce``
 and of ``reset`` + 1,000 online ``act`` calls. Targets: fit <= 1 s, a
@@ -56,7 +57,9 @@ def synthetic_demos(
     return demos
 
 
-def bench_sds_rm(repeat: int = 11, spec: str = "sds-rm", seed: int = 0) -> pd.DataFrame:
+def bench_sds_rm(
+    repeat: int = 11, spec: str = "sds-rm", seed: int = 0, shape: str | None = None
+) -> pd.DataFrame:
     """Median times of SDS-RM's fit, 1,000-step rollout and 1,000 ``act`` calls.
 
     Parameters
@@ -68,18 +71,26 @@ def bench_sds_rm(repeat: int = 11, spec: str = "sds-rm", seed: int = 0) -> pd.Da
         Method spec (:func:`methods.parse_spec`), ``"sds-rm"`` by default.
     seed : int
         Seed of the synthetic demonstrations and of the method's EM.
+    shape : str, optional
+        An R-LASA shape (:func:`evaluation.datasets.rlasa.load`) instead of
+        the synthetic demonstrations.
 
     Returns
     -------
     pandas.DataFrame
-        One row: ``method``, ``n_demos``, ``n_samples``, ``fit_s_median``,
+        One row: ``method``, ``data``, ``n_demos``, ``n_samples``, ``fit_s_median``,
         ``fit_s_min``, ``fit_s_max``, ``reproduce_s_median``,
         ``reproduce_s_max``, ``act_1000_s_median``.
     """
     name, params = registry.parse_spec(spec)
     if registry.accepts(name, "random_state"):
         params["random_state"] = seed
-    demos = synthetic_demos(seed=seed)
+    if shape is None:
+        demos = synthetic_demos(seed=seed)
+    else:
+        from evaluation.datasets import rlasa
+
+        demos = rlasa.load(shape)
     model = registry.make(name, **params).fit(demos)
     t, start = demos[0].t, demos[0].X[0]
     dt = float(t[1] - t[0])
@@ -93,7 +104,8 @@ def bench_sds_rm(repeat: int = 11, spec: str = "sds-rm", seed: int = 0) -> pd.Da
     rep = time_call(lambda: model.reproduce(t, start=start), repeat=repeat, warmup=1)
     act = time_call(online, repeat=max(3, repeat // 5), warmup=1)
     return pd.DataFrame([{
-        "method": spec, "n_demos": len(demos), "n_samples": demos[0].n_samples,
+        "method": spec, "data": "synthetic" if shape is None else f"R-LASA {shape}",
+        "n_demos": len(demos), "n_samples": demos[0].n_samples,
         "fit_s_median": fit.median, "fit_s_min": fit.min, "fit_s_max": fit.max,
         "reproduce_s_median": rep.median, "reproduce_s_max": rep.max,
         "act_1000_s_median": act.median,
@@ -107,12 +119,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--repeat", type=int, default=11, help="timed repeats (default 11)")
     parser.add_argument("--spec", default="sds-rm", help="method spec (default sds-rm)")
+    parser.add_argument("--shape", help="an R-LASA shape instead of the synthetic data "
+                        "(needs the lasa extra)")
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error(f"--repeat must be >= 1; found {args.repeat}")
-    row = bench_sds_rm(args.repeat, args.spec).iloc[0]
+    row = bench_sds_rm(args.repeat, args.spec, shape=args.shape).iloc[0]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"{args.spec}: {row.n_demos} x {row.n_samples} samples of 2x2, medians over "
+    print(f"{args.spec}, {row.data}: {row.n_demos} x {row.n_samples} samples of 2x2, medians over "
           f"{args.repeat} repeats (1-min load average {load:.2f} on {os.cpu_count()} CPUs)")
     print(f"  fit                  {1e3 * row.fit_s_median:9.1f} ms   (target <= 1000 ms)")
     print(f"  reproduce 1000 steps {1e3 * row.reproduce_s_median:9.2f} ms   (target <= 20 ms)")

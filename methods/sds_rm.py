@@ -127,9 +127,8 @@ class SDSRM(Policy):
         The last ``dense_end`` fraction of each demonstration's samples are
         all training pairs (50 of R-LASA's 1000). A demonstration's final
         approach (the last few percent of its samples, where it drops to the
-        goal) is paired with a base state that
-        barely moves (it keeps 16 % of its start), so the map is steepest
-        there; with every 10th sample only, the GMR smooths the drop and the
+        goal) is paired with a base state that barely moves (it keeps 16 % of
+        its start), so the map is steepest there; with every 10th sample only, the GMR smooths the drop and the
         rollout ends short of the goal (docs/stable-skills.md). 0: every
         ``subsample``-th sample only, as the authors do.
     remainder_decay : float, default 3.0

@@ -56,11 +56,11 @@ class SDSRM(Policy):
     """Stable SPD skill: a GMR diffeomorphism of a linear system at the goal.
 
     Fitting: each demonstration, subsampled every ``subsample`` samples (the
-    last ``dense_end`` fraction of its samples all kept), is expressed in whitened Mandel
-    coordinates :math:`y_i` at the goal and paired with the base-system
-    sample :math:`s_i = e^{-k (t_i - t_0)} y_0` started at its first sample
-    (plus ``rest_pairs`` pairs at rest at the goal); a GMM with ``n_components``
-    full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
+    last ``dense_end`` fraction of its samples all kept), is expressed in
+    whitened Mandel coordinates :math:`y_i` at the goal and paired with the
+    base-system sample :math:`s_i = e^{-k (t_i - t_0)} y_0` started at its
+    first sample (plus ``rest_pairs`` pairs at rest at the goal); a GMM with
+    ``n_components`` full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
     :math:`(s_i, y_i)`, its last component's mean pinned to the goal pair
     :math:`(0, 0)`. The diffeomorphism is the GMR mean shifted to fix the
     origin exactly, :math:`\\phi(x) = \\mathrm{GMR}(x) - \\mathrm{GMR}(0)`
@@ -128,9 +128,10 @@ class SDSRM(Policy):
         all training pairs (50 of R-LASA's 1000). A demonstration's final
         approach (the last few percent of its samples, where it drops to the
         goal) is paired with a base state that barely moves (it keeps 16 % of
-        its start), so the map is steepest there; with every 10th sample only, the GMR smooths the drop and the
-        rollout ends short of the goal (docs/stable-skills.md). 0: every
-        ``subsample``-th sample only, as the authors do.
+        its start), so the map is steepest there; with every 10th sample
+        only, the GMR smooths the drop and the rollout ends short of the goal
+        (docs/stable-skills.md). 0: every ``subsample``-th sample only, as
+        the authors do.
     remainder_decay : float, default 3.0
         :math:`c`: the remainder :math:`r_0` (the start's mismatch with the
         map's image) decays as :math:`e^{-c k t}`. The authors' rollout

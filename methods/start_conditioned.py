@@ -31,11 +31,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods._validation import positive_float
 from methods.base import Policy, as_demonstrations
 from methods.registry import register
 from methods.sds_rm import _tangent, _to_spd
 from spd_envs import Demonstration
+from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
 

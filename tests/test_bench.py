@@ -160,3 +160,17 @@ def test_quick_bench_checks_the_sds_rm_targets(quick):
                          ("SDS-RM rollout, 1000 steps", "reproduce_s_median")):
         assert targets.loc[name, "measured"] == row[column] > 0
         assert targets.loc[name, "met"] == (row[column] <= bench.TARGETS[name][0])
+
+
+def test_sds_rm_benchmark_entry_point(capsys):
+    from evaluation.bench import sds_rm
+
+    with pytest.raises(SystemExit) as exit_:
+        sds_rm.main(["--help"])
+    assert exit_.value.code == 0
+    assert "usage: python -m evaluation.bench.sds_rm" in capsys.readouterr().out
+    assert sds_rm.main(["--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "sds-rm, synthetic: 4 x 1000 samples" in out and "target <= 20 ms" in out
+    a, b = sds_rm.synthetic_demos(seed=3), sds_rm.synthetic_demos(seed=3)
+    assert all(np.array_equal(x.X, y.X) for x, y in zip(a, b))

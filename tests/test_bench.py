@@ -25,6 +25,8 @@ COLUMNS = {
     "bench_vector_env": ["num_envs", "vector_steps_per_s", "sync_steps_per_s", "speedup"],
     "bench_memory": ["case", "peak_rss_mib", "rss_before_case_mib", "tracemalloc_peak_mib",
                      "rss_source"],
+    "bench_sds_rm": ["method", "n_demos", "n_samples", "fit_s_median", "reproduce_s_median",
+                     "act_1000_s_median"],
     "bench_machine": ["item", "value"],
 }
 
@@ -171,3 +173,28 @@ def test_method_benchmarks_print_their_figures(capsys):
     out = bench_methods.benchmark_dmp(repeats=1, batch=3)
     assert out["error_mean"] <= 1e-4 and out["switch_end_distance"] <= 1e-3
     assert "target <= 2 ms" in capsys.readouterr().out
+
+
+def test_quick_bench_checks_the_sds_rm_targets(quick):
+    tables, _ = quick
+    row = tables["bench_sds_rm"].iloc[0]
+    assert (row["method"], row["n_demos"], row["n_samples"]) == ("sds-rm", 4, 1000)
+    targets = tables["bench_targets"].set_index("target")
+    for name, column in (("SDS-RM fit, 4 x 1000 samples 2x2", "fit_s_median"),
+                         ("SDS-RM rollout, 1000 steps", "reproduce_s_median")):
+        assert targets.loc[name, "measured"] == row[column] > 0
+        assert targets.loc[name, "met"] == (row[column] <= bench.TARGETS[name][0])
+
+
+def test_sds_rm_benchmark_entry_point(capsys):
+    from evaluation.bench import sds_rm
+
+    with pytest.raises(SystemExit) as exit_:
+        sds_rm.main(["--help"])
+    assert exit_.value.code == 0
+    assert "usage: python -m evaluation.bench.sds_rm" in capsys.readouterr().out
+    assert sds_rm.main(["--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "sds-rm, synthetic: 4 x 1000 samples" in out and "target <= 20 ms" in out
+    a, b = sds_rm.synthetic_demos(seed=3), sds_rm.synthetic_demos(seed=3)
+    assert all(np.array_equal(x.X, y.X) for x, y in zip(a, b))

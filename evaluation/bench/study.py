@@ -25,7 +25,9 @@ min and max over repeats):
    and the imports) before and after the case, and the peak of the memory
    allocated during the case as traced by :mod:`tracemalloc` (numpy reports its
    array buffers to it), in a second, traced run of the same case;
-5. the machine: cores, CPU model, numpy and its BLAS, and the load average,
+5. with an ``sds-rm`` spec among the methods, SDS-RM's fit and 1,000-step
+   rollout at the size of an R-LASA shape (:mod:`evaluation.bench.sds_rm`);
+6. the machine: cores, CPU model, numpy and its BLAS, and the load average,
    since other processes running meanwhile slow every figure down.
 
 The speed targets (medians on a 2-core machine, :data:`TARGETS`; times are upper
@@ -97,6 +99,8 @@ TARGETS: dict[str, tuple[float, str]] = {
     "Log-Euclidean DMP fit, 400 samples 2x2": (2e-3, "s"),
     "Log-Euclidean DMP reproduction, 400 steps": (5e-3, "s"),
     "vectorized environment, 256 envs, steps/s over sync": (30.0, "x"),
+    "SDS-RM fit, 4 x 1000 samples 2x2": (1.0, "s"),
+    "SDS-RM rollout, 1000 steps": (20e-3, "s"),
 }
 
 #: Units of targets that are lower bounds (a speed-up), not upper bounds (a time).
@@ -491,6 +495,7 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
     env = tables["bench_env"].set_index("case")
     vector = tables["bench_vector_env"].set_index("num_envs")
     n_vec = 256 if 256 in vector.index else (int(vector.index.max()) if len(vector) else 256)
+    sds = tables.get("bench_sds_rm", pd.DataFrame({"method": []})).set_index("method")
     gmr = "gmr-10" if "gmr-10" in meth.index else f"gmr-{max(cfg.states)}"
     b = 1000 if 1000 in batch.index else (int(batch.index.max()) if len(batch) else 1000)
     t, steps = cfg.base_samples, cfg.env_steps
@@ -512,6 +517,10 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
             (f"raw 2-DoF, {steps}-step episodes", at(env, "raw 2-DoF", "step_s_median")),
         "vectorized environment, 256 envs, steps/s over sync":
             (f"vector_entry_point / sync, N={n_vec}", at(vector, n_vec, "speedup")),
+        "SDS-RM fit, 4 x 1000 samples 2x2":
+            ("sds-rm fit, 4 x 1000 samples, m=2", at(sds, "sds-rm", "fit_s_median")),
+        "SDS-RM rollout, 1000 steps":
+            ("sds-rm reproduce, 1000 steps", at(sds, "sds-rm", "reproduce_s_median")),
     }
     for spec, name in (("euclidean-dmp", "Euclidean DMP"), ("cholesky-dmp", "Cholesky DMP"),
                        ("log-euclidean-dmp", "Log-Euclidean DMP")):
@@ -600,6 +609,9 @@ NOTES: dict[str, str] = {
     "set size after the case (VmHWM of /proc/self/status, else getrusage ru_maxrss; includes "
     "the interpreter and imports); rss_before_case: the same after set-up; tracemalloc_peak: "
     "peak of the allocations traced by tracemalloc during a second, traced run of the case.",
+    "bench_sds_rm": "SDS-RM (defaults) at the size of an R-LASA shape: 4 synthetic "
+    "demonstrations of 1000 samples of 2x2 (evaluation.bench.sds_rm); seconds, medians; "
+    "act_1000: reset + 1000 online act calls.",
     "bench_targets": "Speed targets (medians, 2-core machine); met is empty for a target "
     "whose method was not run.",
     "bench_machine": "Load average: other processes running meanwhile slow every figure.",
@@ -715,7 +727,7 @@ def run_bench(
         ``bench_targets``, ``bench_methods``, ``bench_table_one``,
         ``bench_scaling_T``, ``bench_scaling_m``, ``bench_scaling_B``,
         ``bench_slopes``, ``bench_env``, ``bench_vector_env``, ``bench_memory``,
-        ``bench_machine``.
+        ``bench_sds_rm`` (when an ``sds-rm`` spec is among the methods), ``bench_machine``.
     """
     cfg = config or (BenchConfig.quick() if quick else BenchConfig())
     specs = check_methods(methods, default_methods(cfg))
@@ -734,6 +746,11 @@ def run_bench(
     tables["bench_env"] = _env_table(cfg, say)
     tables["bench_vector_env"] = _vector_env_table(cfg, say)
     tables["bench_memory"] = _memory_table(specs, cfg, say)
+    if "sds-rm" in {registry.parse_spec(s)[0] for s in specs}:
+        say("sds-rm: 4 x 1000 samples")
+        from evaluation.bench.sds_rm import bench_sds_rm  # its module is also a script
+
+        tables["bench_sds_rm"] = bench_sds_rm(repeat=max(cfg.min_repeat, cfg.repeat // 3))
     machine = machine_table()
     load = machine_before["item"] == "load_average_1_5_15_min"
     if load.any():

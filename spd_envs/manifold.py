@@ -519,37 +519,73 @@ def powm(x: ArrayLike, p: float) -> NDArray[np.float64]:
 # ---------------------------------------------------------------------------
 
 
+#: Whitened matrices of larger condition number are decomposed from an SVD of a
+#: factor instead of ``eigh``: ``eigh`` gets their smallest eigenvalue only to about
+#: ``eps * cond`` relative (1e-4 at cond 1e12, far samples of a weighted mean), the
+#: SVD of the factor to about ``eps * sqrt(cond)``.
+_EIGH_MAX_COND = 1e4
+
+
+def _whitened_factor(
+    inv_root: NDArray[np.float64],
+    point: NDArray[np.float64],
+    point_factor: NDArray[np.float64] | None,
+    name: str,
+) -> NDArray[np.float64]:
+    """:math:`C = B^{-1/2} R` with :math:`R R^T = P` (``R = P^{1/2}`` unless given)."""
+    if point_factor is None:
+        point_factor = _apply(point, np.sqrt, name=name)
+    return inv_root @ point_factor
+
+
+def _factor_eigh(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eigenvalues (ascending) and eigenvectors of :math:`C C^T` from the SVD of ``C``."""
+    u, sigma, _ = np.linalg.svd(c)
+    return (sigma**2)[..., ::-1], u[..., ::-1]
+
+
 def _whitened_apply(
     inv_root: NDArray[np.float64],
     det_base: _spd2.Det | None,
     point: NDArray[np.float64],
     fns: tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], ...],
     name: str,
-    root_point: NDArray[np.float64] | None = None,
+    point_factor: NDArray[np.float64] | None = None,
 ) -> list[NDArray[np.float64]]:
     """Spectral functions of :math:`M = B^{-1/2} P B^{-1/2}` for SPD ``B``, ``P``.
 
     ``M`` is SPD, but for ill-conditioned pairs its rounded entries need not
-    be. The 2x2 closed form takes ``det M = det P / det B`` from the inputs;
-    for ``m >= 3`` the matrices whose ``eigh`` finds an eigenvalue ``<= 0`` are
-    redone from the SVD of :math:`C = B^{-1/2} P^{1/2}` (:math:`M = C C^T`,
-    so the eigenvalues are the squared singular values, never negative, with
-    half the relative error).
+    be, and ``eigh`` of them resolves the small eigenvalues only to
+    ``eps * cond(M)`` relative. The 2x2 closed form takes
+    ``det M = det P / det B`` from the inputs. For ``m >= 3`` the matrices of
+    condition number above ``1e4`` (or with an eigenvalue ``<= 0``) are redone
+    from the SVD of :math:`C = B^{-1/2} R`, :math:`R R^T = P`
+    (:math:`M = C C^T`: the eigenvalues are the squared singular values,
+    never negative, with relative error ``eps * cond(C) = eps * sqrt(cond M)``).
+    ``point_factor`` is ``R`` (``P^{1/2}`` is computed where needed if None);
+    with it, ``M`` is formed as :math:`C C^T` too.
     """
     m = point.shape[-1]
-    whitened, det = _whiten(inv_root, point, det_base)
     if m == 2:
+        whitened, det = _whiten(inv_root, point, det_base)
         return _apply_many(whitened, fns, name=name, det=det)
+    if point_factor is None:
+        c = None
+        whitened = _congruence(inv_root, point)
+    else:
+        c = _whitened_factor(inv_root, point, point_factor, name)
+        whitened = _congruence(c, np.eye(m))
     w, v = np.linalg.eigh(whitened)
-    bad = w[..., 0] <= 0
+    bad = w[..., 0] <= w[..., -1] / _EIGH_MAX_COND
     if np.any(bad):
-        if root_point is None:
-            root_point = _apply(point, np.sqrt, name=name)
-        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ np.broadcast_to(
-            root_point, whitened.shape
-        )[bad]
-        u, sigma, _ = np.linalg.svd(c)
-        w[bad], v[bad] = (sigma**2)[..., ::-1], u[..., ::-1]
+        if c is None:
+            shape = whitened.shape
+            c_bad = _whitened_factor(
+                np.broadcast_to(inv_root, shape)[bad], np.broadcast_to(point, shape)[bad], None, name
+            )
+        else:
+            c_bad = c[bad]
+        w[bad], v[bad] = _factor_eigh(c_bad)
         _raise_not_pd(name, w, whitened.shape[:-2])
     return [_from_eig(fn(w), v) for fn in fns]
 
@@ -563,10 +599,11 @@ def _whitened_eigvalsh(
     """Eigenvalues of :math:`B^{-1/2} P B^{-1/2}` as in :func:`_whitened_apply`."""
     whitened, det = _whiten(inv_root, point, det_base)
     w = _eigvalsh(whitened, det)
-    bad = w[..., 0] <= 0
+    bad = w[..., 0] <= w[..., -1] / _EIGH_MAX_COND
     if point.shape[-1] != 2 and np.any(bad):
-        c = np.broadcast_to(inv_root, whitened.shape)[bad] @ _apply(
-            np.broadcast_to(point, whitened.shape)[bad], np.sqrt, name=name
+        shape = whitened.shape
+        c = _whitened_factor(
+            np.broadcast_to(inv_root, shape)[bad], np.broadcast_to(point, shape)[bad], None, name
         )
         w[bad] = np.sort(np.linalg.svd(c, compute_uv=False) ** 2, axis=-1)
     _raise_not_pd(name, w, whitened.shape[:-2])
@@ -1052,20 +1089,22 @@ _SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
 
 def _frechet_terms(
     x: NDArray[np.float64],
+    root_x: NDArray[np.float64] | None,
     w: NDArray[np.float64],
     factor: NDArray[np.float64],
     log_det: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The step ``J`` and the cost of :func:`frechet_mean` at :math:`M = F F^T`.
 
-    ``factor`` is ``F`` and ``log_det`` is :math:`\\log\\det F`. Whitening by
-    ``F`` instead of :math:`M^{1/2}` rotates ``J`` (:math:`F = M^{1/2} Q`,
-    ``Q`` orthogonal) but changes neither its norm nor the cost, and the iterate
-    stays positive definite by construction however ill-conditioned it is.
+    ``factor`` is ``F``, ``log_det`` is :math:`\\log\\det F` and ``root_x`` the
+    square roots of the samples (for ``m >= 3``). Whitening by ``F`` instead of
+    :math:`M^{1/2}` rotates ``J`` (:math:`F = M^{1/2} Q`, ``Q`` orthogonal) but
+    changes neither its norm nor the cost, and the iterate stays positive
+    definite by construction however ill-conditioned it is.
     """
     inv_f = np.linalg.inv(factor)[:, None]
     det = _spd2.det_from_log(2.0 * log_det[:, None]) if x.shape[-1] == 2 else None
-    (logs,) = _whitened_apply(inv_f, det, x[None], (np.log,), "x")
+    (logs,) = _whitened_apply(inv_f, det, x[None], (np.log,), "x", point_factor=root_x)
     step = np.einsum("kn,knij->kij", w, logs)
     cost = np.einsum("kn,kn->k", w, np.sum(logs * logs, axis=(-2, -1)))
     return step, cost
@@ -1152,10 +1191,12 @@ def frechet_mean(
 
     batch = w.shape[:-1]
     w = w.reshape(-1, n)
-    mean_log = np.einsum("kn,nij->kij", w, _apply(x, np.log))
+    log_x, root_x = _apply_many(x, (np.log, np.sqrt))
+    root_x = None if m == 2 else root_x
+    mean_log = np.einsum("kn,nij->kij", w, log_x)
     factor = _apply(0.5 * mean_log, np.exp, positive=False)
     log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
-    step, cost = _frechet_terms(x, w, factor, log_det)
+    step, cost = _frechet_terms(x, root_x, w, factor, log_det)
     gnorm = np.linalg.norm(step, axis=(-2, -1))
     t = np.ones(w.shape[0])
     done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
@@ -1167,7 +1208,7 @@ def frechet_mean(
         half = 0.5 * t[k, None, None] * step[k]
         t_factor = factor[k] @ _apply(half, np.exp, positive=False)
         t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
-        t_step, t_cost = _frechet_terms(x, w[k], t_factor, t_log_det)
+        t_step, t_cost = _frechet_terms(x, root_x, w[k], t_factor, t_log_det)
         t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
         # Near the mean f is flat to its round-off (which grows with the
         # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):

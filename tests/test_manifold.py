@@ -297,15 +297,49 @@ def test_frechet_mean_many_weight_rows_in_one_call():
         np.testing.assert_allclose(means[k], mf.frechet_mean(x, weights[k]), rtol=1e-9)
 
 
+def _whitened_svd(low, points):
+    """``U, s`` with ``L^-1 R = U diag(s) V^T`` for ``low`` = L and R R^T = ``points``.
+
+    ``s**2`` and ``U`` are the eigenpairs of the whitened ``L^-1 X L^-T``, resolved from
+    Cholesky factors to ~eps sqrt(cond) relative; ``scipy.linalg.eigh(X, base)`` forms the
+    whitened matrix and resolves its small eigenvalues only to ~eps cond (1e-4 at cond 1e12).
+    """
+    c = np.linalg.solve(low, np.linalg.cholesky(points))
+    u, s, _ = np.linalg.svd(c)
+    return u, s
+
+
 def _independent_gradient(x, w, mean):
-    """||sum_i w_i logm(M^-1/2 X_i M^-1/2)||_F by scipy's generalized eigh (X_i, M)."""
-    root = scipy.linalg.sqrtm(mean).real
-    total = np.zeros_like(mean)
-    for wi, xi in zip(w, x):
-        lam, v = scipy.linalg.eigh(xi, mean)  # v^T M v = I, so root @ v is orthogonal
-        u = root @ v
-        total += wi * (u * np.log(lam)) @ u.T
-    return np.linalg.norm(total)
+    """||sum_i w_i logm(L^-1 X_i L^-T)||_F with L L^T = mean, by Cholesky factors and SVDs."""
+    u, s = _whitened_svd(np.linalg.cholesky(mean), x)
+    return np.linalg.norm(np.einsum("n,nij,nj,nkj->ik", w, u, 2.0 * np.log(s), u))
+
+
+def _two_sample_mean(a, b, t):
+    """The weighted mean of two, the geodesic point A #_t B = L U diag(s^2t) U^T L^T."""
+    low = np.linalg.cholesky(a)
+    u, s = _whitened_svd(low, b)
+    f = (low @ u) * s**t
+    return f @ f.T
+
+
+def _draw_weights(kind, n, rng):
+    if kind == "none":
+        return np.full(n, 1.0 / n)
+    if kind == "uniform":
+        w = rng.uniform(0.1, 1.0, n)
+        return w / w.sum()
+    # skewed: a few samples carry nearly all the weight, far ones 1e-4 or less
+    return rng.dirichlet(0.2 * np.ones(n))
+
+
+def _assert_converged(x, w, mean, info):
+    assert info.converged
+    tol = 1e-10 * max(1.0, float(info.rms_distance))
+    assert info.grad_norm <= tol
+    # the float64 rounding of M = F F^T alone moves the gradient by ~eps cond(M)
+    assert _independent_gradient(x, w, mean) <= 10 * tol
+    return tol
 
 
 def test_frechet_mean_reproducer_converges_where_the_unit_step_diverged():
@@ -319,28 +353,48 @@ def test_frechet_mean_reproducer_converges_where_the_unit_step_diverged():
 
 @given(
     st.sampled_from(SIZES),
-    st.sampled_from([1.0, 1e2, 1e4, 1e6]),
-    st.sampled_from([2, 7, 40, 1000]),
-    st.booleans(),
+    st.sampled_from([1e6, 1e4, 1e2, 1.0]),
+    st.sampled_from([2, 3, 7, 40, 1000]),
+    st.sampled_from(["dirichlet", "uniform", "none"]),
     st.integers(0, 2**31 - 1),
 )
-@settings(max_examples=12)
-def test_frechet_mean_converges_and_agrees_with_pyriemann(m, cond, n, weighted, seed):
+@settings(max_examples=40)
+def test_frechet_mean_converges_and_agrees_with_pyriemann(m, cond, n, weights, seed):
     rng = np.random.default_rng(seed)
     x = mf.random_spd(m, n, rng=rng, cond=cond)
-    w = rng.uniform(0.1, 1.0, n) if weighted else np.ones(n)
-    w = w / w.sum()
+    w = _draw_weights(weights, n, rng)
     mean, info = mf.frechet_mean(x, w, return_info=True)
-    assert info.converged
-    tol = 1e-10 * max(1.0, float(info.rms_distance))
-    assert info.grad_norm <= tol
-    assert _independent_gradient(x, w, mean) <= 10 * tol
+    tol = _assert_converged(x, w, mean, info)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        reference = mean_riemann(x, tol=1e-13, maxiter=300, sample_weight=w)
-    # pyRiemann stops when its step size decays too; compare only where it converged
+        reference = mean_riemann(x, tol=0.1 * tol, maxiter=200, sample_weight=w)
+    # pyRiemann stops when its step size decays, and eigh of its whitened samples
+    # limits its accuracy on skewed weights: compare only where it truly converged
     if _independent_gradient(x, w, reference) <= tol:
         assert mf.affine_invariant(mean, reference) < 1e-8
+    if n == 2:
+        assert mf.affine_invariant(mean, _two_sample_mean(x[0], x[1], w[1])) < 1e-9
+
+
+# (m, n, seed) of Dirichlet(0.2) weights on cond-1e6 samples that never converged
+# when eigh of the whitened samples (cond up to 1e12) set the accuracy: the cost
+# was then noisy to ~1e-6 relative, every line-search step was refused, and the
+# mean stopped up to 1e-3 away
+SKEWED_FAILURES = [
+    (3, 2, 20), (3, 2, 26), (6, 2, 6), (6, 2, 20), (3, 3, 22), (3, 3, 10),
+    (3, 4, 2), (3, 5, 8), (6, 4, 18), (6, 5, 18),
+]
+
+
+@pytest.mark.parametrize("m, n, seed", SKEWED_FAILURES)
+def test_frechet_mean_converges_on_skewed_weights_and_ill_conditioned_samples(m, n, seed):
+    rng = np.random.default_rng(seed)
+    x = mf.random_spd(m, n, rng=rng, cond=1e6)
+    w = rng.dirichlet(0.2 * np.ones(n))
+    mean, info = mf.frechet_mean(x, w, return_info=True)
+    _assert_converged(x, w, mean, info)
+    if n == 2:
+        assert mf.affine_invariant(mean, _two_sample_mean(x[0], x[1], w[1])) < 1e-9
 
 
 def test_frechet_mean_batched_weights_match_one_call_per_row():

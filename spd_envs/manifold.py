@@ -527,15 +527,12 @@ _EIGH_MAX_COND = 1e4
 
 
 def _whitened_factor(
-    inv_root: NDArray[np.float64],
-    point: NDArray[np.float64],
-    point_factor: NDArray[np.float64] | None,
-    name: str,
+    inv_root: NDArray[np.float64], point: NDArray[np.float64], bad: NDArray[np.bool_], name: str
 ) -> NDArray[np.float64]:
-    """:math:`C = B^{-1/2} R` with :math:`R R^T = P` (``R = P^{1/2}`` unless given)."""
-    if point_factor is None:
-        point_factor = _apply(point, np.sqrt, name=name)
-    return inv_root @ point_factor
+    """:math:`C = B^{-1/2} P^{1/2}` of the pairs selected by ``bad`` (broadcast first)."""
+    shape = bad.shape + point.shape[-2:]
+    point = np.broadcast_to(point, shape)[bad]
+    return np.broadcast_to(inv_root, shape)[bad] @ _apply(point, np.sqrt, name=name)
 
 
 def _factor_eigh(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -570,21 +567,14 @@ def _whitened_apply(
         whitened, det = _whiten(inv_root, point, det_base)
         return _apply_many(whitened, fns, name=name, det=det)
     if point_factor is None:
-        c = None
         whitened = _congruence(inv_root, point)
     else:
-        c = _whitened_factor(inv_root, point, point_factor, name)
+        c = inv_root @ point_factor
         whitened = _congruence(c, np.eye(m))
     w, v = np.linalg.eigh(whitened)
     bad = w[..., 0] <= w[..., -1] / _EIGH_MAX_COND
     if np.any(bad):
-        if c is None:
-            shape = whitened.shape
-            c_bad = _whitened_factor(
-                np.broadcast_to(inv_root, shape)[bad], np.broadcast_to(point, shape)[bad], None, name
-            )
-        else:
-            c_bad = c[bad]
+        c_bad = c[bad] if point_factor is not None else _whitened_factor(inv_root, point, bad, name)
         w[bad], v[bad] = _factor_eigh(c_bad)
         _raise_not_pd(name, w, whitened.shape[:-2])
     return [_from_eig(fn(w), v) for fn in fns]
@@ -601,10 +591,7 @@ def _whitened_eigvalsh(
     w = _eigvalsh(whitened, det)
     bad = w[..., 0] <= w[..., -1] / _EIGH_MAX_COND
     if point.shape[-1] != 2 and np.any(bad):
-        shape = whitened.shape
-        c = _whitened_factor(
-            np.broadcast_to(inv_root, shape)[bad], np.broadcast_to(point, shape)[bad], None, name
-        )
+        c = _whitened_factor(inv_root, point, bad, name)
         w[bad] = np.sort(np.linalg.svd(c, compute_uv=False) ** 2, axis=-1)
     _raise_not_pd(name, w, whitened.shape[:-2])
     return w
@@ -1000,6 +987,12 @@ def affine_invariant(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     :math:`2^{-a} A` and :math:`2^{-b} B` (exact rescalings) and shifted by
     :math:`(b - a) \\log 2` in the logarithm, so the distance stays finite
     for any finite SPD pair (``d(1e-300 I, 1e300 I)`` is 1953.8 for 2x2).
+    For ``m >= 3``, when :math:`A^{-1/2} B A^{-1/2}` has a condition number
+    above ``1e4`` its eigenvalues are the squared singular values of
+    :math:`A^{-1/2} B^{1/2}`, accurate to about ``eps * sqrt(cond)`` relative
+    (``eigh`` of the whitened matrix, as :func:`scipy.linalg.eigh` of the pair,
+    only to ``eps * cond``): at condition number ``1e6`` of both inputs the
+    distance is accurate, and symmetric, to about ``1e-11`` relative.
 
     Parameters
     ----------
@@ -1128,14 +1121,26 @@ def frechet_mean(
               M \\leftarrow M^{1/2} \\mathrm{expm}(t J) M^{1/2},
 
     where :math:`-2 M^{1/2} J M^{1/2}` is the Riemannian gradient of ``f``.
-    The step ``t`` starts at 1 (the plain Gauss-Newton step) and is halved
-    until the Armijo condition :math:`f(M_t) \\le f(M) - 2 \\cdot 10^{-4}\\, t
-    \\|J\\|_F^2` holds (up to the round-off of ``f``); after an accepted step
-    it doubles again, up to 1. The unit step alone diverges on spread
-    samples; with the line search ``f`` decreases at every accepted step.
+    The step ``t`` starts at 1 (the plain Gauss-Newton step). A trial step is
+    accepted when the Armijo condition :math:`f(M_t) \\le f(M) - 2 \\cdot
+    10^{-4}\\, t \\|J\\|_F^2` holds or, within :math:`\\sqrt{\\epsilon}\\, f`
+    of ``f`` (where ``f`` is flat to its round-off), when
+    :math:`\\|J_t\\|_F < \\|J\\|_F`. The next trial step zeroes the secant
+    model :math:`J_t \\approx (1 - t h) J` along the step: at most 1 after an
+    accepted step, in ``[t/10, t/2]`` after a refused one. The unit step alone
+    diverges on spread samples; with the line search no accepted step
+    increases ``f`` beyond its round-off.
     Iterations stop when :math:`\\|J\\|_F \\le \\mathrm{tol}\\,
     \\max(1, \\sqrt{f(M)})`, a tolerance relative to the root-mean-square
     distance of the samples (see "Fréchet mean" in docs/conventions.md).
+
+    ``J`` and ``f`` are needed to ``1e-10`` however far a lightly weighted
+    sample lies: its whitened matrix :math:`F^{-1} X_i F^{-T}` may have a
+    condition number of ``1e12`` (samples and mean at ``1e6``), whose smallest
+    eigenvalue ``eigh`` resolves only to ``1e-4``. Such matrices are decomposed
+    from the SVD of :math:`F^{-1} X_i^{1/2}` instead (see
+    :func:`affine_invariant`), so the line search and the stopping test see
+    ``f`` and ``J``, not their round-off.
 
     Parameters
     ----------

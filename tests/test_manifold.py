@@ -631,6 +631,35 @@ def test_2x2_affine_invariant_distance_matches_generalized_eigenvalues(seed, con
     assert mf.affine_invariant(a, b) == pytest.approx(_exact_2x2_distance(a, b), rel=1e-12)
 
 
+def _reference_distance(a, b):
+    """d_AI from the singular values of L_a^-1 L_b (Cholesky factors; s**2 = eig(a^-1 b))."""
+    _, s = _whitened_svd(np.linalg.cholesky(a), b)
+    return np.sqrt(np.sum((2.0 * np.log(s)) ** 2, axis=-1))
+
+
+def test_affine_invariant_reproducer_is_symmetric_at_cond_1e6():
+    a, b = mf.random_spd(3, 2, rng=4, cond=1e6)  # d(a, b) was 18.749814, d(b, a) 18.749839
+    d_ab, d_ba = float(mf.affine_invariant(a, b)), float(mf.affine_invariant(b, a))
+    assert d_ab == pytest.approx(d_ba, rel=1e-9)
+    assert d_ab == pytest.approx(_reference_distance(a, b), rel=1e-9)
+    # scipy's generalized eigh forms the whitened matrix: ~1e-8 relative here
+    lam = scipy.linalg.eigh(a, b, eigvals_only=True)
+    assert d_ab == pytest.approx(np.sqrt(np.sum(np.log(lam) ** 2)), rel=1e-7)
+
+
+@given(st.sampled_from(SIZES), st.sampled_from([1e6, 1e3, 10.0]), st.integers(0, 2**31 - 1))
+@settings(max_examples=30)
+def test_affine_invariant_is_symmetric_and_matches_generalized_eigenvalues(m, cond, seed):
+    rng = np.random.default_rng(seed)
+    a, b = mf.random_spd(m, 2, rng=rng, cond=cond)
+    d_ab, d_ba = float(mf.affine_invariant(a, b)), float(mf.affine_invariant(b, a))
+    assert d_ab == pytest.approx(d_ba, rel=1e-9)
+    assert d_ab == pytest.approx(_reference_distance(a, b), rel=1e-9)
+    if cond <= 1e3:  # where forming the whitened matrix, as scipy does, loses nothing
+        lam = scipy.linalg.eigh(a, b, eigvals_only=True)
+        assert d_ab == pytest.approx(np.sqrt(np.sum(np.log(lam) ** 2)), rel=1e-11)
+
+
 # --------------------------------------------------------------------------- overflow
 
 

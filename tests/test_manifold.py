@@ -660,6 +660,17 @@ def test_affine_invariant_is_symmetric_and_matches_generalized_eigenvalues(m, co
         assert d_ab == pytest.approx(np.sqrt(np.sum(np.log(lam) ** 2)), rel=1e-11)
 
 
+@given(st.sampled_from(SIZES), st.integers(0, 2**31 - 1))
+@settings(max_examples=20)
+def test_log_map_of_an_ill_conditioned_pair_matches_the_cholesky_svd_reference(m, seed):
+    a, b = mf.random_spd(m, 2, rng=np.random.default_rng(seed), cond=1e6)
+    low = np.linalg.cholesky(a)  # Log_A(B) = L logm(L^-1 B L^-T) L^T for any L L^T = A
+    u, s = _whitened_svd(low, b)
+    reference = low @ (u * (2.0 * np.log(s))) @ u.T @ low.T
+    error = np.linalg.norm(mf.log_map(a, b) - reference) / np.linalg.norm(reference)
+    assert error < 1e-9
+
+
 # --------------------------------------------------------------------------- overflow
 
 

@@ -51,6 +51,17 @@ class ForceProfile:
         """
         raise NotImplementedError
 
+    def sample_many(
+        self, rngs: list[np.random.Generator], times: NDArray[np.float64], dim: int
+    ) -> NDArray[np.float64]:
+        """:meth:`sample` for several episodes, one generator each: shape ``(K, T, dim)``.
+
+        Each episode draws from its own generator exactly as :meth:`sample` does, so a
+        vectorized environment gets the forces of its single environments.
+        """
+        return np.stack([np.asarray(self.sample(r, times, dim), dtype=np.float64)
+                         for r in rngs])
+
     def validate(self, dim: int, n_times: int) -> None:
         """Raise ``ValueError`` if the profile cannot serve ``dim`` DoF and ``n_times`` instants."""
 
@@ -107,12 +118,21 @@ class SmoothRandomForce(ForceProfile):
     def sample(
         self, rng: np.random.Generator, times: NDArray[np.float64], dim: int
     ) -> NDArray[np.float64]:
+        return self.sample_many([rng], times, dim)[0]
+
+    def sample_many(
+        self, rngs: list[np.random.Generator], times: NDArray[np.float64], dim: int
+    ) -> NDArray[np.float64]:
         j = int(self.n_components)
-        coef = rng.normal(0.0, math.sqrt(2.0 / j), (dim, j))
-        freq = rng.uniform(self.min_frequency, self.max_frequency, (dim, j))
-        phase = rng.uniform(0.0, 2.0 * math.pi, (dim, j))
-        arg = 2.0 * math.pi * freq[None] * times[:, None, None] + phase[None]
-        return self.amplitude * np.einsum("tdj,dj->td", np.sin(arg), coef)
+        draws = [
+            (r.normal(0.0, math.sqrt(2.0 / j), (dim, j)),
+             r.uniform(self.min_frequency, self.max_frequency, (dim, j)),
+             r.uniform(0.0, 2.0 * math.pi, (dim, j)))
+            for r in rngs
+        ]
+        coef, freq, phase = (np.stack(d) for d in zip(*draws))  # (K, dim, j) each
+        arg = 2.0 * math.pi * freq[:, None] * times[None, :, None, None] + phase[:, None]
+        return self.amplitude * np.einsum("ktdj,kdj->ktd", np.sin(arg), coef)
 
 
 class PulseForce(ForceProfile):

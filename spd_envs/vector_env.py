@@ -283,15 +283,19 @@ class MassSpringDamperVectorEnv(VectorEnv):
         for i, s in zip(index, seeds):
             if s is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(s)
+        if len(index):
             forces = np.asarray(
-                proto.force.sample(self._rngs[i], proto.times, m), dtype=np.float64
+                proto.force.sample_many([self._rngs[i] for i in index], proto.times, m),
+                dtype=np.float64,
             )
-            if forces.shape != (self.horizon + 1, m) or not np.all(np.isfinite(forces)):
+            if forces.shape != (len(index), self.horizon + 1, m) or not np.all(
+                np.isfinite(forces)
+            ):
                 raise ValueError(
                     f"force profile {proto.force!r} must give finite forces of shape "
-                    f"({self.horizon + 1}, {m}); found shape {forces.shape}"
+                    f"({self.horizon + 1}, {m}) per episode; found shape {forces.shape[1:]}"
                 )
-            self._forces[i] = forces
+            self._forces[index] = forces
         self._steps[index] = 0
         self._has_previous[index] = False
         self._cost_previous[index] = proto.initial_stiffness

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
 from methods import _sds_numerics as nx
+from methods._dmp_common import check_matrix, parse_switch
 from methods.base import Policy, as_demonstrations
 from methods.registry import register
 from spd_envs import Demonstration
@@ -477,16 +478,7 @@ class SDSRM(Policy):
     # ------------------------------------------------------------------ helpers
 
     def _spd(self, value: ArrayLike, name: str, *, batch: bool = False) -> NDArray[np.float64]:
-        shape = np.shape(value)
-        m = self._m
-        ok = shape[-2:] == (m, m) and (len(shape) == 2 or (batch and len(shape) == 3))
-        if not ok:
-            expected = f"({m}, {m}) or (B, {m}, {m})" if batch else f"({m}, {m})"
-            raise ValueError(
-                f"{name} must have shape {expected}, matching the {m}x{m} demonstrations; "
-                f"found shape {shape}"
-            )
-        return check_spd(value, name)
+        return check_matrix(value, name, self._m, batch=batch)
 
     def _goal_roots(
         self, goal: ArrayLike | None, name: str
@@ -567,20 +559,13 @@ class SDSRM(Policy):
         return np.concatenate([first, second])
 
     def _parse_switch(self, goal_switch: Any) -> tuple[float, NDArray[np.float64]]:
-        try:
-            t_switch, new_goal = goal_switch
-        except (TypeError, ValueError):
+        t_switch, new_goal = parse_switch(goal_switch, self._m)
+        if new_goal.ndim != 2:  # one rollout follows one attractor
             raise ValueError(
-                "goal_switch must be a pair (t_switch, new_goal); found "
-                f"{type(goal_switch).__name__}"
-            ) from None
-        try:
-            t_switch = float(t_switch)
-        except (TypeError, ValueError):
-            t_switch = float("nan")
-        if not math.isfinite(t_switch):
-            raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
-        return t_switch, self._spd(new_goal, "goal_switch[1] (new_goal)")
+                f"goal_switch[1] (new_goal) must have shape ({self._m}, {self._m}); "
+                f"found shape {new_goal.shape}"
+            )
+        return t_switch, new_goal
 
     # ------------------------------------------------------------------ online
 

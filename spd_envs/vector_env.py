@@ -118,25 +118,33 @@ def _underdamped(
     return decay * np.cos(x), decay * ratio
 
 
+def _split_modes(coefficients: tuple[NDArray[np.float64], ...]) -> tuple[NDArray[np.float64], ...]:
+    """Contiguous per-mode columns ``(p11[:, 0], p11[:, 1], p12[:, 0], ...)`` (2x2 modes)."""
+    return tuple(np.ascontiguousarray(c[:, j]) for c in coefficients for j in (0, 1))
+
+
 def _modal2(
     cs: NDArray[np.float64],
     sn: NDArray[np.float64],
     e: NDArray[np.float64],
     vel: NDArray[np.float64],
     u: NDArray[np.float64],
-    coefficients: tuple[NDArray[np.float64], ...],
+    modes: tuple[NDArray[np.float64], ...],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The modal step of 2x2 stiffness matrices, mode by mode on component arrays."""
-    p11, p12, p21, p22, ge, gv = (c.T for c in coefficients)
+    """The modal step of 2x2 stiffness matrices, mode by mode on component arrays.
+
+    ``modes`` is :func:`_split_modes` of the six coefficient arrays.
+    """
+    p11a, p11b, p12a, p12b, p21a, p21b, p22a, p22b, gea, geb, gva, gvb = modes
     e0, e1, v0, v1, u0, u1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1], u[:, 0], u[:, 1]
     # coordinates along (-s, c) (first eigenvalue) and (c, s)
     em1, em2 = cs * e1 - sn * e0, cs * e0 + sn * e1
     vm1, vm2 = cs * v1 - sn * v0, cs * v0 + sn * v1
     um1, um2 = cs * u1 - sn * u0, cs * u0 + sn * u1
-    en1 = p11[0] * em1 + p12[0] * vm1 + ge[0] * um1
-    en2 = p11[1] * em2 + p12[1] * vm2 + ge[1] * um2
-    vn1 = p21[0] * em1 + p22[0] * vm1 + gv[0] * um1
-    vn2 = p21[1] * em2 + p22[1] * vm2 + gv[1] * um2
+    en1 = p11a * em1 + p12a * vm1 + gea * um1
+    en2 = p11b * em2 + p12b * vm2 + geb * um2
+    vn1 = p21a * em1 + p22a * vm1 + gva * um1
+    vn2 = p21b * em2 + p22b * vm2 + gvb * um2
     out_e = np.empty_like(e)
     out_v = np.empty_like(e)
     out_e[:, 0] = cs * en2 - sn * en1
@@ -239,6 +247,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._mandel = proto._mandel
         self._arange = np.arange(n)
+        # (action bytes, w, v, modes, stiffness cost, log K) of the last all-active step
+        self._cache: tuple[Any, ...] | None = None
 
     # -- reset ---------------------------------------------------------------
 
@@ -315,36 +325,53 @@ class MassSpringDamperVectorEnv(VectorEnv):
         idx = self._arange if everyone else np.flatnonzero(active)
         sel: slice | NDArray[np.intp] = slice(None) if everyone else idx
         k = k_all[sel]
-        w, v = self._check(k, idx)
+        # everything that depends on the stiffness alone (validation included) is
+        # reused when the whole batch repeats the last step's bits exactly
+        key = k_all.tobytes() if everyone else None
+        cached = self._cache is not None and key == self._cache[0]
+        if cached:
+            _, w, v, modes, stiffness_cost, log_k = self._cache
+        else:
+            w, v = self._check(k, idx)
+            modes = self._modes(w)
+            stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
+            log_k = None if proto._reference_log is None else _log_from_eig(w, v)
         steps = self._steps[sel].copy()
         rest = proto.rest_position
         e = self._position[sel] - rest
         vel = self._velocity[sel]
         f = self._forces[idx, steps]
-        energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
-        has_previous = self._has_previous[sel]
-        if not has_previous.all():
-            energy = np.where(has_previous, energy, 0.0)
-        e_new, v_new = self._integrate(k, w, v, e, vel, f)
+        if cached:
+            # the previous stiffness of every environment is this one, bit for bit
+            energy = np.zeros(n)
+        else:
+            energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
+            has_previous = self._has_previous[sel]
+            if not has_previous.all():
+                energy = np.where(has_previous, energy, 0.0)
+        e_new, v_new = self._integrate(k, v, modes, e, vel, f)
         self._position[sel] = rest + e_new
         self._velocity[sel] = v_new
         self._previous[sel] = k
         self._has_previous[sel] = True
         self._steps[sel] = steps + 1
+        self._cache = (
+            (key, w, v, modes, stiffness_cost, log_k) if everyone and not cached else
+            self._cache if everyone else None
+        )
 
         error2 = np.sum(e_new * e_new, axis=-1)
-        stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
         reward_impedance = -(error2 / proto.position_scale**2 + stiffness_cost)
         reward = reward_impedance
         values: dict[str, NDArray[np.float64]] = {
             "time": (steps + 1) * proto.dt,
             "tracking_error": np.sqrt(error2),
-            "stiffness_cost": stiffness_cost,
+            # the cached array is handed out again: each step returns its own copy
+            "stiffness_cost": stiffness_cost.copy(),
             "reward_impedance": reward_impedance,
             "energy_injected": energy,
         }
-        if proto._reference_log is not None:
-            log_k = _log_from_eig(w, v)
+        if log_k is not None:
             distance = np.sqrt(
                 np.sum((log_k - proto._reference_log[steps]) ** 2, axis=(-2, -1))
             )
@@ -440,11 +467,27 @@ class MassSpringDamperVectorEnv(VectorEnv):
             return w, (v[:, 0, 1], v[:, 1, 1])
         return w, v
 
+    def _modes(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...] | None:
+        """Modal ZOH coefficients of eigenvalues ``w`` (None for a full damping matrix).
+
+        For 2x2 split per mode (:func:`_split_modes`), otherwise the six ``(N, m)`` arrays.
+        """
+        proto = self.proto
+        if proto._damping_matrix is not None:
+            return None
+        omega2 = w / proto.mass
+        if proto._damping_scalar is None:
+            a = proto.damping_ratio * np.sqrt(omega2)
+        else:
+            a = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
+        coefficients = batched_mode_coefficients(omega2, a, proto.dt)
+        return _split_modes(coefficients) if self.dim == 2 else coefficients
+
     def _integrate(
         self,
         k: NDArray[np.float64],
-        w: NDArray[np.float64],
-        v: NDArray[np.float64],
+        v: Any,
+        modes: tuple[NDArray[np.float64], ...] | None,
         e: NDArray[np.float64],
         vel: NDArray[np.float64],
         f: NDArray[np.float64],
@@ -452,7 +495,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         """Exact ZOH step in each eigenbasis (or by the matrix exponential)."""
         proto = self.proto
         mass, dt = proto.mass, proto.dt
-        if proto._damping_matrix is not None:
+        if modes is None:
             out = [
                 _expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
                 for ki, ei, vi, fi in zip(k, e, vel, f)
@@ -462,16 +505,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
                 np.array([o[0] for o in out]).reshape(shape),
                 np.array([o[1] for o in out]).reshape(shape),
             )
-        omega2 = w / mass
-        if proto._damping_scalar is None:
-            a = proto.damping_ratio * np.sqrt(omega2)
-        else:
-            a = np.full_like(omega2, 0.5 * proto._damping_scalar / mass)
-        p11, p12, p21, p22, ge, gv = batched_mode_coefficients(omega2, a, dt)
         if self.dim == 2:
             # eigenvectors (-s, c) and (c, s) of the closed form
             cs, sn = v
-            return _modal2(cs, sn, e, vel, f / mass, (p11, p12, p21, p22, ge, gv))
+            return _modal2(cs, sn, e, vel, f / mass, modes)
+        p11, p12, p21, p22, ge, gv = modes
         em = np.einsum("bij,bi->bj", v, e)
         vm = np.einsum("bij,bi->bj", v, vel)
         um = np.einsum("bij,bi->bj", v, f) / mass

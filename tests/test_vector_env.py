@@ -137,3 +137,53 @@ def test_costs_enter_the_reward_and_the_observation():
     np.testing.assert_allclose(info["rate_cost"], rate)
     np.testing.assert_allclose(r_plain - r_cost, 2.0 * energy + rate)
     np.testing.assert_allclose(obs[7:], [400.0, 50.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(), dict(energy_weight=2.0, rate_weight=0.05),
+     dict(reference=spd_envs.demos.rotating_stiffness().X[:9])],
+    ids=["default", "costs", "reference"],
+)
+def test_a_repeated_batch_steps_like_sync_and_leaves_returned_arrays_alone(kwargs):
+    # the same batch step after step (reusing what depends on the stiffness alone),
+    # the array edited in place between steps, and resets in between
+    n = 4
+    kwargs.setdefault("horizon", 9)
+    fast, slow = _pair(n, **kwargs)
+    fast.reset(seed=5)
+    slow.reset(seed=5)
+    space = SPDSpace(2, 10.0, 1000.0, seed=1)
+    actions = np.stack([space.sample() for _ in range(n)])
+    kept = []
+    for t in range(30):
+        if t in (6, 17):
+            actions[1] = space.sample()
+        if t == 12:
+            actions[2, 0, 1] = actions[2, 1, 0] = 0.0
+        if t == 14:
+            # equal values, other bits: not the cached batch
+            actions[2, 0, 1] = actions[2, 1, 0] = -0.0
+        if t == 22:
+            fast.reset(seed=9)
+            slow.reset(seed=9)
+        out_f, out_s = fast.step(actions), slow.step(actions)
+        _assert_same(out_f, out_s)
+        kept.append((out_f, out_s))
+    for out_f, out_s in kept:
+        _assert_same(out_f, out_s)
+
+
+def test_an_invalid_action_raises_after_a_repeated_valid_one():
+    envs = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    actions = np.stack([200.0 * np.eye(2)] * 3)
+    envs.step(actions)
+    envs.step(actions)
+    actions[2, 0, 0] = 2000.0
+    with pytest.raises(ValueError, match=r"actions\[2\] must have eigenvalues in \[10, 1000\]"):
+        envs.step(actions)
+    actions[2] = 200.0 * np.eye(2)
+    actions[0, 0, 1] = 50.0
+    with pytest.raises(ValueError, match=r"actions\[0\]"):
+        envs.step(actions)

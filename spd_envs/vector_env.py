@@ -76,13 +76,14 @@ def batched_mode_coefficients(
     # |q| of a few ulps (critical damping, a = sqrt(omega2)): both branches agree
     # to round-off there, and the under-damped one needs no square root of q
     over = q > 1e-12 * omega2
-    ec = np.empty_like(q)
-    esh = np.empty_like(q)
-    if over.all():
+    n_over = np.count_nonzero(over)
+    if n_over == q.size:
         ec, esh = _overdamped(omega2, a, q, h)
-    elif not over.any():
+    elif n_over == 0:
         ec, esh = _underdamped(a, q, h)
     else:
+        ec = np.empty_like(q)
+        esh = np.empty_like(q)
         ec[over], esh[over] = _overdamped(omega2[over], a[over], q[over], h)
         under = ~over
         ec[under], esh[under] = _underdamped(a[under], q[under], h)
@@ -118,40 +119,32 @@ def _underdamped(
     return decay * np.cos(x), decay * ratio
 
 
-def _split_modes(coefficients: tuple[NDArray[np.float64], ...]) -> tuple[NDArray[np.float64], ...]:
-    """Contiguous per-mode columns ``(p11[:, 0], p11[:, 1], p12[:, 0], ...)`` (2x2 modes)."""
-    return tuple(np.ascontiguousarray(c[:, j]) for c in coefficients for j in (0, 1))
-
-
 def _modal2(
     cs: NDArray[np.float64],
     sn: NDArray[np.float64],
     e: NDArray[np.float64],
     vel: NDArray[np.float64],
     u: NDArray[np.float64],
-    modes: tuple[NDArray[np.float64], ...],
+    modes: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The modal step of 2x2 stiffness matrices, mode by mode on component arrays.
+    """The modal step of 2x2 stiffness matrices, all modes and components at once.
 
-    ``modes`` is :func:`_split_modes` of the six coefficient arrays.
+    ``modes[j, o, i]`` (shape ``(2, 2, 3, N)``) is the coefficient of input ``i``
+    (deflection, velocity, force / mass) in output ``o`` (deflection, velocity) of
+    mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``; the eigenvectors are
+    ``(-s, c)`` (mode 1) and ``(c, s)`` (mode 2).
     """
-    p11a, p11b, p12a, p12b, p21a, p21b, p22a, p22b, gea, geb, gva, gvb = modes
-    e0, e1, v0, v1, u0, u1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1], u[:, 0], u[:, 1]
-    # coordinates along (-s, c) (first eigenvalue) and (c, s)
-    em1, em2 = cs * e1 - sn * e0, cs * e0 + sn * e1
-    vm1, vm2 = cs * v1 - sn * v0, cs * v0 + sn * v1
-    um1, um2 = cs * u1 - sn * u0, cs * u0 + sn * u1
-    en1 = p11a * em1 + p12a * vm1 + gea * um1
-    en2 = p11b * em2 + p12b * vm2 + geb * um2
-    vn1 = p21a * em1 + p22a * vm1 + gva * um1
-    vn2 = p21b * em2 + p22b * vm2 + gvb * um2
-    out_e = np.empty_like(e)
-    out_v = np.empty_like(e)
-    out_e[:, 0] = cs * en2 - sn * en1
-    out_e[:, 1] = cs * en1 + sn * en2
-    out_v[:, 0] = cs * vn2 - sn * vn1
-    out_v[:, 1] = cs * vn1 + sn * vn2
-    return out_e, out_v
+    x = np.stack((e, vel, u))
+    x0, x1 = x[..., 0], x[..., 1]
+    xm = np.empty((2, 3, len(cs)))
+    np.subtract(cs * x1, sn * x0, out=xm[0])
+    np.add(cs * x0, sn * x1, out=xm[1])
+    t = modes * xm[:, None]
+    y = t[:, :, 0] + t[:, :, 1] + t[:, :, 2]
+    out = np.empty((2, len(cs), 2))
+    np.subtract(cs * y[1], sn * y[0], out=out[:, :, 0])
+    np.add(cs * y[0], sn * y[1], out=out[:, :, 1])
+    return out[0], out[1]
 
 
 def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:
@@ -247,6 +240,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._mandel = proto._mandel
         self._arange = np.arange(n)
+        self._row_start = self._arange * (self.horizon + 1)
+        self._next_forces = np.zeros((n, m))
         # (action bytes, w, v, modes, stiffness cost, log K) of the last all-active step
         self._cache: tuple[Any, ...] | None = None
 
@@ -340,7 +335,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         rest = proto.rest_position
         e = self._position[sel] - rest
         vel = self._velocity[sel]
-        f = self._forces[idx, steps]
+        f = self._next_forces[sel]
         if cached:
             # the previous stiffness of every environment is this one, bit for bit
             energy = np.zeros(n)
@@ -428,24 +423,31 @@ class MassSpringDamperVectorEnv(VectorEnv):
         space = self.proto.action_space
         n, m = k.shape[0], k.shape[-1]
         flat = k.reshape(n, m * m)
-        if m == 2 and n and np.isfinite(flat).all():
+        if m == 2 and n:
+            # a NaN or an infinity fails one of the comparisons below (NaN compares
+            # false and propagates through max/min; an infinite entry gives an
+            # infinite or NaN eigenvalue), so the general path reports it
             a, d = flat[:, 0], flat[:, 3]
             b = 0.5 * (flat[:, 1] + flat[:, 2])
-            scale = np.abs(flat).max(axis=1)
-            if (np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * scale).all():
+            # exactly symmetric (the usual case) passes the tolerance without its scale
+            if (flat[:, 1] == flat[:, 2]).all() or (
+                np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * np.abs(flat).max(axis=1)
+            ).all():
                 half = 0.5 * (a - d)
                 mean = 0.5 * (a + d)
                 r = np.hypot(half, b)
-                w = np.empty((n, 2))
-                np.subtract(mean, r, out=w[:, 0])
-                np.add(mean, r, out=w[:, 1])
+                # mode-major (2, N): each eigenvalue's batch contiguous for the modal step
+                wt = np.empty((2, n))
+                np.subtract(mean, r, out=wt[0])
+                np.add(mean, r, out=wt[1])
+                low = wt[0].min()
                 if (
-                    w[:, 0].min() > 0.0
-                    and w[:, 0].min() >= space.min_eig * (1.0 - EIG_RTOL)
-                    and w[:, 1].max() <= space.max_eig * (1.0 + EIG_RTOL)
+                    low > 0.0
+                    and low >= space.min_eig * (1.0 - EIG_RTOL)
+                    and wt[1].max() <= space.max_eig * (1.0 + EIG_RTOL)
                 ):
                     theta = 0.5 * np.arctan2(b, half)
-                    return w, (np.cos(theta), np.sin(theta))
+                    return wt.T, (np.cos(theta), np.sin(theta))
         finite = np.isfinite(flat).all(axis=-1)
         scale = np.abs(flat).max(axis=-1) if n else np.zeros(0)
         asym = (
@@ -467,27 +469,38 @@ class MassSpringDamperVectorEnv(VectorEnv):
             return w, (v[:, 0, 1], v[:, 1, 1])
         return w, v
 
-    def _modes(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...] | None:
+    def _modes(self, w: NDArray[np.float64]) -> Any:
         """Modal ZOH coefficients of eigenvalues ``w`` (None for a full damping matrix).
 
-        For 2x2 split per mode (:func:`_split_modes`), otherwise the six ``(N, m)`` arrays.
+        For 2x2 the ``(2, 2, 3, N)`` array of :func:`_modal2`, otherwise the six
+        ``(N, m)`` arrays.
         """
         proto = self.proto
         if proto._damping_matrix is not None:
             return None
+        if self.dim == 2:
+            # (2, N), a view when w comes from the closed form of _check
+            w = np.ascontiguousarray(w.T)
         omega2 = w / proto.mass
         if proto._damping_scalar is None:
             a = proto.damping_ratio * np.sqrt(omega2)
         else:
             a = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
         coefficients = batched_mode_coefficients(omega2, a, proto.dt)
-        return _split_modes(coefficients) if self.dim == 2 else coefficients
+        if self.dim != 2:
+            return coefficients
+        p11, p12, p21, p22, ge, gv = coefficients
+        modes = np.empty((2, 2, 3, len(p11[0])))
+        for o, row in enumerate(((p11, p12, ge), (p21, p22, gv))):
+            for i, c in enumerate(row):
+                modes[:, o, i] = c
+        return modes
 
     def _integrate(
         self,
         k: NDArray[np.float64],
         v: Any,
-        modes: tuple[NDArray[np.float64], ...] | None,
+        modes: Any,
         e: NDArray[np.float64],
         vel: NDArray[np.float64],
         f: NDArray[np.float64],
@@ -548,7 +561,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
         out = np.empty((n, self.single_observation_space.shape[0]))
         out[:, :m] = self._position
         out[:, m : 2 * m] = self._velocity
-        out[:, 2 * m : 3 * m] = self._forces[self._arange, self._steps]
+        # the forces of the next step, kept for it (nothing hands this array out)
+        self._next_forces = np.take(
+            self._forces.reshape(-1, m), self._row_start + self._steps, axis=0
+        )
+        out[:, 2 * m : 3 * m] = self._next_forces
         out[:, 3 * m] = self._steps / self.horizon
         if proto._costs_on:
             row, col, weight = self._mandel

@@ -134,17 +134,19 @@ def _modal2(
     mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``; the eigenvectors are
     ``(-s, c)`` (mode 1) and ``(c, s)`` (mode 2).
     """
-    x = np.stack((e, vel, u))
-    x0, x1 = x[..., 0], x[..., 1]
-    xm = np.empty((2, 3, len(cs)))
-    np.subtract(cs * x1, sn * x0, out=xm[0])
-    np.add(cs * x0, sn * x1, out=xm[1])
+    n = len(cs)
+    # component-major (2, 3, N): every operation below runs on contiguous rows
+    x = np.empty((2, 3, n))
+    x[:, 0], x[:, 1], x[:, 2] = e.T, vel.T, u.T
+    xm = np.empty((2, 3, n))
+    np.subtract(cs * x[1], sn * x[0], out=xm[0])
+    np.add(cs * x[0], sn * x[1], out=xm[1])
     t = modes * xm[:, None]
     y = t[:, :, 0] + t[:, :, 1] + t[:, :, 2]
-    out = np.empty((2, len(cs), 2))
-    np.subtract(cs * y[1], sn * y[0], out=out[:, :, 0])
-    np.add(cs * y[0], sn * y[1], out=out[:, :, 1])
-    return out[0], out[1]
+    out = np.empty((2, 2, n))
+    np.subtract(cs * y[1], sn * y[0], out=out[:, 0])
+    np.add(cs * y[0], sn * y[1], out=out[:, 1])
+    return out[0].T, out[1].T
 
 
 def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:

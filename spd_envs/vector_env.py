@@ -76,13 +76,14 @@ def batched_mode_coefficients(
     # |q| of a few ulps (critical damping, a = sqrt(omega2)): both branches agree
     # to round-off there, and the under-damped one needs no square root of q
     over = q > 1e-12 * omega2
-    ec = np.empty_like(q)
-    esh = np.empty_like(q)
-    if over.all():
+    n_over = np.count_nonzero(over)
+    if n_over == q.size:
         ec, esh = _overdamped(omega2, a, q, h)
-    elif not over.any():
+    elif n_over == 0:
         ec, esh = _underdamped(a, q, h)
     else:
+        ec = np.empty_like(q)
+        esh = np.empty_like(q)
         ec[over], esh[over] = _overdamped(omega2[over], a[over], q[over], h)
         under = ~over
         ec[under], esh[under] = _underdamped(a[under], q[under], h)
@@ -124,26 +125,28 @@ def _modal2(
     e: NDArray[np.float64],
     vel: NDArray[np.float64],
     u: NDArray[np.float64],
-    coefficients: tuple[NDArray[np.float64], ...],
+    modes: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The modal step of 2x2 stiffness matrices, mode by mode on component arrays."""
-    p11, p12, p21, p22, ge, gv = (c.T for c in coefficients)
-    e0, e1, v0, v1, u0, u1 = e[:, 0], e[:, 1], vel[:, 0], vel[:, 1], u[:, 0], u[:, 1]
-    # coordinates along (-s, c) (first eigenvalue) and (c, s)
-    em1, em2 = cs * e1 - sn * e0, cs * e0 + sn * e1
-    vm1, vm2 = cs * v1 - sn * v0, cs * v0 + sn * v1
-    um1, um2 = cs * u1 - sn * u0, cs * u0 + sn * u1
-    en1 = p11[0] * em1 + p12[0] * vm1 + ge[0] * um1
-    en2 = p11[1] * em2 + p12[1] * vm2 + ge[1] * um2
-    vn1 = p21[0] * em1 + p22[0] * vm1 + gv[0] * um1
-    vn2 = p21[1] * em2 + p22[1] * vm2 + gv[1] * um2
-    out_e = np.empty_like(e)
-    out_v = np.empty_like(e)
-    out_e[:, 0] = cs * en2 - sn * en1
-    out_e[:, 1] = cs * en1 + sn * en2
-    out_v[:, 0] = cs * vn2 - sn * vn1
-    out_v[:, 1] = cs * vn1 + sn * vn2
-    return out_e, out_v
+    """The modal step of 2x2 stiffness matrices, all modes and components at once.
+
+    ``modes[j, o, i]`` (shape ``(2, 2, 3, N)``) is the coefficient of input ``i``
+    (deflection, velocity, force / mass) in output ``o`` (deflection, velocity) of
+    mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``; the eigenvectors are
+    ``(-s, c)`` (mode 1) and ``(c, s)`` (mode 2).
+    """
+    n = len(cs)
+    # component-major (2, 3, N): every operation below runs on contiguous rows
+    x = np.empty((2, 3, n))
+    x[:, 0], x[:, 1], x[:, 2] = e.T, vel.T, u.T
+    xm = np.empty((2, 3, n))
+    np.subtract(cs * x[1], sn * x[0], out=xm[0])
+    np.add(cs * x[0], sn * x[1], out=xm[1])
+    t = modes * xm[:, None]
+    y = t[:, :, 0] + t[:, :, 1] + t[:, :, 2]
+    out = np.empty((2, 2, n))
+    np.subtract(cs * y[1], sn * y[0], out=out[:, 0])
+    np.add(cs * y[0], sn * y[1], out=out[:, 1])
+    return out[0].T, out[1].T
 
 
 def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:
@@ -197,7 +200,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
     The action is a batch of stiffness matrices, an ``(N, m, m)`` array (or a
     sequence of ``N`` matrices): the action space is the batch of the
     :class:`~spd_envs.SPDSpace` (a ``Tuple``). An invalid matrix raises a
-    ``ValueError`` naming the environment; nothing is clipped.
+    ``ValueError`` naming the environment; nothing is clipped. A batch equal bit
+    for bit to the last step's (a held stiffness) reuses that step's validation,
+    eigendecomposition and modal coefficients, which depend on the stiffness alone.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -239,6 +244,10 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._mandel = proto._mandel
         self._arange = np.arange(n)
+        self._row_start = self._arange * (self.horizon + 1)
+        self._next_forces = np.zeros((n, m))
+        # (action bytes, w, v, modes, stiffness cost, log K) of the last all-active step
+        self._cache: tuple[Any, ...] | None = None
 
     # -- reset ---------------------------------------------------------------
 
@@ -315,36 +324,53 @@ class MassSpringDamperVectorEnv(VectorEnv):
         idx = self._arange if everyone else np.flatnonzero(active)
         sel: slice | NDArray[np.intp] = slice(None) if everyone else idx
         k = k_all[sel]
-        w, v = self._check(k, idx)
+        # everything that depends on the stiffness alone (validation included) is
+        # reused when the whole batch repeats the last step's bits exactly
+        key = k_all.tobytes() if everyone else None
+        cached = self._cache is not None and key == self._cache[0]
+        if cached:
+            _, w, v, modes, stiffness_cost, log_k = self._cache
+        else:
+            w, v = self._check(k, idx)
+            modes = self._modes(w)
+            stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
+            log_k = None if proto._reference_log is None else _log_from_eig(w, v)
         steps = self._steps[sel].copy()
         rest = proto.rest_position
         e = self._position[sel] - rest
         vel = self._velocity[sel]
-        f = self._forces[idx, steps]
-        energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
-        has_previous = self._has_previous[sel]
-        if not has_previous.all():
-            energy = np.where(has_previous, energy, 0.0)
-        e_new, v_new = self._integrate(k, w, v, e, vel, f)
+        f = self._next_forces[sel]
+        if cached:
+            # the previous stiffness of every environment is this one, bit for bit
+            energy = np.zeros(n)
+        else:
+            energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
+            has_previous = self._has_previous[sel]
+            if not has_previous.all():
+                energy = np.where(has_previous, energy, 0.0)
+        e_new, v_new = self._integrate(k, v, modes, e, vel, f)
         self._position[sel] = rest + e_new
         self._velocity[sel] = v_new
         self._previous[sel] = k
         self._has_previous[sel] = True
         self._steps[sel] = steps + 1
+        self._cache = (
+            (key, w, v, modes, stiffness_cost, log_k) if everyone and not cached else
+            self._cache if everyone else None
+        )
 
         error2 = np.sum(e_new * e_new, axis=-1)
-        stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
         reward_impedance = -(error2 / proto.position_scale**2 + stiffness_cost)
         reward = reward_impedance
         values: dict[str, NDArray[np.float64]] = {
             "time": (steps + 1) * proto.dt,
             "tracking_error": np.sqrt(error2),
-            "stiffness_cost": stiffness_cost,
+            # the cached array is handed out again: each step returns its own copy
+            "stiffness_cost": stiffness_cost.copy(),
             "reward_impedance": reward_impedance,
             "energy_injected": energy,
         }
-        if proto._reference_log is not None:
-            log_k = _log_from_eig(w, v)
+        if log_k is not None:
             distance = np.sqrt(
                 np.sum((log_k - proto._reference_log[steps]) ** 2, axis=(-2, -1))
             )
@@ -401,24 +427,31 @@ class MassSpringDamperVectorEnv(VectorEnv):
         space = self.proto.action_space
         n, m = k.shape[0], k.shape[-1]
         flat = k.reshape(n, m * m)
-        if m == 2 and n and np.isfinite(flat).all():
+        if m == 2 and n:
+            # a NaN or an infinity fails one of the comparisons below (NaN compares
+            # false and propagates through max/min; an infinite entry gives an
+            # infinite or NaN eigenvalue), so the general path reports it
             a, d = flat[:, 0], flat[:, 3]
             b = 0.5 * (flat[:, 1] + flat[:, 2])
-            scale = np.abs(flat).max(axis=1)
-            if (np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * scale).all():
+            # exactly symmetric (the usual case) passes the tolerance without its scale
+            if (flat[:, 1] == flat[:, 2]).all() or (
+                np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * np.abs(flat).max(axis=1)
+            ).all():
                 half = 0.5 * (a - d)
                 mean = 0.5 * (a + d)
                 r = np.hypot(half, b)
-                w = np.empty((n, 2))
-                np.subtract(mean, r, out=w[:, 0])
-                np.add(mean, r, out=w[:, 1])
+                # mode-major (2, N): each eigenvalue's batch contiguous for the modal step
+                wt = np.empty((2, n))
+                np.subtract(mean, r, out=wt[0])
+                np.add(mean, r, out=wt[1])
+                low = wt[0].min()
                 if (
-                    w[:, 0].min() > 0.0
-                    and w[:, 0].min() >= space.min_eig * (1.0 - EIG_RTOL)
-                    and w[:, 1].max() <= space.max_eig * (1.0 + EIG_RTOL)
+                    low > 0.0
+                    and low >= space.min_eig * (1.0 - EIG_RTOL)
+                    and wt[1].max() <= space.max_eig * (1.0 + EIG_RTOL)
                 ):
                     theta = 0.5 * np.arctan2(b, half)
-                    return w, (np.cos(theta), np.sin(theta))
+                    return wt.T, (np.cos(theta), np.sin(theta))
         finite = np.isfinite(flat).all(axis=-1)
         scale = np.abs(flat).max(axis=-1) if n else np.zeros(0)
         asym = (
@@ -440,11 +473,38 @@ class MassSpringDamperVectorEnv(VectorEnv):
             return w, (v[:, 0, 1], v[:, 1, 1])
         return w, v
 
+    def _modes(self, w: NDArray[np.float64]) -> Any:
+        """Modal ZOH coefficients of eigenvalues ``w`` (None for a full damping matrix).
+
+        For 2x2 the ``(2, 2, 3, N)`` array of :func:`_modal2`, otherwise the six
+        ``(N, m)`` arrays.
+        """
+        proto = self.proto
+        if proto._damping_matrix is not None:
+            return None
+        if self.dim == 2:
+            # (2, N), a view when w comes from the closed form of _check
+            w = np.ascontiguousarray(w.T)
+        omega2 = w / proto.mass
+        if proto._damping_scalar is None:
+            a = proto.damping_ratio * np.sqrt(omega2)
+        else:
+            a = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
+        coefficients = batched_mode_coefficients(omega2, a, proto.dt)
+        if self.dim != 2:
+            return coefficients
+        p11, p12, p21, p22, ge, gv = coefficients
+        modes = np.empty((2, 2, 3, len(p11[0])))
+        for o, row in enumerate(((p11, p12, ge), (p21, p22, gv))):
+            for i, c in enumerate(row):
+                modes[:, o, i] = c
+        return modes
+
     def _integrate(
         self,
         k: NDArray[np.float64],
-        w: NDArray[np.float64],
-        v: NDArray[np.float64],
+        v: Any,
+        modes: Any,
         e: NDArray[np.float64],
         vel: NDArray[np.float64],
         f: NDArray[np.float64],
@@ -452,7 +512,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         """Exact ZOH step in each eigenbasis (or by the matrix exponential)."""
         proto = self.proto
         mass, dt = proto.mass, proto.dt
-        if proto._damping_matrix is not None:
+        if modes is None:
             out = [
                 _expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
                 for ki, ei, vi, fi in zip(k, e, vel, f)
@@ -462,16 +522,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
                 np.array([o[0] for o in out]).reshape(shape),
                 np.array([o[1] for o in out]).reshape(shape),
             )
-        omega2 = w / mass
-        if proto._damping_scalar is None:
-            a = proto.damping_ratio * np.sqrt(omega2)
-        else:
-            a = np.full_like(omega2, 0.5 * proto._damping_scalar / mass)
-        p11, p12, p21, p22, ge, gv = batched_mode_coefficients(omega2, a, dt)
         if self.dim == 2:
             # eigenvectors (-s, c) and (c, s) of the closed form
             cs, sn = v
-            return _modal2(cs, sn, e, vel, f / mass, (p11, p12, p21, p22, ge, gv))
+            return _modal2(cs, sn, e, vel, f / mass, modes)
+        p11, p12, p21, p22, ge, gv = modes
         em = np.einsum("bij,bi->bj", v, e)
         vm = np.einsum("bij,bi->bj", v, vel)
         um = np.einsum("bij,bi->bj", v, f) / mass
@@ -510,7 +565,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
         out = np.empty((n, self.single_observation_space.shape[0]))
         out[:, :m] = self._position
         out[:, m : 2 * m] = self._velocity
-        out[:, 2 * m : 3 * m] = self._forces[self._arange, self._steps]
+        # the forces of the next step, kept for it (nothing hands this array out)
+        self._next_forces = np.take(
+            self._forces.reshape(-1, m), self._row_start + self._steps, axis=0
+        )
+        out[:, 2 * m : 3 * m] = self._next_forces
         out[:, 3 * m] = self._steps / self.horizon
         if proto._costs_on:
             row, col, weight = self._mandel

@@ -7,11 +7,8 @@
 ``python -m evaluation.bench.methods``   SPD-DMP and GMR on the paper's demonstration
 ``python -m evaluation.bench.baselines`` the four DMPs (SPD-DMP and the baselines)
 ``python -m evaluation.bench.env``       the environment's step
+``python -m evaluation.bench.vector_env`` the vectorized environment against sync
 ``python -m evaluation.bench.sds_rm``    SDS-RM at the size of an R-LASA shape
 ``python -m evaluation.bench.runs``      ``spd-eval --quick`` and ``spd-eval`` end to end
 =============================  ==============================================
 """
-
-from evaluation.bench.study import BenchConfig, main, run_bench
-
-__all__ = ["BenchConfig", "main", "run_bench"]

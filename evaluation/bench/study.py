@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.bench.env import time_steps
+from evaluation.bench.sds_rm import bench_sds_rm
 from evaluation.bench.vector_env import steps_per_second
 from evaluation.experiments import check_methods, make_policy, table_one
 from evaluation.parallel import MissingExtraError
@@ -748,8 +749,6 @@ def run_bench(
     tables["bench_memory"] = _memory_table(specs, cfg, say)
     if "sds-rm" in {registry.parse_spec(s)[0] for s in specs}:
         say("sds-rm: 4 x 1000 samples")
-        from evaluation.bench.sds_rm import bench_sds_rm  # its module is also a script
-
         tables["bench_sds_rm"] = bench_sds_rm(repeat=max(cfg.min_repeat, cfg.repeat // 3))
     machine = machine_table()
     load = machine_before["item"] == "load_average_1_5_15_min"

@@ -32,6 +32,7 @@ from methods.cholesky_dmp import CholeskyDMP  # noqa: E402
 from methods.euclidean_dmp import EuclideanDMP  # noqa: E402
 from methods.log_euclidean_dmp import LogEuclideanDMP  # noqa: E402
 from methods.sds_rm import SDSRM  # noqa: E402
+from methods.similarity_blend import SimilarityBlend  # noqa: E402
 from methods.start_conditioned import StartConditionedMean  # noqa: E402
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "RiemannianGMR",
     "SDSRM",
     "SPDDMP",
+    "SimilarityBlend",
     "StartConditionedMean",
     "StepSizeWarning",
     "as_demonstrations",

@@ -38,14 +38,13 @@ from evaluation.episode import make_env, run_episode, stiffness_columns
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, PAPER_TABLE_I, Settings
+from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import demos, manifold
 
 __all__ = [
     "compare",
-    "DEFAULT_METHODS",
     "check_methods",
     "demonstration",
     "demonstration_seed",
@@ -87,10 +86,6 @@ def demonstration(settings: Settings, seed: int) -> Any:
     from ``settings.demo_params``.
     """
     return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
-
-
-#: Methods of :func:`reproduce` and :func:`goal_switch` by default: the four DMPs.
-DEFAULT_METHODS: tuple[str, ...] = DMP_METHODS
 
 
 def method_names(settings: Settings) -> list[str]:

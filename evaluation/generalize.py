@@ -107,7 +107,7 @@ from evaluation.metrics import log_det, min_eigenvalues
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DEFAULT_SEEDS, Settings
+from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, Settings
 from methods import registry
 from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
@@ -127,10 +127,8 @@ __all__ = [
     "shape_reference",
 ]
 
-#: The four DMPs, in table order.
-DEFAULT_METHODS: tuple[str, ...] = (
-    "spd-dmp", "euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp",
-)
+#: The four DMPs, in table order (:data:`evaluation.settings.DMP_METHODS`).
+DEFAULT_METHODS: tuple[str, ...] = DMP_METHODS
 #: Conditions of the experiment, in table order.
 CONDITIONS: tuple[str, ...] = ("goal", "switch", "start")
 #: The paper's case: a soft isotropic goal, N/m.

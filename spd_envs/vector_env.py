@@ -59,7 +59,10 @@ def batched_eigh(k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[n
 
 
 def batched_mode_coefficients(
-    omega2: NDArray[np.float64], a: NDArray[np.float64], h: float
+    omega2: NDArray[np.float64],
+    a: NDArray[np.float64],
+    h: float,
+    out: tuple[NDArray[np.float64], ...] | None = None,
 ) -> tuple[NDArray[np.float64], ...]:
     """:func:`~spd_envs.mass_spring_damper.zoh_modal_coefficients` on arrays of modes.
 
@@ -67,6 +70,15 @@ def batched_mode_coefficients(
     :math:`q = a^2 - \\omega^2 \\le 0`: :math:`e^{-ah}\\cos x`,
     :math:`e^{-ah} \\sin(x)/x`; over-damped: the factored slow exponential and
     ``expm1``), without division by zero on the branch not taken.
+
+    Parameters
+    ----------
+    omega2, a : ndarray
+        Squared natural frequencies and decay rates of the modes, same shape.
+    h : float
+        Step.
+    out : tuple of six ndarray, optional
+        Where to write the six coefficients (each of ``omega2``'s shape).
 
     Returns
     -------
@@ -87,9 +99,20 @@ def batched_mode_coefficients(
         ec[over], esh[over] = _overdamped(omega2[over], a[over], q[over], h)
         under = ~over
         ec[under], esh[under] = _underdamped(a[under], q[under], h)
-    s = h * esh
-    phi11 = ec + a * s
-    return phi11, s, -omega2 * s, ec - a * s, (1.0 - phi11) / omega2, s
+    if out is None:
+        out = tuple(np.empty_like(q) for _ in range(6))
+    phi11, s, phi21, phi22, gain_e, gain_v = out
+    np.multiply(h, esh, out=s)
+    # the same roundings as ec + a s, -omega2 s, ec - a s, (1 - phi11) / omega2
+    np.multiply(a, s, out=phi11)
+    np.subtract(ec, phi11, out=phi22)
+    np.add(ec, phi11, out=phi11)
+    np.multiply(omega2, s, out=phi21)
+    np.negative(phi21, out=phi21)
+    np.subtract(1.0, phi11, out=gain_e)
+    np.divide(gain_e, omega2, out=gain_e)
+    gain_v[...] = s
+    return out
 
 
 def _overdamped(
@@ -101,7 +124,10 @@ def _overdamped(
     slow = np.exp(-h * omega2 / (root_q + a))
     t = np.expm1(-2.0 * x)
     positive = x > 0.0
-    ratio = np.where(positive, -t / (2.0 * np.where(positive, x, 1.0)), 1.0)
+    if positive.all():
+        ratio = -t / (2.0 * x)
+    else:
+        ratio = np.where(positive, -t / (2.0 * np.where(positive, x, 1.0)), 1.0)
     return 0.5 * slow * (2.0 + t), slow * ratio
 
 
@@ -111,10 +137,12 @@ def _underdamped(
     """``e^{-ah} C`` and ``e^{-ah} S / h`` of under- or critically damped modes (q <= 0)."""
     x = np.sqrt(np.maximum(-q, 0.0)) * h
     decay = np.exp(-a * h)
-    if not x.any():
+    positive = x > 0.0
+    if positive.all():
+        return decay * np.cos(x), decay * (np.sin(x) / x)
+    if not positive.any():
         # critically damped modes (the tied damping): cos 0 = sin(x)/x = 1
         return decay, decay
-    positive = x > 0.0
     ratio = np.where(positive, np.sin(x) / np.where(positive, x, 1.0), 1.0)
     return decay * np.cos(x), decay * ratio
 
@@ -163,10 +191,14 @@ def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:
 
 
 def _quad(k: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``e^T K e`` for a batch."""
+    """``e^T K e`` for a batch; a 2x2 ``k`` may carry leading batches, ``(..., N, 2, 2)``."""
     if k.shape[-1] == 2:
         e0, e1 = e[:, 0], e[:, 1]
-        return k[:, 0, 0] * e0 * e0 + (k[:, 0, 1] + k[:, 1, 0]) * e0 * e1 + k[:, 1, 1] * e1 * e1
+        return (
+            k[..., 0, 0] * e0 * e0
+            + (k[..., 0, 1] + k[..., 1, 0]) * e0 * e1
+            + k[..., 1, 1] * e1 * e1
+        )
     return np.einsum("bi,bij,bj->b", e, k, e)
 
 
@@ -239,7 +271,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._velocity = np.zeros((n, m))
         self._steps = np.zeros(n, dtype=np.int64)
         self._has_previous = np.zeros(n, dtype=bool)
-        self._previous = np.zeros((n, m, m))
+        # [this step's stiffness, the previous one]: both energy quadratic forms in one pass
+        self._pair = np.zeros((2, n, m, m))
+        self._previous = self._pair[1]
         self._cost_previous = np.broadcast_to(proto.initial_stiffness, (n, m, m)).copy()
         self._autoreset = np.zeros(n, dtype=bool)
         self._mandel = proto._mandel
@@ -333,7 +367,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
         else:
             w, v = self._check(k, idx)
             modes = self._modes(w)
-            stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
+            # for 2x2 w is a view of mode-major (2, N) rows: add them, as sum would
+            w_sum = w.T[0] + w.T[1] if m == 2 else w.sum(axis=-1)
+            stiffness_cost = proto.stiffness_weight * w_sum / (m * proto.max_stiffness)
             log_k = None if proto._reference_log is None else _log_from_eig(w, v)
         steps = self._steps[sel].copy()
         rest = proto.rest_position
@@ -343,6 +379,13 @@ class MassSpringDamperVectorEnv(VectorEnv):
         if cached:
             # the previous stiffness of every environment is this one, bit for bit
             energy = np.zeros(n)
+        elif everyone and m == 2:
+            self._pair[0] = k
+            q = _quad(self._pair, e)
+            energy = 0.5 * (q[0] - q[1])
+            has_previous = self._has_previous
+            if not has_previous.all():
+                energy = np.where(has_previous, energy, 0.0)
         else:
             energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
             has_previous = self._has_previous[sel]
@@ -384,8 +427,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
         if everyone:
             rewards = np.array(reward, dtype=np.float64)
             truncations = self._steps >= self.horizon
+            mask = np.ones(n, dtype=bool)
             for key, value in values.items():
-                infos[key], infos["_" + key] = value, np.ones(n, dtype=bool)
+                infos[key], infos["_" + key] = value, mask.copy()
             self._autoreset = truncations.copy()
             return self._observe(), rewards, terminations, truncations, infos
         rewards = np.zeros(n)
@@ -490,14 +534,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
             a = proto.damping_ratio * np.sqrt(omega2)
         else:
             a = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
-        coefficients = batched_mode_coefficients(omega2, a, proto.dt)
         if self.dim != 2:
-            return coefficients
-        p11, p12, p21, p22, ge, gv = coefficients
-        modes = np.empty((2, 2, 3, len(p11[0])))
-        for o, row in enumerate(((p11, p12, ge), (p21, p22, gv))):
-            for i, c in enumerate(row):
-                modes[:, o, i] = c
+            return batched_mode_coefficients(omega2, a, proto.dt)
+        modes = np.empty((2, 2, 3, omega2.shape[1]))
+        out = (modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1])
+        batched_mode_coefficients(omega2, a, proto.dt, out + (modes[:, 0, 2], modes[:, 1, 2]))
         return modes
 
     def _integrate(

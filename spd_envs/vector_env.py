@@ -402,7 +402,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
             self._cache if everyone else None
         )
 
-        error2 = np.sum(e_new * e_new, axis=-1)
+        error2 = (e_new * e_new).sum(axis=-1)
         reward_impedance = -(error2 / proto.position_scale**2 + stiffness_cost)
         reward = reward_impedance
         values: dict[str, NDArray[np.float64]] = {

@@ -88,6 +88,13 @@ def test_batched_mode_coefficients_match_the_scalar_kernel():
         batched_mode_coefficients(omega2, decay, 0.01), zoh_modal_coefficients(omega2, decay, 0.01)
     ):
         np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-16)
+    # one regime at a time (the paths without masking) and the in-place ``out``
+    for pick in (decay * decay > omega2, decay * decay < omega2):
+        out = tuple(np.full(pick.sum(), np.nan) for _ in range(6))
+        got = batched_mode_coefficients(omega2[pick], decay[pick], 0.01, out)
+        assert all(g is o for g, o in zip(got, out))
+        for g, want in zip(got, zoh_modal_coefficients(omega2[pick], decay[pick], 0.01)):
+            np.testing.assert_allclose(g, want, rtol=1e-13, atol=1e-16)
 
 
 def test_invalid_action_names_the_env_and_nothing_steps():

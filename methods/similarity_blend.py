@@ -40,8 +40,7 @@ from methods.sds_rm import _tangent
 from methods.start_conditioned import StartConditionedMean
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
-from spd_envs.demonstration import check_times
-from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
+from spd_envs.manifold import _sqrt_invsqrt, frechet_mean
 
 __all__ = ["SimilarityBlend", "similarity"]
 
@@ -169,25 +168,12 @@ class SimilarityBlend(StartConditionedMean):
         self._derive()
         return self
 
-    def _restore(self) -> None:
-        self._check_params()
-        goal = check_spd(self.goal_, "goal_")
-        m = goal.shape[-1]
-        n = m * (m + 1) // 2
-        if goal.shape != (m, m) or check_spd(self.start_, "start_").shape != (m, m):
-            raise ValueError(f"goal_ and start_ must have shape (m, m); found {goal.shape}")
-        phase = np.asarray(self.phase_, dtype=np.float64)
-        p = phase.shape[0] if phase.ndim == 1 else -1
-        if p < 2 or phase[0] != 0.0 or phase[-1] != 1.0 or np.any(np.diff(phase) <= 0):
-            raise ValueError("phase_ must increase strictly from 0 to 1")
+    def _check_model_arrays(self, p: int, n: int) -> None:
         curves = np.asarray(self.curves_)
         if curves.ndim != 3 or curves.shape[1:] != (p, n) or not np.all(np.isfinite(curves)):
             raise ValueError(
                 f"curves_ must be a finite array of shape (D, {p}, {n}); found {curves.shape}"
             )
-        positive_float(self.duration_, "duration_")
-        check_times(self.t_, "t_")
-        self._derive()
 
     def weights(self, y0: NDArray[np.float64]) -> NDArray[np.float64]:
         """The blend weights :math:`w_d` of a whitened start ``y0`` (sum 1), shape (D,)."""

@@ -162,15 +162,19 @@ class StartConditionedMean(Policy):
         p = phase.shape[0] if phase.ndim == 1 else -1
         if p < 2 or phase[0] != 0.0 or phase[-1] != 1.0 or np.any(np.diff(phase) <= 0):
             raise ValueError("phase_ must increase strictly from 0 to 1")
+        self._check_model_arrays(p, n)
+        positive_float(self.duration_, "duration_")
+        check_times(self.t_, "t_")
+        self._derive()
+
+    def _check_model_arrays(self, p: int, n: int) -> None:
+        """Validate the fitted arrays of the model for ``p`` phases and ``n`` coordinates."""
         for name, shape in (("mean_", (p, n)), ("regression_", (p, n, n))):
             arr = np.asarray(getattr(self, name))
             if arr.shape != shape or not np.all(np.isfinite(arr)):
                 raise ValueError(
                     f"{name} must be a finite array of shape {shape}; found {arr.shape}"
                 )
-        positive_float(self.duration_, "duration_")
-        check_times(self.t_, "t_")
-        self._derive()
 
     def _derive(self) -> None:
         self._m = self.goal_.shape[-1]

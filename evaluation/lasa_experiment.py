@@ -64,6 +64,7 @@ from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DMP_METHODS, Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
+from spd_envs._validation import distinct_choices
 
 __all__ = [
     "DEFAULT_FIGURE_SHAPES",
@@ -396,19 +397,6 @@ def _timings(
     return pd.DataFrame(rows)
 
 
-def _check_choice(values: Sequence[Any] | None, allowed: Sequence[Any], name: str) -> list:
-    if values is None:
-        return list(allowed)
-    values = list(values)
-    bad = [v for v in values if v not in allowed]
-    if not values or bad or len(set(values)) != len(values):
-        raise ValueError(
-            f"{name} must be distinct values from {list(allowed)}; found {values!r}"
-            + (f" (unknown: {bad})" if bad else "")
-        )
-    return values
-
-
 def run_lasa(
     shapes: Sequence[str] | None = None,
     kinds: Sequence[str] | None = None,
@@ -473,9 +461,9 @@ def run_lasa(
         ``lasa_worst`` (where each method does worst) and ``lasa_timing_summary``.
     """
     names = lasa_data.shape_names()
-    shapes = _check_choice(shapes, names, "shapes")
-    kinds = _check_choice(kinds, lasa_data.KINDS, "kinds")
-    demos = _check_choice(demos, list(range(lasa_data.N_DEMOS)), "demos")
+    shapes = distinct_choices(shapes, names, "shapes")
+    kinds = distinct_choices(kinds, lasa_data.KINDS, "kinds")
+    demos = distinct_choices(demos, list(range(lasa_data.N_DEMOS)), "demos")
     settings = settings or Settings.default()
     specs = check_methods(methods, settings.default_methods("lasa"))
     trials = [

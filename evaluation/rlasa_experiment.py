@@ -68,6 +68,7 @@ from evaluation.rlasa_protocols import (
 from evaluation.settings import Settings
 from methods import Policy, registry
 from spd_envs import Demonstration, manifold
+from spd_envs._validation import distinct_choices
 
 __all__ = [
     "CONVERGENCE_TOL",
@@ -390,22 +391,6 @@ def _demo_profiles(shapes: list[str]) -> pd.DataFrame:
 # --------------------------------------------------------------------------- the experiment
 
 
-def _choice(values: Sequence[str] | None, allowed: Sequence[str], name: str,
-            default: Sequence[str]) -> list[str]:
-    if values is None:
-        return list(default)
-    if isinstance(values, str):
-        raise ValueError(f"{name} must be a sequence of names, not the string {values!r}")
-    values = list(values)
-    bad = [v for v in values if v not in allowed]
-    if not values or bad or len(set(values)) != len(values):
-        raise ValueError(
-            f"{name} must be distinct values from {list(allowed)}; found {values!r}"
-            + (f" (unknown: {bad})" if bad else "")
-        )
-    return values
-
-
 def _check_methods(methods: Sequence[str] | None) -> list[str]:
     specs = check_methods(methods, default_methods())
     for spec in specs:
@@ -467,8 +452,8 @@ def rlasa(
     """
     settings = settings or Settings.default()
     methods = _check_methods(methods)
-    shapes = _choice(shapes, data.SHAPES, "shapes", QUICK_SHAPES if quick else data.SHAPES)
-    protocols = _choice(protocols, PROTOCOLS, "protocols", PROTOCOLS)
+    shapes = distinct_choices(shapes, data.SHAPES, "shapes", QUICK_SHAPES if quick else data.SHAPES)
+    protocols = distinct_choices(protocols, PROTOCOLS, "protocols", PROTOCOLS)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must hold at least one seed; found none")
@@ -552,9 +537,9 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
     shapes = getattr(args, "shapes", None)
     protocols = getattr(args, "protocol", None)
     if shapes is not None:
-        _choice(shapes, data.SHAPES, "--shapes", data.SHAPES)
+        distinct_choices(shapes, data.SHAPES, "--shapes", data.SHAPES)
     if protocols is not None:
-        _choice(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
+        distinct_choices(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
     return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False)),
             "first_seed_only": getattr(args, "seeds", None) is None}
 

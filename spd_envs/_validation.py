@@ -10,12 +10,14 @@ remedy. ``bool`` is refused wherever a number is expected: ``True`` is an
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "distinct_choices",
     "finite_float",
     "positive_float",
     "positive_int",
@@ -172,3 +174,22 @@ def one_of(value: Any, name: str, options: tuple[Any, ...]) -> Any:
         if type(value) is type(option) and value == option:
             return value
     raise _fail(name, f"one of {list(options)}", value, None)
+
+
+def distinct_choices(
+    values: Any, allowed: Sequence[Any], name: str, default: Sequence[Any] | None = None
+) -> list:
+    """``values`` as a list of distinct members of ``allowed``; ``default`` (all of
+    ``allowed`` when not given) for None. A bare string is refused, not split."""
+    if values is None:
+        return list(allowed if default is None else default)
+    if isinstance(values, str):
+        raise ValueError(f"{name} must be a sequence of names, not the string {values!r}")
+    values = list(values)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad or len(set(values)) != len(values):
+        raise ValueError(
+            f"{name} must be distinct values from {list(allowed)}; found {values!r}"
+            + (f" (unknown: {bad})" if bad else "")
+        )
+    return values

@@ -142,3 +142,15 @@ def test_evaluation_counts_use_the_shared_validators():
         trial_seed_sequence("x", "a")
     with pytest.raises(ValueError, match=r"repeat must be an integer >= 1; found 'many'"):
         time_call(lambda: None, repeat="many")
+
+
+def test_distinct_choices_keeps_order_refuses_repeats_unknowns_and_strings():
+    from spd_envs._validation import distinct_choices
+
+    assert distinct_choices(None, ("a", "b"), "x") == ["a", "b"]
+    assert distinct_choices(None, ("a", "b"), "x", default=("b",)) == ["b"]
+    assert distinct_choices(["b", "a"], ("a", "b"), "x") == ["b", "a"]
+    for bad, message in ((["a", "a"], "distinct"), (["c"], "unknown: \\['c'\\]"),
+                         ([], "distinct"), ("ab", "not the string")):
+        with pytest.raises(ValueError, match=message):
+            distinct_choices(bad, ("a", "b"), "x")

@@ -98,3 +98,12 @@ def test_every_named_profile_drives_the_env(force):
     assert np.all(np.isfinite(obs))
     moved = np.abs(obs[:2]).max() > 0 or force == "none"
     assert moved
+
+
+@pytest.mark.parametrize("profile", [SmoothRandomForce(), PulseForce()])
+def test_sample_many_draws_each_episode_from_its_own_generator(profile):
+    times = 0.01 * np.arange(101)
+    many = profile.sample_many([np.random.default_rng(s) for s in (3, 4, 5)], times, 2)
+    one_by_one = [profile.sample(np.random.default_rng(s), times, 2) for s in (3, 4, 5)]
+    assert many.shape == (3, 101, 2)
+    np.testing.assert_allclose(many, np.stack(one_by_one), rtol=1e-13, atol=1e-12)

@@ -11,6 +11,7 @@ environments in :meth:`~MassSpringDamperVectorEnv.step`.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -147,59 +148,87 @@ def _underdamped(
     return decay * np.cos(x), decay * ratio
 
 
-def _modal2(
-    cs: NDArray[np.float64],
-    sn: NDArray[np.float64],
-    e: NDArray[np.float64],
-    vel: NDArray[np.float64],
-    u: NDArray[np.float64],
-    modes: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The modal step of 2x2 stiffness matrices, all modes and components at once.
+def _ratio_coefficients(
+    omega2: NDArray[np.float64], zeta: float, h: float, modes: NDArray[np.float64]
+) -> None:
+    """:func:`batched_mode_coefficients` of modes damped at the ratio ``zeta``, into ``modes``.
 
-    ``modes[j, o, i]`` (shape ``(2, 2, 3, N)``) is the coefficient of input ``i``
-    (deflection, velocity, force / mass) in output ``o`` (deflection, velocity) of
-    mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``; the eigenvectors are
-    ``(-s, c)`` (mode 1) and ``(c, s)`` (mode 2).
+    With :math:`a = \\zeta \\omega`, :math:`q = a^2 - \\omega^2 = (\\zeta^2 - 1)
+    \\omega^2` has the sign of :math:`\\zeta - 1` for every mode, so the regime is
+    decided once: :math:`x = \\omega h \\sqrt{1 - \\zeta^2}` (under-damped),
+    :math:`q = 0` exactly at :math:`\\zeta = 1` (:math:`C = 1`, :math:`S = h`), and
+    :math:`\\sqrt q = \\omega \\sqrt{\\zeta^2 - 1}`,
+    :math:`e^{(\\sqrt q - a) h} = e^{-\\omega h / (\\sqrt{\\zeta^2 - 1} + \\zeta)}`
+    (over-damped). ``modes[j, o, i]`` (shape ``(2, 2, 3, N)``) receives the
+    coefficient of input ``i`` (deflection, velocity, force / mass) in output ``o``
+    (deflection, velocity) of mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``.
     """
-    n = len(cs)
-    # component-major (2, 3, N): every operation below runs on contiguous rows
-    x = np.empty((2, 3, n))
-    x[:, 0], x[:, 1], x[:, 2] = e.T, vel.T, u.T
-    xm = np.empty((2, 3, n))
-    np.subtract(cs * x[1], sn * x[0], out=xm[0])
-    np.add(cs * x[0], sn * x[1], out=xm[1])
-    t = modes * xm[:, None]
-    y = t[:, :, 0] + t[:, :, 1] + t[:, :, 2]
-    out = np.empty((2, 2, n))
-    np.subtract(cs * y[1], sn * y[0], out=out[:, 0])
-    np.add(cs * y[0], sn * y[1], out=out[:, 1])
-    return out[0].T, out[1].T
+    omega = np.sqrt(omega2)
+    a = omega if zeta == 1.0 else zeta * omega
+    p11, p12, gain_e = modes[:, 0, 0], modes[:, 0, 1], modes[:, 0, 2]
+    p21, p22, gain_v = modes[:, 1, 0], modes[:, 1, 1], modes[:, 1, 2]
+    if zeta == 1.0:
+        ec = esh = np.exp(a * -h)
+    elif zeta < 1.0:
+        decay = np.exp(a * -h)
+        x = omega * (h * math.sqrt(1.0 - zeta * zeta))
+        ec = decay * np.cos(x)
+        esh = decay * (np.sin(x) / x)
+    else:
+        root = math.sqrt(zeta * zeta - 1.0)
+        x = omega * (h * root)
+        slow = np.exp(omega * (-h / (root + zeta)))
+        t = np.expm1(-2.0 * x)
+        ec = 0.5 * slow * (2.0 + t)
+        esh = slow * (-t / (2.0 * x))
+    # the roundings of batched_mode_coefficients: ec + a s, ec - a s, -omega2 s, (1 - phi11) / omega2
+    np.multiply(h, esh, out=p12)
+    np.multiply(a, p12, out=p11)
+    np.subtract(ec, p11, out=p22)
+    np.add(ec, p11, out=p11)
+    np.multiply(omega2, p12, out=p21)
+    np.negative(p21, out=p21)
+    np.subtract(1.0, p11, out=gain_e)
+    np.divide(gain_e, omega2, out=gain_e)
+    np.copyto(gain_v, p12)
 
 
-def _log_from_eig(w: NDArray[np.float64], v: Any) -> NDArray[np.float64]:
-    """``V diag(log w) V^T`` (``v = (cos, sin)`` for 2x2)."""
-    lw = np.log(w)
-    if isinstance(v, tuple):
-        cs, sn = v
-        out = np.empty((len(w), 2, 2))
-        out[:, 0, 0] = sn * sn * lw[:, 0] + cs * cs * lw[:, 1]
-        out[:, 1, 1] = cs * cs * lw[:, 0] + sn * sn * lw[:, 1]
-        out[:, 0, 1] = out[:, 1, 0] = cs * sn * (lw[:, 1] - lw[:, 0])
-        return out
-    return np.einsum("bij,bj,bkj->bik", v, lw, v)
+def _log_from_eig(w: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``V diag(log w) V^T`` of a batch, ``w`` (N, m), ``v`` (N, m, m)."""
+    return np.einsum("bij,bj,bkj->bik", v, np.log(w), v)
 
 
 def _quad(k: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``e^T K e`` for a batch; a 2x2 ``k`` may carry leading batches, ``(..., N, 2, 2)``."""
-    if k.shape[-1] == 2:
-        e0, e1 = e[:, 0], e[:, 1]
-        return (
-            k[..., 0, 0] * e0 * e0
-            + (k[..., 0, 1] + k[..., 1, 0]) * e0 * e1
-            + k[..., 1, 1] * e1 * e1
-        )
+    """``e^T K e`` for a batch, ``k`` (N, m, m), ``e`` (N, m)."""
     return np.einsum("bi,bij,bj->b", e, k, e)
+
+
+class _Spectral2:
+    """What a batch of 2x2 stiffness matrices gives the step, in entry-major arrays.
+
+    ``K = mean I + r U`` with the unit matrix :math:`U = [[c_2, s_2], [s_2, -c_2]]`,
+    :math:`(c_2, s_2) = ((a - d) / 2, b) / r` (0 where ``r = 0``), eigenvalues
+    :math:`\\lambda_{1,2} = mean \\mp r`; a function of ``K`` is
+    :math:`f(K) = \\tfrac12 (f_1 + f_2) I + \\tfrac12 (f_2 - f_1) U`, which needs
+    neither the angle of the eigenvectors nor their matrix.
+
+    Attributes
+    ----------
+    entries : ndarray, shape (4, N)
+        ``K[0, 0], K[0, 1], K[1, 0], K[1, 1]`` of every environment.
+    w : ndarray, shape (2, N)
+        Eigenvalues, ascending.
+    unit : ndarray, shape (2, N)
+        :math:`(c_2, s_2)`.
+    coef : ndarray, shape (2, 6, N)
+        Output ``o`` (deflection, velocity) as a combination of the inputs
+        ``(e, v, u, U e, U v, U u)`` (``u`` the force over the mass) of the step.
+    stiffness_cost, log_k : ndarray
+        The reward's stiffness term, shape (N,), and ``log K`` as
+        ``(l_11, l_12, l_22)``, shape (3, N) (None without a reference).
+    """
+
+    __slots__ = ("entries", "w", "unit", "coef", "stiffness_cost", "log_k")
 
 
 class MassSpringDamperVectorEnv(VectorEnv):
@@ -235,6 +264,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
     ``ValueError`` naming the environment; nothing is clipped. A batch equal bit
     for bit to the last step's (a held stiffness) reuses that step's validation,
     eigendecomposition and modal coefficients, which depend on the stiffness alone.
+    The state is held entry-major, ``(m, N)``, so that each operation of a 2x2 step
+    runs on contiguous rows; observations, rewards and ``info`` arrays are new
+    arrays at every step.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -266,22 +298,37 @@ class MassSpringDamperVectorEnv(VectorEnv):
         m = self.dim = proto.dim
         self.horizon = proto.horizon
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._forces = np.zeros((n, self.horizon + 1, m))
-        self._position = np.broadcast_to(proto.rest_position, (n, m)).copy()
-        self._velocity = np.zeros((n, m))
+        # entry-major: forces (m, N, horizon + 1), position and velocity (2, m, N)
+        self._forces = np.zeros((m, n, self.horizon + 1))
+        self._state = np.empty((2, m, n))
+        self._state[0] = proto.rest_position[:, None]
+        self._state[1] = 0.0
+        # (N, m) views of the same memory, for reset and the general step
+        self._position = self._state[0].T
+        self._velocity = self._state[1].T
+        self._rest = np.ascontiguousarray(proto.rest_position[:, None])
         self._steps = np.zeros(n, dtype=np.int64)
         self._has_previous = np.zeros(n, dtype=bool)
-        # [this step's stiffness, the previous one]: both energy quadratic forms in one pass
-        self._pair = np.zeros((2, n, m, m))
-        self._previous = self._pair[1]
+        self._previous = np.zeros((n, m, m))
         self._cost_previous = np.broadcast_to(proto.initial_stiffness, (n, m, m)).copy()
         self._autoreset = np.zeros(n, dtype=bool)
         self._mandel = proto._mandel
         self._arange = np.arange(n)
         self._row_start = self._arange * (self.horizon + 1)
-        self._next_forces = np.zeros((n, m))
-        # (action bytes, w, v, modes, stiffness cost, log K) of the last all-active step
-        self._cache: tuple[Any, ...] | None = None
+        self._next_forces = np.zeros((m, n))
+        # (action bytes, what depends on the stiffness alone) of the last all-active step
+        self._cache: tuple[bytes, Any] | None = None
+        self._modal2 = m == 2 and proto._damping_matrix is None
+        if self._modal2:
+            # inputs (e, v, u) and U applied to them, (6, 2, N); their products with coef
+            self._inputs = np.empty((6, 2, n))
+            self._products = np.empty((2, 6, 2, n))
+            self._scratch = np.empty((3, n))
+            self._previous4 = np.zeros((4, n))
+            self._reference3 = (
+                None if proto._reference_log is None
+                else np.ascontiguousarray(proto._reference_log.reshape(-1, 4)[:, [0, 1, 3]].T)
+            )
 
     # -- reset ---------------------------------------------------------------
 
@@ -338,7 +385,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
                     f"force profile {proto.force!r} must give finite forces of shape "
                     f"({self.horizon + 1}, {m}) per episode; found shape {forces.shape[1:]}"
                 )
-            self._forces[index] = forces
+            self._forces[:, index] = np.moveaxis(forces, -1, 0)
         self._steps[index] = 0
         self._has_previous[index] = False
         self._cost_previous[index] = proto.initial_stiffness
@@ -349,8 +396,207 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self, actions: ArrayLike
     ) -> tuple[NDArray[Any], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
         """Step every environment with its stiffness (autoreset ones are reset instead)."""
-        proto, n, m = self.proto, self.num_envs, self.dim
         k_all = self._as_batch(actions)
+        if self._modal2:
+            return self._step2(k_all)
+        return self._step_any(k_all)
+
+    def _step2(
+        self, k_all: NDArray[np.float64]
+    ) -> tuple[NDArray[Any], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
+        """The 2x2 modal step of every environment on entry-major ``(2, N)`` arrays.
+
+        Environments being reset step with a placeholder stiffness (their action
+        is ignored, as in ``SyncVectorEnv``) and get their first observation after.
+        """
+        proto, n = self.proto, self.num_envs
+        resetting = self._autoreset
+        everyone = not resetting.any()
+        if everyone:
+            k, key = k_all, k_all.tobytes()
+        else:
+            k, key = k_all.copy(), None
+            k[resetting] = proto.initial_stiffness
+        cached = self._cache is not None and key == self._cache[0]
+        inputs, position, velocity = self._inputs, self._state[0], self._state[1]
+        e = inputs[0]
+        np.subtract(position, self._rest, out=e)
+        np.copyto(inputs[1], velocity)
+        np.divide(self._next_forces, proto.mass, out=inputs[2])
+        if cached:
+            spec = self._cache[1]
+            # every environment's previous stiffness is this one, bit for bit
+            energy = np.zeros(n)
+        else:
+            spec = self._spectral2(k)
+            # e^T (K - K_prev) e / 2 = sum_ij (K - K_prev)_ij e_i e_j / 2
+            dk = spec.entries - self._previous4
+            outer = e[:, None] * e[None]
+            dk *= outer.reshape(4, n)
+            energy = dk.sum(axis=0)
+            energy *= 0.5
+            energy[~self._has_previous] = 0.0
+            self._previous4 = spec.entries
+            if everyone:
+                self._cache = (key, spec)
+        if not everyone:
+            self._cache = None
+        self._has_previous[:] = True
+
+        # U applied to (e, v, u): (c2 x0 + s2 x1, s2 x0 - c2 x1)
+        c2, s2 = spec.unit
+        tmp = self._scratch
+        mapped = inputs[3:]
+        np.multiply(inputs[:3, 0], c2, out=mapped[:, 0])
+        np.multiply(inputs[:3, 1], s2, out=tmp)
+        mapped[:, 0] += tmp
+        np.multiply(inputs[:3, 0], s2, out=mapped[:, 1])
+        np.multiply(inputs[:3, 1], c2, out=tmp)
+        mapped[:, 1] -= tmp
+        products = self._products
+        np.multiply(spec.coef[:, :, None], inputs[None], out=products)
+        new = products.sum(axis=1)
+        e_new = new[0]
+        np.add(e_new, self._rest, out=position)
+        np.copyto(velocity, new[1])
+        steps = self._steps
+        if not everyone:
+            # the reference row of a resetting environment is not looked at
+            reference_steps = np.where(resetting, 0, steps)
+        steps += 1
+
+        error2 = (e_new * e_new).sum(axis=0)
+        reward_impedance = error2 / proto.position_scale**2
+        reward_impedance += spec.stiffness_cost
+        np.negative(reward_impedance, out=reward_impedance)
+        reward = reward_impedance
+        values: dict[str, NDArray[np.float64]] = {
+            "time": steps * proto.dt,
+            "tracking_error": np.sqrt(error2),
+            # the cached array is handed out again: each step returns its own copy
+            "stiffness_cost": spec.stiffness_cost.copy(),
+            "reward_impedance": reward_impedance,
+            "energy_injected": energy,
+        }
+        if spec.log_k is not None:
+            ref = self._reference3[:, steps - 1 if everyone else reference_steps]
+            diff = spec.log_k - ref
+            diff *= diff
+            diff[1] *= 2.0
+            distance = np.sqrt(diff.sum(axis=0))
+            values["reference_distance"] = distance
+            values["reward_reference"] = reward = -distance
+        if self.proto._costs_on:
+            reward = reward - self._costs(k, np.ascontiguousarray(e.T), self._arange, values)
+
+        terminations = np.zeros(n, dtype=bool)
+        truncations = steps >= self.horizon
+        rewards = np.array(reward, dtype=np.float64)
+        infos: dict[str, Any] = {}
+        if everyone:
+            for name, value in values.items():
+                infos[name], infos["_" + name] = value, np.ones(n, dtype=bool)
+            self._autoreset = truncations.copy()
+            return self._observe(), rewards, terminations, truncations, infos
+        active = ~resetting
+        rewards[resetting] = 0.0
+        truncations[resetting] = False
+        if active.any():
+            for name, value in values.items():
+                value[resetting] = 0.0
+                infos[name], infos["_" + name] = value, active.copy()
+        else:
+            infos["time"], infos["_time"] = np.zeros(n), np.zeros(n, dtype=bool)
+        self._start(resetting, [None] * int(resetting.sum()), None)
+        infos["_time"][resetting] = True
+        self._autoreset = truncations | terminations
+        return self._observe(), rewards, terminations, truncations, infos
+
+    def _spectral2(self, k: NDArray[np.float64]) -> _Spectral2:
+        """Validation, eigenvalues and step coefficients of a batch of 2x2 stiffness matrices.
+
+        A batch that fails the vectorized checks (asymmetric beyond the tolerance,
+        eigenvalues outside the bounds, NaN or infinite: NaN compares false and an
+        infinite entry gives a NaN or infinite eigenvalue) goes to :meth:`_check`,
+        which raises the single environment's error naming the first bad entry.
+        """
+        proto, n = self.proto, self.num_envs
+        space = proto.action_space
+        spec = _Spectral2()
+        entries = spec.entries = np.ascontiguousarray(k.reshape(n, 4).T)
+        a, b, b_low, d = entries
+        if not (b == b_low).all():
+            if not (
+                np.abs(b - b_low) <= SYMMETRY_RTOL * np.abs(entries).max(axis=0)
+            ).all():
+                self._fail(k)
+            b = 0.5 * (b + b_low)
+        half = a - d
+        half *= 0.5
+        mean = a + d
+        mean *= 0.5
+        r = np.hypot(half, b)
+        w = spec.w = np.empty((2, n))
+        np.subtract(mean, r, out=w[0])
+        np.add(mean, r, out=w[1])
+        low = w[0].min()
+        if not (
+            low > 0.0
+            and low >= space.min_eig * (1.0 - EIG_RTOL)
+            and w[1].max() <= space.max_eig * (1.0 + EIG_RTOL)
+        ):
+            self._fail(k)
+        unit = spec.unit = np.empty((2, n))
+        if r.min() > 0.0:
+            np.divide(half, r, out=unit[0])
+            np.divide(b, r, out=unit[1])
+        else:
+            # an isotropic stiffness: f_2 - f_1 = 0, any unit matrix serves
+            safe = np.where(r > 0.0, r, 1.0)
+            np.divide(half, safe, out=unit[0])
+            np.divide(b, safe, out=unit[1])
+
+        modes = np.empty((2, 2, 3, n))
+        omega2 = w / proto.mass
+        if proto._damping_scalar is None:
+            _ratio_coefficients(omega2, proto.damping_ratio, proto.dt, modes)
+        else:
+            decay = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
+            out = (modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1])
+            batched_mode_coefficients(
+                omega2, decay, proto.dt, out + (modes[:, 0, 2], modes[:, 1, 2])
+            )
+        # f(K) = (f_1 + f_2) / 2 I + (f_2 - f_1) / 2 U, per output and input
+        coef = np.empty((2, 2, 3, n))
+        np.add(modes[0], modes[1], out=coef[:, 0])
+        np.subtract(modes[1], modes[0], out=coef[:, 1])
+        coef *= 0.5
+        spec.coef = coef.reshape(2, 6, n)
+        spec.stiffness_cost = mean * (proto.stiffness_weight / proto.max_stiffness)
+        spec.log_k = None
+        if self._reference3 is not None:
+            lw = np.log(w)
+            log_k = spec.log_k = np.empty((3, n))
+            np.add(lw[0], lw[1], out=log_k[1])
+            log_k[1] *= 0.5
+            half_log = lw[1] - lw[0]
+            half_log *= 0.5
+            np.multiply(half_log, unit[0], out=log_k[0])
+            np.subtract(log_k[1], log_k[0], out=log_k[2])
+            log_k[0] += log_k[1]
+            np.multiply(half_log, unit[1], out=log_k[1])
+        return spec
+
+    def _fail(self, k: NDArray[np.float64]) -> None:
+        """Raise the single environment's error for the first invalid stiffness of ``k``."""
+        self._check(k, self._arange)
+        raise ValueError("actions is not a batch of valid stiffness matrices")
+
+    def _step_any(
+        self, k_all: NDArray[np.float64]
+    ) -> tuple[NDArray[Any], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
+        """The step of any dimension and damping: eigh, or a matrix exponential per env."""
+        proto, n, m = self.proto, self.num_envs, self.dim
         resetting = self._autoreset.copy()
         everyone = not resetting.any()
         active = ~resetting
@@ -363,29 +609,20 @@ class MassSpringDamperVectorEnv(VectorEnv):
         key = k_all.tobytes() if everyone else None
         cached = self._cache is not None and key == self._cache[0]
         if cached:
-            _, w, v, modes, stiffness_cost, log_k = self._cache
+            w, v, modes, stiffness_cost, log_k = self._cache[1]
         else:
             w, v = self._check(k, idx)
             modes = self._modes(w)
-            # for 2x2 w is a view of mode-major (2, N) rows: add them, as sum would
-            w_sum = w.T[0] + w.T[1] if m == 2 else w.sum(axis=-1)
-            stiffness_cost = proto.stiffness_weight * w_sum / (m * proto.max_stiffness)
+            stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
             log_k = None if proto._reference_log is None else _log_from_eig(w, v)
         steps = self._steps[sel].copy()
         rest = proto.rest_position
         e = self._position[sel] - rest
         vel = self._velocity[sel]
-        f = self._next_forces[sel]
+        f = self._next_forces.T[sel]
         if cached:
             # the previous stiffness of every environment is this one, bit for bit
             energy = np.zeros(n)
-        elif everyone and m == 2:
-            self._pair[0] = k
-            q = _quad(self._pair, e)
-            energy = 0.5 * (q[0] - q[1])
-            has_previous = self._has_previous
-            if not has_previous.all():
-                energy = np.where(has_previous, energy, 0.0)
         else:
             energy = 0.5 * (_quad(k, e) - _quad(self._previous[sel], e))
             has_previous = self._has_previous[sel]
@@ -398,7 +635,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._has_previous[sel] = True
         self._steps[sel] = steps + 1
         self._cache = (
-            (key, w, v, modes, stiffness_cost, log_k) if everyone and not cached else
+            (key, (w, v, modes, stiffness_cost, log_k)) if everyone and not cached else
             self._cache if everyone else None
         )
 
@@ -408,7 +645,6 @@ class MassSpringDamperVectorEnv(VectorEnv):
         values: dict[str, NDArray[np.float64]] = {
             "time": (steps + 1) * proto.dt,
             "tracking_error": np.sqrt(error2),
-            # the cached array is handed out again: each step returns its own copy
             "stiffness_cost": stiffness_cost.copy(),
             "reward_impedance": reward_impedance,
             "energy_injected": energy,
@@ -427,25 +663,23 @@ class MassSpringDamperVectorEnv(VectorEnv):
         if everyone:
             rewards = np.array(reward, dtype=np.float64)
             truncations = self._steps >= self.horizon
-            mask = np.ones(n, dtype=bool)
-            for key, value in values.items():
-                infos[key], infos["_" + key] = value, mask.copy()
+            for name, value in values.items():
+                infos[name], infos["_" + name] = value, np.ones(n, dtype=bool)
             self._autoreset = truncations.copy()
             return self._observe(), rewards, terminations, truncations, infos
         rewards = np.zeros(n)
         rewards[sel] = reward
         truncations = np.zeros(n, dtype=bool)
         truncations[sel] = self._steps[sel] >= self.horizon
-        for key, value in values.items() if idx.size else ():
+        for name, value in values.items() if idx.size else ():
             full = np.zeros(n)
             full[sel] = value
-            infos[key], infos["_" + key] = full, active.copy()
-        if resetting.any():
-            self._start(resetting, [None] * int(resetting.sum()), None)
-            if "time" not in infos:
-                infos["time"], infos["_time"] = np.zeros(n), np.zeros(n, dtype=bool)
-            infos["time"][resetting] = 0.0
-            infos["_time"][resetting] = True
+            infos[name], infos["_" + name] = full, active.copy()
+        self._start(resetting, [None] * int(resetting.sum()), None)
+        if "time" not in infos:
+            infos["time"], infos["_time"] = np.zeros(n), np.zeros(n, dtype=bool)
+        infos["time"][resetting] = 0.0
+        infos["_time"][resetting] = True
         self._autoreset = truncations | terminations
         return self._observe(), rewards, terminations, truncations, infos
 
@@ -462,40 +696,14 @@ class MassSpringDamperVectorEnv(VectorEnv):
             )
         return k
 
-    def _check(self, k: NDArray[np.float64], idx: NDArray[np.intp]) -> tuple[Any, Any]:
-        """Eigendecomposition of valid actions; the single environment's error otherwise.
-
-        For 2x2 the eigenvectors are returned as ``(cos, sin)`` of the major axis
-        (:func:`batched_eigh`'s closed form), otherwise as an ``(N, m, m)`` array.
-        """
+    def _check(
+        self, k: NDArray[np.float64], idx: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Eigendecomposition ``(N, m)``, ``(N, m, m)`` of valid actions; the single
+        environment's error naming ``actions[idx[i]]`` otherwise."""
         space = self.proto.action_space
         n, m = k.shape[0], k.shape[-1]
         flat = k.reshape(n, m * m)
-        if m == 2 and n:
-            # a NaN or an infinity fails one of the comparisons below (NaN compares
-            # false and propagates through max/min; an infinite entry gives an
-            # infinite or NaN eigenvalue), so the general path reports it
-            a, d = flat[:, 0], flat[:, 3]
-            b = 0.5 * (flat[:, 1] + flat[:, 2])
-            # exactly symmetric (the usual case) passes the tolerance without its scale
-            if (flat[:, 1] == flat[:, 2]).all() or (
-                np.abs(flat[:, 1] - flat[:, 2]) <= SYMMETRY_RTOL * np.abs(flat).max(axis=1)
-            ).all():
-                half = 0.5 * (a - d)
-                mean = 0.5 * (a + d)
-                r = np.hypot(half, b)
-                # mode-major (2, N): each eigenvalue's batch contiguous for the modal step
-                wt = np.empty((2, n))
-                np.subtract(mean, r, out=wt[0])
-                np.add(mean, r, out=wt[1])
-                low = wt[0].min()
-                if (
-                    low > 0.0
-                    and low >= space.min_eig * (1.0 - EIG_RTOL)
-                    and wt[1].max() <= space.max_eig * (1.0 + EIG_RTOL)
-                ):
-                    theta = 0.5 * np.arctan2(b, half)
-                    return wt.T, (np.cos(theta), np.sin(theta))
         finite = np.isfinite(flat).all(axis=-1)
         scale = np.abs(flat).max(axis=-1) if n else np.zeros(0)
         asym = (
@@ -513,38 +721,25 @@ class MassSpringDamperVectorEnv(VectorEnv):
             bad = int(np.flatnonzero(~ok)[0])
             space.eig(k[bad], f"actions[{int(idx[bad])}]")
             raise ValueError(f"actions[{int(idx[bad])}] is not a valid stiffness")
-        if m == 2:
-            return w, (v[:, 0, 1], v[:, 1, 1])
         return w, v
 
     def _modes(self, w: NDArray[np.float64]) -> Any:
-        """Modal ZOH coefficients of eigenvalues ``w`` (None for a full damping matrix).
-
-        For 2x2 the ``(2, 2, 3, N)`` array of :func:`_modal2`, otherwise the six
-        ``(N, m)`` arrays.
-        """
+        """Modal ZOH coefficients of eigenvalues ``w``, six ``(N, m)`` arrays (None
+        for a full damping matrix)."""
         proto = self.proto
         if proto._damping_matrix is not None:
             return None
-        if self.dim == 2:
-            # (2, N), a view when w comes from the closed form of _check
-            w = np.ascontiguousarray(w.T)
         omega2 = w / proto.mass
         if proto._damping_scalar is None:
             a = proto.damping_ratio * np.sqrt(omega2)
         else:
             a = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
-        if self.dim != 2:
-            return batched_mode_coefficients(omega2, a, proto.dt)
-        modes = np.empty((2, 2, 3, omega2.shape[1]))
-        out = (modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1])
-        batched_mode_coefficients(omega2, a, proto.dt, out + (modes[:, 0, 2], modes[:, 1, 2]))
-        return modes
+        return batched_mode_coefficients(omega2, a, proto.dt)
 
     def _integrate(
         self,
         k: NDArray[np.float64],
-        v: Any,
+        v: NDArray[np.float64],
         modes: Any,
         e: NDArray[np.float64],
         vel: NDArray[np.float64],
@@ -563,10 +758,6 @@ class MassSpringDamperVectorEnv(VectorEnv):
                 np.array([o[0] for o in out]).reshape(shape),
                 np.array([o[1] for o in out]).reshape(shape),
             )
-        if self.dim == 2:
-            # eigenvectors (-s, c) and (c, s) of the closed form
-            cs, sn = v
-            return _modal2(cs, sn, e, vel, f / mass, modes)
         p11, p12, p21, p22, ge, gv = modes
         em = np.einsum("bij,bi->bj", v, e)
         vm = np.einsum("bij,bi->bj", v, vel)
@@ -604,14 +795,12 @@ class MassSpringDamperVectorEnv(VectorEnv):
     def _observe(self) -> NDArray[Any]:
         proto, n, m = self.proto, self.num_envs, self.dim
         out = np.empty((n, self.single_observation_space.shape[0]))
-        out[:, :m] = self._position
-        out[:, m : 2 * m] = self._velocity
+        rows = out.T
+        rows[: 2 * m] = self._state.reshape(2 * m, n)
         # the forces of the next step, kept for it (nothing hands this array out)
-        self._next_forces = np.take(
-            self._forces.reshape(-1, m), self._row_start + self._steps, axis=0
-        )
-        out[:, 2 * m : 3 * m] = self._next_forces
-        out[:, 3 * m] = self._steps / self.horizon
+        self._next_forces = self._forces.reshape(m, -1)[:, self._row_start + self._steps]
+        rows[2 * m : 3 * m] = self._next_forces
+        np.divide(self._steps, self.horizon, out=rows[3 * m])
         if proto._costs_on:
             row, col, weight = self._mandel
             out[:, 3 * m + 1 :] = self._cost_previous[:, row, col] * weight
@@ -622,4 +811,3 @@ class MassSpringDamperVectorEnv(VectorEnv):
 
     def __repr__(self) -> str:
         return f"MassSpringDamperVectorEnv(num_envs={self.num_envs}, dim={self.dim})"
-

@@ -203,6 +203,13 @@ def _quad(k: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]
     return np.einsum("bi,bij,bj->b", e, k, e)
 
 
+#: Rows ``((a - d) / 2, (a + d) / 2, (b + c) / 2, b - c)`` of ``[[a, b], [c, d]]``
+#: flattened: one product gives the 2x2 closed form's inputs and the asymmetry.
+_HALF_MEAN_B = np.array(
+    [[0.5, 0.0, 0.0, -0.5], [0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.5, 0.0], [0.0, 1.0, -1.0, 0.0]]
+)
+
+
 class _Spectral2:
     """What a batch of 2x2 stiffness matrices gives the step, in entry-major arrays.
 
@@ -214,21 +221,20 @@ class _Spectral2:
 
     Attributes
     ----------
-    entries : ndarray, shape (4, N)
-        ``K[0, 0], K[0, 1], K[1, 0], K[1, 1]`` of every environment.
-    w : ndarray, shape (2, N)
-        Eigenvalues, ascending.
-    unit : ndarray, shape (2, N)
-        :math:`(c_2, s_2)`.
+    entries : ndarray, shape (3, N)
+        ``((a - d) / 2, (a + d) / 2, b)`` of every environment.
+    unit : ndarray, shape (2, 2, N)
+        :math:`U`.
     coef : ndarray, shape (2, 6, N)
-        Output ``o`` (deflection, velocity) as a combination of the inputs
-        ``(e, v, u, U e, U v, U u)`` (``u`` the force over the mass) of the step.
+        Twice the step: output ``o`` (deflection, velocity) as a combination of the
+        inputs ``(e, v, u, U e, U v, U u)`` (``u`` the force over the mass), with
+        the coefficients :math:`f_1 + f_2` and :math:`f_2 - f_1`.
     stiffness_cost, log_k : ndarray
         The reward's stiffness term, shape (N,), and ``log K`` as
         ``(l_11, l_12, l_22)``, shape (3, N) (None without a reference).
     """
 
-    __slots__ = ("entries", "w", "unit", "coef", "stiffness_cost", "log_k")
+    __slots__ = ("entries", "unit", "coef", "stiffness_cost", "log_k")
 
 
 class MassSpringDamperVectorEnv(VectorEnv):
@@ -298,15 +304,22 @@ class MassSpringDamperVectorEnv(VectorEnv):
         m = self.dim = proto.dim
         self.horizon = proto.horizon
         self._rngs: list[np.random.Generator | None] = [None] * n
-        # entry-major: forces (m, N, horizon + 1), position and velocity (2, m, N)
+        # entry-major: forces (m, N, horizon + 1), deflection from rest and velocity (2, m, N)
         self._forces = np.zeros((m, n, self.horizon + 1))
-        self._state = np.empty((2, m, n))
-        self._state[0] = proto.rest_position[:, None]
-        self._state[1] = 0.0
+        self._forces_flat = self._forces.reshape(m, -1)
+        self._modal2 = m == 2 and proto._damping_matrix is None
+        if self._modal2:
+            # the step's inputs (e, v, u = f / mass) and U applied to them, (6, 2, N);
+            # the state is the first two
+            self._inputs = np.zeros((6, 2, n))
+            self._state = self._inputs[:2]
+        else:
+            self._state = np.zeros((2, m, n))
         # (N, m) views of the same memory, for reset and the general step
-        self._position = self._state[0].T
+        self._deflection = self._state[0].T
         self._velocity = self._state[1].T
         self._rest = np.ascontiguousarray(proto.rest_position[:, None])
+        self._obs_dim = proto.observation_space.shape[0]
         self._steps = np.zeros(n, dtype=np.int64)
         self._has_previous = np.zeros(n, dtype=bool)
         self._previous = np.zeros((n, m, m))
@@ -318,13 +331,10 @@ class MassSpringDamperVectorEnv(VectorEnv):
         self._next_forces = np.zeros((m, n))
         # (action bytes, what depends on the stiffness alone) of the last all-active step
         self._cache: tuple[bytes, Any] | None = None
-        self._modal2 = m == 2 and proto._damping_matrix is None
+        self._all_previous = False
         if self._modal2:
-            # inputs (e, v, u) and U applied to them, (6, 2, N); their products with coef
-            self._inputs = np.empty((6, 2, n))
-            self._products = np.empty((2, 6, 2, n))
-            self._scratch = np.empty((3, n))
-            self._previous4 = np.zeros((4, n))
+            self._new = np.empty((2, 2, n))
+            self._previous3 = np.zeros((3, n))
             self._reference3 = (
                 None if proto._reference_log is None
                 else np.ascontiguousarray(proto._reference_log.reshape(-1, 4)[:, [0, 1, 3]].T)
@@ -368,8 +378,11 @@ class MassSpringDamperVectorEnv(VectorEnv):
                     f"options[{key!r}] must be a finite ({m},) or ({self.num_envs}, {m}) array; "
                     f"found {value!r}"
                 )
-            target = self._position if key == "position" else self._velocity
-            target[index] = np.broadcast_to(value, (self.num_envs, m))[index]
+            if key == "position":
+                self._deflection[index] = np.broadcast_to(value - proto.rest_position,
+                                                          (self.num_envs, m))[index]
+            else:
+                self._velocity[index] = np.broadcast_to(value, (self.num_envs, m))[index]
         for i, s in zip(index, seeds):
             if s is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(s)
@@ -388,6 +401,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
             self._forces[:, index] = np.moveaxis(forces, -1, 0)
         self._steps[index] = 0
         self._has_previous[index] = False
+        self._all_previous = self._all_previous and not len(index)
         self._cost_previous[index] = proto.initial_stiffness
 
     # -- step ----------------------------------------------------------------
@@ -411,64 +425,53 @@ class MassSpringDamperVectorEnv(VectorEnv):
         """
         proto, n = self.proto, self.num_envs
         resetting = self._autoreset
-        everyone = not resetting.any()
+        everyone = not np.count_nonzero(resetting)
         if everyone:
             k, key = k_all, k_all.tobytes()
         else:
             k, key = k_all.copy(), None
             k[resetting] = proto.initial_stiffness
-        cached = self._cache is not None and key == self._cache[0]
-        inputs, position, velocity = self._inputs, self._state[0], self._state[1]
+        inputs = self._inputs
         e = inputs[0]
-        np.subtract(position, self._rest, out=e)
-        np.copyto(inputs[1], velocity)
         np.divide(self._next_forces, proto.mass, out=inputs[2])
-        if cached:
+        if self._cache is not None and key == self._cache[0]:
             spec = self._cache[1]
             # every environment's previous stiffness is this one, bit for bit
             energy = np.zeros(n)
         else:
             spec = self._spectral2(k)
-            # e^T (K - K_prev) e / 2 = sum_ij (K - K_prev)_ij e_i e_j / 2
-            dk = spec.entries - self._previous4
+            # e^T (K - K_prev) e / 2 from (half, mean, b) and
+            # ((e_1^2 - e_2^2) / 2, (e_1^2 + e_2^2) / 2, e_1 e_2)
             outer = e[:, None] * e[None]
-            dk *= outer.reshape(4, n)
-            energy = dk.sum(axis=0)
-            energy *= 0.5
-            energy[~self._has_previous] = 0.0
-            self._previous4 = spec.entries
-            if everyone:
-                self._cache = (key, spec)
-        if not everyone:
-            self._cache = None
-        self._has_previous[:] = True
+            quadratic = _HALF_MEAN_B[:3] @ outer.reshape(4, n)
+            change = spec.entries - self._previous3
+            change *= quadratic
+            energy = np.add.reduce(change, axis=0)
+            if not self._all_previous:
+                energy[~self._has_previous] = 0.0
+            self._previous3 = spec.entries
+            self._cache = (key, spec) if everyone else None
+        if not self._all_previous:
+            self._has_previous[:] = True
+            self._all_previous = True
+        e_before = np.ascontiguousarray(e.T) if proto._costs_on else None
 
-        # U applied to (e, v, u): (c2 x0 + s2 x1, s2 x0 - c2 x1)
-        c2, s2 = spec.unit
-        tmp = self._scratch
-        mapped = inputs[3:]
-        np.multiply(inputs[:3, 0], c2, out=mapped[:, 0])
-        np.multiply(inputs[:3, 1], s2, out=tmp)
-        mapped[:, 0] += tmp
-        np.multiply(inputs[:3, 0], s2, out=mapped[:, 1])
-        np.multiply(inputs[:3, 1], c2, out=tmp)
-        mapped[:, 1] -= tmp
-        products = self._products
-        np.multiply(spec.coef[:, :, None], inputs[None], out=products)
-        new = products.sum(axis=1)
-        e_new = new[0]
-        np.add(e_new, self._rest, out=position)
-        np.copyto(velocity, new[1])
+        np.einsum("cdn,idn->icn", spec.unit, inputs[:3], out=inputs[3:])
+        new = self._new
+        np.einsum("oin,icn->ocn", spec.coef, inputs, out=new)
+        # the state (inputs[:2]): half of the sum with f_1 + f_2 and f_2 - f_1
+        np.multiply(new, 0.5, out=self._state)
+        e_new = self._state[0]
         steps = self._steps
         if not everyone:
             # the reference row of a resetting environment is not looked at
             reference_steps = np.where(resetting, 0, steps)
         steps += 1
 
-        error2 = (e_new * e_new).sum(axis=0)
-        reward_impedance = error2 / proto.position_scale**2
-        reward_impedance += spec.stiffness_cost
-        np.negative(reward_impedance, out=reward_impedance)
+        error2 = np.add.reduce(e_new * e_new, axis=0)
+        # -(error2 / scale^2 + cost), each rounding as in the single environment
+        reward_impedance = np.divide(error2, -proto.position_scale**2)
+        reward_impedance -= spec.stiffness_cost
         reward = reward_impedance
         values: dict[str, NDArray[np.float64]] = {
             "time": steps * proto.dt,
@@ -483,19 +486,20 @@ class MassSpringDamperVectorEnv(VectorEnv):
             diff = spec.log_k - ref
             diff *= diff
             diff[1] *= 2.0
-            distance = np.sqrt(diff.sum(axis=0))
+            distance = np.sqrt(np.add.reduce(diff, axis=0))
             values["reference_distance"] = distance
             values["reward_reference"] = reward = -distance
-        if self.proto._costs_on:
-            reward = reward - self._costs(k, np.ascontiguousarray(e.T), self._arange, values)
+        if e_before is not None:
+            reward = reward - self._costs(k, e_before, self._arange, values)
 
         terminations = np.zeros(n, dtype=bool)
         truncations = steps >= self.horizon
         rewards = np.array(reward, dtype=np.float64)
         infos: dict[str, Any] = {}
         if everyone:
+            mask = np.ones(n, dtype=bool)
             for name, value in values.items():
-                infos[name], infos["_" + name] = value, np.ones(n, dtype=bool)
+                infos[name], infos["_" + name] = value, mask.copy()
             self._autoreset = truncations.copy()
             return self._observe(), rewards, terminations, truncations, infos
         active = ~resetting
@@ -523,38 +527,31 @@ class MassSpringDamperVectorEnv(VectorEnv):
         proto, n = self.proto, self.num_envs
         space = proto.action_space
         spec = _Spectral2()
-        entries = spec.entries = np.ascontiguousarray(k.reshape(n, 4).T)
-        a, b, b_low, d = entries
-        if not (b == b_low).all():
-            if not (
-                np.abs(b - b_low) <= SYMMETRY_RTOL * np.abs(entries).max(axis=0)
-            ).all():
-                self._fail(k)
-            b = 0.5 * (b + b_low)
-        half = a - d
-        half *= 0.5
-        mean = a + d
-        mean *= 0.5
+        rows = _HALF_MEAN_B @ k.reshape(n, 4).T
+        spec.entries = rows[:3]
+        half, mean, b, asymmetry = rows
+        # exactly symmetric (the usual case) passes the tolerance without its scale
+        if np.count_nonzero(asymmetry) and not (
+            np.abs(asymmetry) <= SYMMETRY_RTOL * np.abs(k).max(axis=(1, 2))
+        ).all():
+            self._fail(k)
         r = np.hypot(half, b)
-        w = spec.w = np.empty((2, n))
-        np.subtract(mean, r, out=w[0])
-        np.add(mean, r, out=w[1])
-        low = w[0].min()
+        low = mean - r
+        high = mean + r
+        w = np.stack((low, high))
+        low = np.minimum.reduce(low)
         if not (
             low > 0.0
             and low >= space.min_eig * (1.0 - EIG_RTOL)
-            and w[1].max() <= space.max_eig * (1.0 + EIG_RTOL)
+            and np.maximum.reduce(high) <= space.max_eig * (1.0 + EIG_RTOL)
         ):
             self._fail(k)
-        unit = spec.unit = np.empty((2, n))
-        if r.min() > 0.0:
-            np.divide(half, r, out=unit[0])
-            np.divide(b, r, out=unit[1])
-        else:
-            # an isotropic stiffness: f_2 - f_1 = 0, any unit matrix serves
-            safe = np.where(r > 0.0, r, 1.0)
-            np.divide(half, safe, out=unit[0])
-            np.divide(b, safe, out=unit[1])
+        unit = spec.unit = np.empty((2, 2, n))
+        # an isotropic stiffness (r = 0) has f_2 - f_1 = 0: any unit matrix serves
+        np.divide(rows[0:3:2], r if np.minimum.reduce(r) > 0.0 else np.where(r > 0.0, r, 1.0),
+                  out=unit[0])
+        np.copyto(unit[1, 0], unit[0, 1])
+        np.negative(unit[0, 0], out=unit[1, 1])
 
         modes = np.empty((2, 2, 3, n))
         omega2 = w / proto.mass
@@ -566,12 +563,12 @@ class MassSpringDamperVectorEnv(VectorEnv):
             batched_mode_coefficients(
                 omega2, decay, proto.dt, out + (modes[:, 0, 2], modes[:, 1, 2])
             )
-        # f(K) = (f_1 + f_2) / 2 I + (f_2 - f_1) / 2 U, per output and input
+        # 2 f(K) = (f_1 + f_2) I + (f_2 - f_1) U, per output and input
         coef = np.empty((2, 2, 3, n))
         np.add(modes[0], modes[1], out=coef[:, 0])
         np.subtract(modes[1], modes[0], out=coef[:, 1])
-        coef *= 0.5
         spec.coef = coef.reshape(2, 6, n)
+        # the trace over m = 2 is the mean
         spec.stiffness_cost = mean * (proto.stiffness_weight / proto.max_stiffness)
         spec.log_k = None
         if self._reference3 is not None:
@@ -581,10 +578,10 @@ class MassSpringDamperVectorEnv(VectorEnv):
             log_k[1] *= 0.5
             half_log = lw[1] - lw[0]
             half_log *= 0.5
-            np.multiply(half_log, unit[0], out=log_k[0])
+            np.multiply(half_log, unit[0, 0], out=log_k[0])
             np.subtract(log_k[1], log_k[0], out=log_k[2])
             log_k[0] += log_k[1]
-            np.multiply(half_log, unit[1], out=log_k[1])
+            np.multiply(half_log, unit[0, 1], out=log_k[1])
         return spec
 
     def _fail(self, k: NDArray[np.float64]) -> None:
@@ -616,8 +613,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
             stiffness_cost = proto.stiffness_weight * w.sum(axis=-1) / (m * proto.max_stiffness)
             log_k = None if proto._reference_log is None else _log_from_eig(w, v)
         steps = self._steps[sel].copy()
-        rest = proto.rest_position
-        e = self._position[sel] - rest
+        # a copy: the state is written before the costs read e
+        e = self._deflection[sel].copy()
         vel = self._velocity[sel]
         f = self._next_forces.T[sel]
         if cached:
@@ -629,7 +626,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
             if not has_previous.all():
                 energy = np.where(has_previous, energy, 0.0)
         e_new, v_new = self._integrate(k, v, modes, e, vel, f)
-        self._position[sel] = rest + e_new
+        self._deflection[sel] = e_new
         self._velocity[sel] = v_new
         self._previous[sel] = k
         self._has_previous[sel] = True
@@ -794,11 +791,12 @@ class MassSpringDamperVectorEnv(VectorEnv):
 
     def _observe(self) -> NDArray[Any]:
         proto, n, m = self.proto, self.num_envs, self.dim
-        out = np.empty((n, self.single_observation_space.shape[0]))
+        out = np.empty((n, self._obs_dim))
         rows = out.T
-        rows[: 2 * m] = self._state.reshape(2 * m, n)
+        np.add(self._state[0], self._rest, out=rows[:m])
+        rows[m : 2 * m] = self._state[1]
         # the forces of the next step, kept for it (nothing hands this array out)
-        self._next_forces = self._forces.reshape(m, -1)[:, self._row_start + self._steps]
+        self._next_forces = np.take(self._forces_flat, self._row_start + self._steps, axis=1)
         rows[2 * m : 3 * m] = self._next_forces
         np.divide(self._steps, self.horizon, out=rows[3 * m])
         if proto._costs_on:

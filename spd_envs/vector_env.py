@@ -521,31 +521,33 @@ class MassSpringDamperVectorEnv(VectorEnv):
 
         A batch that fails the vectorized checks (asymmetric beyond the tolerance,
         eigenvalues outside the bounds, NaN or infinite: NaN compares false and an
-        infinite entry gives a NaN or infinite eigenvalue) goes to :meth:`_check`,
-        which raises the single environment's error naming the first bad entry.
+        infinite entry gives a NaN eigenvalue) goes to :meth:`_recheck`, which
+        raises the single environment's error naming the first bad entry.
         """
         proto, n = self.proto, self.num_envs
         space = proto.action_space
         spec = _Spectral2()
-        rows = _HALF_MEAN_B @ k.reshape(n, 4).T
-        spec.entries = rows[:3]
-        half, mean, b, asymmetry = rows
-        # exactly symmetric (the usual case) passes the tolerance without its scale
-        if np.count_nonzero(asymmetry) and not (
-            np.abs(asymmetry) <= SYMMETRY_RTOL * np.abs(k).max(axis=(1, 2))
-        ).all():
-            self._fail(k)
-        r = np.hypot(half, b)
-        low = mean - r
-        high = mean + r
-        w = np.stack((low, high))
-        low = np.minimum.reduce(low)
+        w = np.empty((2, n))
+        # an infinite entry gives NaN here (0 inf, inf - inf), to be reported below
+        with np.errstate(invalid="ignore", over="ignore"):
+            rows = _HALF_MEAN_B @ k.reshape(n, 4).T
+            half, mean, b, asymmetry = rows
+            # exactly symmetric (the usual case) passes the tolerance without its scale
+            symmetric = not np.count_nonzero(asymmetry) or bool(
+                (np.abs(asymmetry) <= SYMMETRY_RTOL * np.abs(k).max(axis=(1, 2))).all()
+            )
+            r = np.hypot(half, b)
+            np.subtract(mean, r, out=w[0])
+            np.add(mean, r, out=w[1])
+        low = np.minimum.reduce(w[0])
         if not (
-            low > 0.0
+            symmetric
+            and low > 0.0
             and low >= space.min_eig * (1.0 - EIG_RTOL)
-            and np.maximum.reduce(high) <= space.max_eig * (1.0 + EIG_RTOL)
+            and np.maximum.reduce(w[1]) <= space.max_eig * (1.0 + EIG_RTOL)
         ):
-            self._fail(k)
+            self._recheck(k)
+        spec.entries = rows[:3]
         unit = spec.unit = np.empty((2, 2, n))
         # an isotropic stiffness (r = 0) has f_2 - f_1 = 0: any unit matrix serves
         np.divide(rows[0:3:2], r if np.minimum.reduce(r) > 0.0 else np.where(r > 0.0, r, 1.0),
@@ -584,10 +586,13 @@ class MassSpringDamperVectorEnv(VectorEnv):
             np.multiply(half_log, unit[0, 1], out=log_k[1])
         return spec
 
-    def _fail(self, k: NDArray[np.float64]) -> None:
-        """Raise the single environment's error for the first invalid stiffness of ``k``."""
+    def _recheck(self, k: NDArray[np.float64]) -> None:
+        """The general checks of :meth:`_check` on a batch the closed form doubts.
+
+        Raise the single environment's error naming the first invalid stiffness;
+        return if every matrix passes (an eigenvalue within round-off of a bound).
+        """
         self._check(k, self._arange)
-        raise ValueError("actions is not a batch of valid stiffness matrices")
 
     def _step_any(
         self, k_all: NDArray[np.float64]
@@ -703,10 +708,12 @@ class MassSpringDamperVectorEnv(VectorEnv):
         flat = k.reshape(n, m * m)
         finite = np.isfinite(flat).all(axis=-1)
         scale = np.abs(flat).max(axis=-1) if n else np.zeros(0)
-        asym = (
-            np.abs(flat - np.swapaxes(k, -1, -2).reshape(flat.shape)).max(axis=-1)
-            if n else np.zeros(0)
-        )
+        # inf - inf: a non-finite matrix, reported by space.eig below
+        with np.errstate(invalid="ignore"):
+            asym = (
+                np.abs(flat - np.swapaxes(k, -1, -2).reshape(flat.shape)).max(axis=-1)
+                if n else np.zeros(0)
+            )
         ok = finite & (asym <= SYMMETRY_RTOL * scale)
         w, v = batched_eigh(k if ok.all() else np.where(ok[:, None, None], k, 1.0))
         ok &= (
@@ -796,7 +803,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         np.add(self._state[0], self._rest, out=rows[:m])
         rows[m : 2 * m] = self._state[1]
         # the forces of the next step, kept for it (nothing hands this array out)
-        self._next_forces = np.take(self._forces_flat, self._row_start + self._steps, axis=1)
+        self._next_forces = self._forces_flat.take(self._row_start + self._steps, axis=1)
         rows[2 * m : 3 * m] = self._next_forces
         np.divide(self._steps, self.horizon, out=rows[3 * m])
         if proto._costs_on:

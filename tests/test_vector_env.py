@@ -8,7 +8,11 @@ from gymnasium.utils.env_checker import check_env
 import spd_envs
 from spd_envs import MassSpringDamperEnv, SPDSpace
 from spd_envs.mass_spring_damper import zoh_modal_coefficients
-from spd_envs.vector_env import MassSpringDamperVectorEnv, batched_mode_coefficients
+from spd_envs.vector_env import (
+    MassSpringDamperVectorEnv,
+    _ratio_coefficients,
+    batched_mode_coefficients,
+)
 
 ENV_ID = spd_envs.ENV_ID
 
@@ -42,8 +46,11 @@ def _assert_same(fast_out, slow_out):
         dict(dim=3, damping_ratio=0.3),
         dict(dtype=np.float32),
         dict(reference=spd_envs.demos.rotating_stiffness().X[:25]),
+        dict(damping_ratio=0.3),
+        dict(damping_ratio=2.5, rest_position=[0.3, -0.1]),
     ],
-    ids=["default", "costs", "scalar-damping", "damping-matrix", "dim3", "float32", "reference"],
+    ids=["default", "costs", "scalar-damping", "damping-matrix", "dim3", "float32", "reference",
+         "under-damped", "over-damped"],
 )
 def test_steps_like_sync_vector_env_with_autoreset(kwargs):
     n, horizon = 5, 25
@@ -194,3 +201,72 @@ def test_an_invalid_action_raises_after_a_repeated_valid_one():
     actions[0, 0, 1] = 50.0
     with pytest.raises(ValueError, match=r"actions\[0\]"):
         envs.step(actions)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.3, 1.0, 2.5])
+def test_ratio_coefficients_match_the_scalar_kernel(zeta):
+    # the regime decided once from zeta, against the per-mode branches of the reference
+    omega2 = np.array([[1.0, 100.0, 400.0], [1000.0, 10.0, 2500.0]])
+    modes = np.full((2, 2, 3, 3), np.nan)
+    _ratio_coefficients(omega2, zeta, 0.01, modes)
+    got = [modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1],
+           modes[:, 0, 2], modes[:, 1, 2]]
+    for j in range(2):
+        want = zoh_modal_coefficients(omega2[j], zeta * np.sqrt(omega2[j]), 0.01)
+        for g, w in zip(got, want):
+            # the input gain (1 - phi11) / omega2 is good to a few ulps of 1 / omega2
+            assert np.all(np.abs(g[j] - w) <= 1e-12 * np.abs(w) + 1e-15 / omega2[j]), (g[j], w)
+
+
+def test_isotropic_nearly_symmetric_and_ignored_actions_step_like_sync():
+    n = 4
+    fast, slow = _pair(n, horizon=5, energy_weight=1.0)
+    np.testing.assert_allclose(fast.reset(seed=2)[0], slow.reset(seed=2)[0])
+    space = SPDSpace(2, 10.0, 1000.0, seed=4)
+    for t in range(17):
+        actions = np.stack([space.sample() for _ in range(n)])
+        if t % 3 == 0:
+            # every matrix isotropic: no eigenvector direction at all
+            actions = np.stack([(100.0 + 50.0 * i) * np.eye(2) for i in range(n)])
+        if t % 3 == 1:
+            # asymmetric within the tolerance: its symmetric part steps
+            actions[1, 0, 1] *= 1.0 + 1e-10
+        out_f, out_s = fast.step(actions), slow.step(actions)
+        _assert_same(out_f, out_s)
+        if np.any(out_s[3]):
+            # the next step resets these: their action is ignored, even an invalid one
+            bad = actions.copy()
+            bad[out_s[3]] = np.nan
+            _assert_same(fast.step(bad), slow.step(bad))
+
+
+@pytest.mark.parametrize(
+    "entry, message",
+    [(np.nan, "must be finite"), (np.inf, "must be finite"), (-np.inf, "must be finite"),
+     (30.0, "must be symmetric")],
+)
+def test_nan_infinite_and_asymmetric_actions_name_the_env(entry, message):
+    envs = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    actions = np.stack([200.0 * np.eye(2)] * 4)
+    actions[2, 0, 1] = entry
+    with pytest.raises(ValueError, match=r"actions\[2\] " + message):
+        envs.step(actions)
+
+
+def test_returned_arrays_are_not_reused_by_later_steps():
+    envs = gym.make_vec(ENV_ID, num_envs=6, vectorization_mode="vector_entry_point", horizon=4)
+    kept = [envs.reset(seed=0)]
+    space = SPDSpace(2, 10.0, 1000.0, seed=0)
+    for _ in range(11):
+        kept.append(envs.step(np.stack([space.sample() for _ in range(6)])))
+    copies = [[np.copy(x) for x in out[:-1]] + [{k: np.copy(v) for k, v in out[-1].items()}]
+              for out in kept]
+    for _ in range(5):
+        envs.step(np.stack([space.sample() for _ in range(6)]))
+    for out, copy in zip(kept, copies):
+        for a, b in zip(out[:-1], copy[:-1]):
+            np.testing.assert_array_equal(a, b)
+        assert set(out[-1]) == set(copy[-1])
+        for key in copy[-1]:
+            np.testing.assert_array_equal(out[-1][key], copy[-1][key])

@@ -181,7 +181,7 @@ def _ratio_coefficients(
         t = np.expm1(-2.0 * x)
         ec = 0.5 * slow * (2.0 + t)
         esh = slow * (-t / (2.0 * x))
-    # the roundings of batched_mode_coefficients: ec + a s, ec - a s, -omega2 s, (1 - phi11) / omega2
+    # the roundings of batched_mode_coefficients: ec ± a s, -omega2 s, (1 - phi11) / omega2
     np.multiply(h, esh, out=p12)
     np.multiply(a, p12, out=p11)
     np.subtract(ec, p11, out=p22)
@@ -213,9 +213,10 @@ _HALF_MEAN_B = np.array(
 class _Spectral2:
     """What a batch of 2x2 stiffness matrices gives the step, in entry-major arrays.
 
-    ``K = mean I + r U`` with the unit matrix :math:`U = [[c_2, s_2], [s_2, -c_2]]`,
-    :math:`(c_2, s_2) = ((a - d) / 2, b) / r` (0 where ``r = 0``), eigenvalues
-    :math:`\\lambda_{1,2} = mean \\mp r`; a function of ``K`` is
+    ``K = [[a, b], [b, d]] = mean I + r U`` with ``mean = (a + d) / 2``,
+    :math:`r = \\sqrt{((a - d) / 2)^2 + b^2}`, the unit matrix
+    :math:`U = [[c_2, s_2], [s_2, -c_2]]`, :math:`(c_2, s_2) = ((a - d) / 2, b) / r`
+    (0 where ``r = 0``), eigenvalues :math:`\\lambda_{1,2} = mean \\mp r`; a function of ``K`` is
     :math:`f(K) = \\tfrac12 (f_1 + f_2) I + \\tfrac12 (f_2 - f_1) U`, which needs
     neither the angle of the eigenvectors nor their matrix.
 
@@ -241,10 +242,13 @@ class MassSpringDamperVectorEnv(VectorEnv):
     """``num_envs`` mass-spring-dampers stepped together, one numpy call per step.
 
     Each sub-environment is the :class:`~spd_envs.MassSpringDamperEnv` built
-    from the same keyword arguments: same exact zero-order-hold step (modal,
-    the 2x2 eigendecomposition in closed form over the batch; one matrix
-    exponential per environment for a full damping matrix), same reward, same
-    ``info`` keys. ``reset(seed=s)`` seeds environment ``i`` with ``s + i`` as
+    from the same keyword arguments: same exact zero-order-hold step (modal;
+    for 2x2 the closed-form spectral decomposition :math:`K = \\bar k I + r U`
+    over the batch, the step being :math:`\\tfrac12 (f_1 + f_2) I + \\tfrac12
+    (f_2 - f_1) U` of the modal coefficients :math:`f_{1,2}`; ``eigh`` for
+    larger ``m``; one matrix exponential per environment for a full damping
+    matrix), same reward, same ``info`` keys. ``reset(seed=s)`` seeds
+    environment ``i`` with ``s + i`` as
     :class:`~gymnasium.vector.SyncVectorEnv` does, so both give the same
     episodes. Autoreset is Gymnasium's ``NEXT_STEP``: the step after an episode
     ends resets that environment (its action is ignored) and returns its first

@@ -11,6 +11,7 @@ change every step (a time-varying policy) and, beside them, one repeated batch
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -89,6 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"machine: {machine['cpu_model']}, {machine['usable_cpus']} usable cores, "
         f"numpy {np.__version__}, gymnasium {gym.__version__}"
     )
+    print(_load("before"))
     print(
         f"sub-environment steps per second, median of {args.repeat} repeats of "
         f"{args.steps} steps"
@@ -101,7 +103,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             fast, slow = rates["vector_entry_point"], rates["sync"]
             kind = "varying" if varying else "constant"
             print(f"{n:>6} {kind:>9} {fast:>20.0f} {slow:>14.0f} {fast / slow:>8.1f}x")
+    print(_load("after"))
     return 0
+
+
+def _load(when: str) -> str:
+    """The load averages, to read the figures of a shared machine by."""
+    if not hasattr(os, "getloadavg"):
+        return f"load average {when}: not available on this platform"
+    one, five, fifteen = os.getloadavg()
+    return f"load average {when} (1, 5, 15 min): {one:.2f}, {five:.2f}, {fifteen:.2f}"
 
 
 if __name__ == "__main__":

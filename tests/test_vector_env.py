@@ -231,6 +231,8 @@ def test_isotropic_nearly_symmetric_and_ignored_actions_step_like_sync():
         if t % 3 == 1:
             # asymmetric within the tolerance: its symmetric part steps
             actions[1, 0, 1] *= 1.0 + 1e-10
+            # nearly isotropic: eigenvalues 1e-9 apart, an eigenbasis still defined
+            actions[2] = 200.0 * np.eye(2) + 5e-10 * np.array([[0.6, 0.8], [0.8, -0.6]])
         out_f, out_s = fast.step(actions), slow.step(actions)
         _assert_same(out_f, out_s)
         if np.any(out_s[3]):

@@ -100,6 +100,10 @@ def test_a_speed_up_target_is_met_from_above():
     targets = bench._targets(tables, bench.BenchConfig()).set_index("target")
     assert not targets.loc["vectorized environment, 256 envs, steps/s over sync", "met"]
     assert pd.isna(targets.loc["Euclidean DMP fit, 400 samples 2x2", "met"])  # not run
+    tables["bench_vector_env"] = pd.DataFrame({"num_envs": [16], "speedup": [4.6]})
+    vector = bench._targets(tables, bench.BenchConfig()).set_index("target").loc[
+        "vectorized environment, 256 envs, steps/s over sync"]
+    assert pd.isna(vector["met"]) and "N=256" in vector["case"]  # --quick measures N=16 only
 
 
 def test_loglog_slope_recovers_the_exponent():

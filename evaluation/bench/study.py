@@ -495,7 +495,7 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
     batch = scaling_b[scaling_b["batched"]].set_index("B")
     env = tables["bench_env"].set_index("case")
     vector = tables["bench_vector_env"].set_index("num_envs")
-    n_vec = 256 if 256 in vector.index else (int(vector.index.max()) if len(vector) else 256)
+    n_vec = 256
     sds = tables.get("bench_sds_rm", pd.DataFrame({"method": []})).set_index("method")
     gmr = "gmr-10" if "gmr-10" in meth.index else f"gmr-{max(cfg.states)}"
     b = 1000 if 1000 in batch.index else (int(batch.index.max()) if len(batch) else 1000)
@@ -532,7 +532,9 @@ def _targets(tables: dict[str, pd.DataFrame], cfg: BenchConfig) -> pd.DataFrame:
     rows = []
     for name, (limit, unit) in TARGETS.items():
         case, value = measured[name]
-        if math.isnan(value):
+        if math.isnan(value) and name.startswith("vectorized environment"):
+            case = f"not run: N={n_vec} is not among the sizes measured (--quick)"
+        elif math.isnan(value):
             case = f"not run: {case.split(',')[0].split()[0]} is not among the methods"
         met = value >= limit if unit in AT_LEAST_UNITS else value <= limit
         rows.append({"target": name, "case": case, "measured": value, "limit": limit,

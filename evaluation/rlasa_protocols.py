@@ -30,6 +30,8 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from evaluation.datasets.rlasa import SHAPES
+from methods.alignment import as_trajectory as _as_vectors
+from methods.alignment import monotone_pairing
 from spd_envs import manifold
 from spd_envs._validation import positive_int
 
@@ -63,15 +65,6 @@ PUBLISHED_SOURCE = (
 _PUBLISHED_FILE = "riemannianflow_rlasa_spd.csv"
 
 
-def _as_vectors(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[0] == 0:
-        raise ValueError(f"{name} must have shape (T, d) with T >= 1; found shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; found NaN or inf")
-    return arr
-
-
 def pairing_scale(vectors: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Mean and standard deviation of each coordinate, for :func:`monotone_pairing`.
 
@@ -100,61 +93,6 @@ def pairing_scale(vectors: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.f
             f"{np.flatnonzero(std <= 0).tolist()} are constant"
         )
     return mean, std
-
-
-def monotone_pairing(generated: ArrayLike, demonstration: ArrayLike) -> NDArray[np.intp]:
-    """RiemannianFlow's pairing of demonstration samples with generated ones.
-
-    Sample 0 pairs with generated sample 0. Sample :math:`i \\ge 1` pairs with
-    the generated sample nearest to it (Euclidean distance; the first one on
-    ties) among the indices :math:`j` with
-
-    .. math:: p_{i-1} \\le j < \\min\\big(N (i + 1),\\; n_{gen} - (n - i - 1)\\big),
-
-    :math:`p_{i-1}` the previous match, :math:`n` the demonstration's length
-    and :math:`N = \\lfloor n_{gen} / n \\rfloor + 1` if :math:`n_{gen} > n`,
-    else :math:`\\lfloor n / n_{gen} \\rfloor + 1`. The matches never go back
-    and leave room for the samples still to pair.
-
-    Parameters
-    ----------
-    generated : array_like, shape (n_gen, d)
-        Standardized tangent vectors of the reproduction (see :func:`pairing_scale`).
-    demonstration : array_like, shape (n, d)
-        Standardized tangent vectors of the demonstration.
-
-    Returns
-    -------
-    ndarray of int, shape (n,)
-        Non-decreasing indices into ``generated``.
-
-    Raises
-    ------
-    ValueError
-        On mismatched dimensions, or ``n_gen < n - 1`` (the window of sample 1
-        would be empty).
-    """
-    gen = _as_vectors(generated, "generated")
-    demo = _as_vectors(demonstration, "demonstration")
-    if gen.shape[1] != demo.shape[1]:
-        raise ValueError(
-            f"generated and demonstration must have the same dimension; found "
-            f"{gen.shape[1]} and {demo.shape[1]}"
-        )
-    n_gen, n = gen.shape[0], demo.shape[0]
-    if n_gen < n - 1:
-        raise ValueError(
-            f"generated must have at least n - 1 = {n - 1} samples for the monotone "
-            f"pairing; found {n_gen} (hold a converged rollout at its last state)"
-        )
-    factor = n_gen // n + 1 if n_gen > n else n // n_gen + 1
-    pairs = np.zeros(n, dtype=np.intp)
-    for i in range(1, n):
-        low = pairs[i - 1]
-        high = min(factor * (i + 1), n_gen - (n - i - 1))
-        distances = np.linalg.norm(gen[low:high] - demo[i], axis=1)
-        pairs[i] = low + int(np.argmin(distances))
-    return pairs
 
 
 def riemannianflow_score(

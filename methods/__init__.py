@@ -34,6 +34,7 @@ from methods.log_euclidean_dmp import LogEuclideanDMP  # noqa: E402
 from methods.sds_rm import SDSRM  # noqa: E402
 from methods.similarity_blend import SimilarityBlend  # noqa: E402
 from methods.start_conditioned import StartConditionedMean  # noqa: E402
+from methods.transfer_blend import TransferBlend  # noqa: E402
 
 __all__ = [
     "CholeskyDMP",
@@ -48,6 +49,7 @@ __all__ = [
     "SimilarityBlend",
     "StartConditionedMean",
     "StepSizeWarning",
+    "TransferBlend",
     "as_demonstrations",
     "available",
     "label",

@@ -1,0 +1,333 @@
+"""Demonstrations transferred onto the query's start, blended by how well they transfer.
+
+In whitened Mandel coordinates at the goal :math:`G`,
+:math:`y = vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))`, every demonstration
+:math:`y_d(u)` (phase :math:`u = (t - t_0) / T_d`) ends at :math:`y = 0`. A
+*transfer map* carries it onto a new start :math:`y_0`, keeping its end:
+
+``"min-norm"``
+    the linear map about the goal closest to the identity (in the Frobenius
+    norm) that takes the demonstration's start :math:`a = y_d(0)` to
+    :math:`y_0`, :math:`A = I + (y_0 - a) a^T / \\|a\\|^2`: every sample moves
+    by the start's offset times its own projection on the start direction,
+    so the offset fades as the path nears the goal along that direction;
+``"shift"``
+    the offset fading linearly with the phase,
+    :math:`y_d(u) + (1 - u)(y_0 - a)`;
+``"similarity"``
+    the rotation and scale about the goal of :class:`methods.SimilarityBlend`.
+
+Each (map, demonstration) pair is a candidate :math:`c_{fd}(u)`. Its weight
+combines how near the demonstration started to the query with how well it
+transferred onto the *other* demonstrations' starts (a leave-one-out test on
+the training data, with the time-tolerant error of
+:func:`methods.alignment.time_tolerant_error`):
+
+.. math::
+
+    \\log w_{fd} = -\\frac{\\|y_d(0) - y_0\\|^2}{2 (\\sigma \\bar\\rho)^2}
+                   - \\frac{r_{fd} - \\min r}{\\tau\\, \\bar r},
+    \\qquad
+    r_{fd} = \\frac{\\sum_{e \\ne d} k_e E_{fde}}{\\sum_{e \\ne d} k_e},
+
+:math:`E_{fde}` the error of demonstration :math:`d` carried by map :math:`f`
+onto :math:`y_e(0)` against demonstration :math:`e`, :math:`k_e` the first
+factor for :math:`e` (the transfers onto starts near the query count most),
+:math:`\\bar\\rho` the mean distance of the demonstrations' starts from the
+goal and :math:`\\bar r` the mean of :math:`r`. The candidates are re-timed
+to the pace of the heaviest one (:func:`methods.alignment.retime`) so that
+blending does not cut corners, and averaged,
+:math:`\\hat y(u) = \\sum w_{fd}\\, \\tilde c_{fd}(u)`. The output is
+:math:`X = G^{1/2} \\mathrm{expm}(mat(\\hat y)) G^{1/2}`, SPD by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from methods.alignment import retime, time_tolerant_error
+from methods.base import as_demonstrations
+from methods.registry import register
+from methods.sds_rm import _tangent
+from methods.similarity_blend import similarity
+from methods.start_conditioned import StartConditionedMean
+from spd_envs import Demonstration
+from spd_envs._validation import distinct_choices, positive_float, positive_int
+from spd_envs.manifold import _sqrt_invsqrt, frechet_mean
+
+__all__ = ["MAPS", "TransferBlend", "transfer"]
+
+#: The transfer maps, in the order of ``transfer_errors_``.
+MAPS: tuple[str, ...] = ("min-norm", "shift", "similarity")
+
+#: Candidates lighter than this fraction of the heaviest are left out of the blend.
+_NEGLIGIBLE = 1e-6
+
+
+def transfer(
+    curve: NDArray[np.float64], y0: NDArray[np.float64], phase: NDArray[np.float64], kind: str
+) -> NDArray[np.float64]:
+    """``curve`` (shape (P, n), ending at the goal 0) carried onto the start ``y0``.
+
+    Parameters
+    ----------
+    curve : ndarray, shape (P, n)
+        Whitened coordinates on ``phase``; ``curve[0]`` must be nonzero for
+        ``"min-norm"`` and ``"similarity"``.
+    y0 : ndarray, shape (n,)
+    phase : ndarray, shape (P,)
+        From 0 to 1.
+    kind : {"min-norm", "shift", "similarity"}
+        The map (module docstring).
+
+    Returns
+    -------
+    ndarray, shape (P, n)
+        Starts at ``y0``; ends where ``curve`` ends, moved by the map.
+    """
+    a = curve[0]
+    if kind == "min-norm":
+        return curve + np.outer(curve @ a / (a @ a), y0 - a)
+    if kind == "shift":
+        return curve + np.outer(1.0 - phase, y0 - a)
+    if kind == "similarity":
+        return curve @ similarity(a, y0).T
+    raise ValueError(f"kind must be one of {list(MAPS)}; found {kind!r}")
+
+
+class TransferBlend(StartConditionedMean):
+    """Demonstrations carried onto the start, weighted by proximity and transfer error.
+
+    Reproduction from a start :math:`X_0` on the times ``t`` (module
+    docstring for :math:`\\hat y`), with :math:`u = \\min((t - t_0) / T, 1)`
+    and :math:`T` the mean duration:
+
+    .. math:: y(u) = \\hat y(u) + w(u)\\, r - u\\, e, \\qquad w(u) = (1 - u) e^{-5u},
+
+    :math:`r = y_0 - \\hat y(0)` (zero up to round-off: every candidate
+    starts at :math:`y_0`) and :math:`e = \\hat y(1)` (the demonstrations'
+    spread around the goal at their end), so the rollout starts exactly at
+    :math:`X_0` and ends exactly at the goal. A start at the goal stays there.
+    Time-driven; goal handling (congruence to a new goal, no mid-movement
+    switch), online rollout and save/load are those of
+    :class:`StartConditionedMean`.
+
+    Parameters
+    ----------
+    bandwidth : float, default 0.2
+        :math:`\\sigma`, relative to the mean distance of the demonstrations'
+        starts from the goal. Small values follow the demonstrations that
+        started nearest to the query.
+    temperature : float, default 0.5
+        :math:`\\tau`, relative to the mean transfer error. Large values
+        ignore the transfer errors; small ones keep the candidate that
+        transferred best.
+    maps : sequence of str, default ("min-norm", "shift")
+        Transfer maps among :data:`MAPS`.
+    n_align : int, default 200
+        Samples of the dynamic time warping that re-times the candidates.
+    n_phase : int, optional
+        Phase samples of the stored curves; the first demonstration's number
+        of samples by default.
+
+    Attributes
+    ----------
+    curves_ : ndarray, shape (D, P, n)
+        The demonstrations on the phase grid ``phase_``.
+    transfer_errors_ : ndarray, shape (len(maps), D, D)
+        :math:`E_{fde}`, NaN on the diagonal ``d = e``.
+    pairing_scale_ : ndarray, shape (n,)
+        Per-coordinate standard deviation of the demonstrations' samples,
+        by which :math:`E` pairs samples (RiemannianFlow's standardization).
+    phase_, goal_, start_, duration_, t_
+        As in :class:`StartConditionedMean`.
+
+    Notes
+    -----
+    Fitting computes ``len(maps) * D * (D - 1)`` transfer errors, each a
+    pairing of ``P`` samples (about 5 ms for ``P = 1000``); a reproduction
+    re-times up to ``len(maps) * D - 1`` candidates.
+    """
+
+    method: ClassVar[str] = "transfer-blend"
+    _fitted_attributes: ClassVar[tuple[str, ...]] = (
+        "curves_", "transfer_errors_", "pairing_scale_", "phase_", "goal_", "start_",
+        "duration_", "t_",
+    )
+
+    def __init__(
+        self,
+        bandwidth: float = 0.2,
+        temperature: float = 0.5,
+        *,
+        maps: Sequence[str] = ("min-norm", "shift"),
+        n_align: int = 200,
+        n_phase: int | None = None,
+    ) -> None:
+        self.bandwidth = bandwidth
+        self.temperature = temperature
+        self.maps = maps
+        self.n_align = n_align
+        self.n_phase = n_phase
+
+    def _check_params(self) -> None:
+        positive_float(self.bandwidth, "bandwidth")
+        positive_float(self.temperature, "temperature")
+        distinct_choices(self.maps, MAPS, "maps")
+        positive_int(self.n_align, "n_align", minimum=2)
+        if self.n_phase is not None and (
+            isinstance(self.n_phase, bool)
+            or not isinstance(self.n_phase, (int, np.integer))
+            or self.n_phase < 2
+        ):
+            raise ValueError(f"n_phase must be None or an integer >= 2; found {self.n_phase!r}")
+
+    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> TransferBlend:
+        """Store the demonstrations and their leave-one-out transfer errors.
+
+        Raises
+        ------
+        ValueError
+            On bad hyper-parameters, mixed matrix sizes, or a demonstration
+            that starts at the goal (it has no start direction to transfer).
+        """
+        self._check_params()
+        items = as_demonstrations(demos, min_samples=2)
+        goal = frechet_mean(np.stack([d.X[-1] for d in items]))
+        start = frechet_mean(np.stack([d.X[0] for d in items]))
+        _, inv_root = _sqrt_invsqrt(goal, "goal")
+        n_phase = items[0].n_samples if self.n_phase is None else int(self.n_phase)
+        phase = np.linspace(0.0, 1.0, n_phase)
+        curves = []
+        for k, d in enumerate(items):
+            u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
+            y = _tangent(d.X, inv_root)
+            curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
+            if np.linalg.norm(curves[-1][0]) < 1e-12:
+                raise ValueError(
+                    f"demos[{k}] starts at the demonstrations' mean goal, so it has no "
+                    "start direction to transfer onto a new start; drop it or use "
+                    "methods.StartConditionedMean"
+                )
+        self.curves_, self.phase_ = np.stack(curves), phase
+        spread = self.curves_.reshape(-1, self.curves_.shape[2]).std(axis=0)
+        self.pairing_scale_ = np.where(spread > 0, spread, 1.0)
+        self.transfer_errors_ = self._transfer_errors()
+        self.goal_, self.start_ = goal, start
+        self.duration_ = float(np.mean([d.t[-1] - d.t[0] for d in items]))
+        self.t_ = np.array(items[0].t)
+        self._derive()
+        return self
+
+    def _transfer_errors(self) -> NDArray[np.float64]:
+        curves, phase = self.curves_, self.phase_
+        n_demos = len(curves)
+        errors = np.full((len(self.maps), n_demos, n_demos), np.nan)
+        for f, kind in enumerate(self.maps):
+            for d in range(n_demos):
+                for e in range(n_demos):
+                    if d != e:
+                        carried = _end_corrected(transfer(curves[d], curves[e][0], phase, kind),
+                                                 phase)
+                        errors[f, d, e] = time_tolerant_error(curves[e], carried,
+                                                              self.pairing_scale_)
+        return errors
+
+    def _check_model_arrays(self, p: int, n: int) -> None:
+        curves = np.asarray(self.curves_)
+        if curves.ndim != 3 or curves.shape[1:] != (p, n) or not np.all(np.isfinite(curves)):
+            raise ValueError(
+                f"curves_ must be a finite array of shape (D, {p}, {n}); found {curves.shape}"
+            )
+        n_demos = curves.shape[0]
+        errors = np.asarray(self.transfer_errors_)
+        shape = (len(list(self.maps)), n_demos, n_demos)
+        off = ~np.eye(n_demos, dtype=bool)
+        if errors.shape != shape or not np.all(np.isfinite(errors[:, off])) or np.any(
+            errors[:, off] < 0
+        ):
+            raise ValueError(
+                f"transfer_errors_ must have shape {shape} with finite non-negative entries "
+                f"off the diagonal; found shape {errors.shape}"
+            )
+        scale = np.asarray(self.pairing_scale_)
+        if scale.shape != (n,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ValueError(
+                f"pairing_scale_ must hold {n} positive finite numbers; found {scale.shape}"
+            )
+
+    def _derive(self) -> None:
+        super()._derive()
+        self._cache: tuple[Any, NDArray[np.float64]] | None = None
+
+    # ------------------------------------------------------------------ the blend
+
+    def weights(self, y0: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The candidates' weights :math:`w_{fd}` for a whitened start ``y0``.
+
+        Returns
+        -------
+        ndarray, shape (len(maps), D)
+            Non-negative, summing to 1.
+        """
+        starts = self.curves_[:, 0]
+        radius = float(np.mean(np.linalg.norm(starts, axis=1)))
+        log_near = -0.5 * (np.linalg.norm(starts - y0, axis=1) / (self.bandwidth * radius)) ** 2
+        errors = np.asarray(self.transfer_errors_)
+        n_demos = len(starts)
+        if n_demos == 1:
+            reliability = np.zeros((errors.shape[0], 1))
+        else:
+            others = np.where(np.eye(n_demos, dtype=bool), -np.inf, log_near[None, :])
+            k = np.exp(others - others.max(axis=1, keepdims=True))
+            k /= k.sum(axis=1, keepdims=True)
+            reliability = np.einsum("fde,de->fd", np.nan_to_num(errors), k)
+        level = reliability.mean()
+        log_w = log_near[None, :] - (
+            (reliability - reliability.min()) / (self.temperature * level) if level > 0 else 0.0
+        )
+        w = np.exp(log_w - log_w.max())
+        return w / w.sum()
+
+    def blend(self, y0: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:math:`\\hat y` on the phase grid ``phase_`` for the whitened start ``y0``: (P, n)."""
+        key = (np.asarray(y0).tobytes(), self._state_key())
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        if not np.any(y0):
+            out = np.zeros_like(self.curves_[0])
+        else:
+            w = self.weights(y0)
+            kinds = list(self.maps)
+            keep = np.argwhere(w >= _NEGLIGIBLE * w.max())
+            weights = np.array([w[f, d] for f, d in keep])
+            candidates = [transfer(self.curves_[d], y0, self.phase_, kinds[f]) for f, d in keep]
+            top = int(np.argmax(weights))
+            out = sum(
+                wk * (c if k == top else retime(candidates[top], c, self.phase_,
+                                                n_align=self.n_align))
+                for k, (wk, c) in enumerate(zip(weights, candidates))
+            ) / weights.sum()
+        self._cache = (key, out)
+        return out
+
+    def _state_key(self) -> tuple[Any, ...]:
+        return (np.asarray(self.curves_).tobytes(), np.asarray(self.transfer_errors_).tobytes(),
+                self.bandwidth, self.temperature, tuple(self.maps), self.n_align)
+
+    def _curve(self, y0: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        blend = self.blend(y0)
+        fade = (1.0 - u) * np.exp(-5.0 * u)
+        return self._at(u, blend) + fade[:, None] * (y0 - blend[0]) - u[:, None] * blend[-1]
+
+
+def _end_corrected(curve: NDArray[np.float64], phase: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``curve`` minus ``phase`` times its last sample: it ends exactly at the goal."""
+    return curve - np.outer(phase, curve[-1])
+
+
+register("transfer-blend", TransferBlend, label="Transfer blend")

@@ -106,6 +106,11 @@ def time_tolerant_error(
     """
     y = as_trajectory(target, "target")
     c = as_trajectory(candidate, "candidate")
+    if c.shape[1] != y.shape[1]:
+        raise ValueError(
+            f"target and candidate must have the same dimension; found {y.shape[1]} and "
+            f"{c.shape[1]}"
+        )
     s = np.ones(y.shape[1]) if scale is None else real_array(scale, "scale")
     if s.shape != (y.shape[1],) or np.any(s <= 0):
         raise ValueError(

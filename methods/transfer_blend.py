@@ -298,7 +298,9 @@ class TransferBlend(StartConditionedMean):
         key = (np.asarray(y0).tobytes(), self._state_key())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        if not np.any(y0):
+        # a start at the goal up to round-off (e.g. the goal matrix itself, whose whitened
+        # log is ~1e-16, not 0) stays there; the maps are not continuous at y0 = 0
+        if np.linalg.norm(y0) < 1e-12:
             out = np.zeros_like(self.curves_[0])
         else:
             w = self.weights(y0)

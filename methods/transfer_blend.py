@@ -177,6 +177,12 @@ class TransferBlend(StartConditionedMean):
     def _check_params(self) -> None:
         positive_float(self.bandwidth, "bandwidth")
         positive_float(self.temperature, "temperature")
+        if not isinstance(self.maps, (str, list, tuple)):
+            # None or an iterator would pass distinct_choices, then fail or be exhausted
+            raise ValueError(
+                f"maps must be a list or tuple of names from {list(MAPS)}; found "
+                f"{type(self.maps).__name__}"
+            )
         distinct_choices(self.maps, MAPS, "maps")
         positive_int(self.n_align, "n_align", minimum=2)
         if self.n_phase is not None and (
@@ -287,9 +293,9 @@ class TransferBlend(StartConditionedMean):
             k /= k.sum(axis=1, keepdims=True)
             reliability = np.einsum("fde,de->fd", np.nan_to_num(errors), k)
         level = reliability.mean()
-        log_w = log_near[None, :] - (
-            (reliability - reliability.min()) / (self.temperature * level) if level > 0 else 0.0
-        )
+        penalty = ((reliability - reliability.min()) / (self.temperature * level)
+                   if level > 0 else np.zeros_like(reliability))
+        log_w = log_near[None, :] - penalty
         w = np.exp(log_w - log_w.max())
         return w / w.sum()
 

@@ -182,6 +182,7 @@ def test_weights_are_a_distribution_and_flatten_with_huge_bandwidth_and_temperat
     assert w.shape == (2, 4) and np.all(w >= 0)
     assert w.sum() == pytest.approx(1.0, abs=1e-12)
     assert np.ptp(w) > 0.05  # not uniform at the defaults
+    # the log-weights are then within ~1e-6 of each other: (r - min r) / (1e6 mean r)
     flat = TransferBlend(bandwidth=1e6, temperature=1e6, maps=MAPS).fit(demos).weights(y0)
     assert flat.shape == (3, 4)
     np.testing.assert_allclose(flat, np.full((3, 4), 1 / 12), rtol=1e-5)
@@ -198,6 +199,26 @@ def test_a_demonstration_is_reproduced_from_its_own_start():
     assert w[:, 2].sum() == pytest.approx(1.0, abs=1e-12)
     X = model.reproduce(demos[2].t, start=demos[2].X[0])
     assert np.max(log_euclidean(X, demos[2].X)) < 1e-10
+
+
+def test_one_demonstration_is_replayed_and_transferred():
+    demo = _demo(_varied()[1])
+    model = TransferBlend().fit(demo)
+    assert model.transfer_errors_.shape == (2, 1, 1) and np.isnan(model.transfer_errors_).all()
+    np.testing.assert_allclose(model.weights(_varied()[1][0]), np.full((2, 1), 0.5), rtol=1e-12)
+    X = model.reproduce(demo.t, start=demo.X[0])
+    assert np.max(log_euclidean(X, demo.X)) < 1e-10
+    x0 = random_spd(2, rng=9, cond=4.0, scale=4.0)
+    X = model.reproduce(demo.t, start=x0)
+    np.testing.assert_allclose(X[0], x0, rtol=1e-9, atol=1e-12)
+    assert log_euclidean(X[-1], model.goal_) < 1e-10
+
+
+def test_weights_keep_every_map_when_every_transfer_is_exact():
+    twice = [_demo(_varied()[1])] * 2  # identical: every map carries one onto the other
+    model = TransferBlend().fit(twice)
+    np.testing.assert_allclose(model.transfer_errors_[:, [0, 1], [1, 0]], 0.0, atol=1e-15)
+    np.testing.assert_allclose(model.weights(_varied()[1][0]), np.full((2, 2), 0.25), rtol=1e-12)
 
 
 # ---------------------------------------------------------------------- behaviour
@@ -315,6 +336,8 @@ def test_editing_the_curves_changes_the_output(fitted):
     ({"maps": ["shift", "affine"]}, r"maps must be distinct .*unknown: \['affine'\]"),
     ({"maps": ["shift", "shift"]}, "maps must be distinct"),
     ({"maps": []}, "maps must be distinct"),
+    ({"maps": None}, "maps must be a list or tuple of names.*found NoneType"),
+    ({"maps": iter(["shift"])}, "maps must be a list or tuple of names.*found list_iterator"),
     ({"n_align": 1}, "n_align"),
     ({"n_align": 2.5}, "n_align"),
     ({"n_phase": 1}, "n_phase"),

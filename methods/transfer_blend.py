@@ -177,6 +177,12 @@ class TransferBlend(StartConditionedMean):
     def _check_params(self) -> None:
         positive_float(self.bandwidth, "bandwidth")
         positive_float(self.temperature, "temperature")
+        if not isinstance(self.maps, (str, list, tuple)):
+            # None or an iterator would pass distinct_choices, then fail or be exhausted
+            raise ValueError(
+                f"maps must be a list or tuple of names from {list(MAPS)}; found "
+                f"{type(self.maps).__name__}"
+            )
         distinct_choices(self.maps, MAPS, "maps")
         positive_int(self.n_align, "n_align", minimum=2)
         if self.n_phase is not None and (
@@ -287,9 +293,9 @@ class TransferBlend(StartConditionedMean):
             k /= k.sum(axis=1, keepdims=True)
             reliability = np.einsum("fde,de->fd", np.nan_to_num(errors), k)
         level = reliability.mean()
-        log_w = log_near[None, :] - (
-            (reliability - reliability.min()) / (self.temperature * level) if level > 0 else 0.0
-        )
+        penalty = ((reliability - reliability.min()) / (self.temperature * level)
+                   if level > 0 else np.zeros_like(reliability))
+        log_w = log_near[None, :] - penalty
         w = np.exp(log_w - log_w.max())
         return w / w.sum()
 
@@ -298,7 +304,9 @@ class TransferBlend(StartConditionedMean):
         key = (np.asarray(y0).tobytes(), self._state_key())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        if not np.any(y0):
+        # a start at the goal up to round-off (e.g. the goal matrix itself, whose whitened
+        # log is ~1e-16, not 0) stays there; the maps are not continuous at y0 = 0
+        if np.linalg.norm(y0) < 1e-12:
             out = np.zeros_like(self.curves_[0])
         else:
             w = self.weights(y0)

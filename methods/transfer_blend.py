@@ -59,13 +59,16 @@ from spd_envs import Demonstration
 from spd_envs._validation import distinct_choices, positive_float, positive_int
 from spd_envs.manifold import _sqrt_invsqrt, frechet_mean
 
-__all__ = ["MAPS", "TransferBlend", "transfer"]
+__all__ = ["MAPS", "NEAR_GOAL", "TransferBlend", "transfer"]
 
 #: The transfer maps, in the order of ``transfer_errors_``.
 MAPS: tuple[str, ...] = ("min-norm", "shift", "similarity")
 
 #: Candidates lighter than this fraction of the heaviest are left out of the blend.
 _NEGLIGIBLE = 1e-6
+#: Starts nearer the goal than this fraction of the demonstrations' mean start
+#: distance get a blend scaled down in proportion (class docstring).
+NEAR_GOAL = 0.1
 
 
 def transfer(
@@ -111,7 +114,13 @@ class TransferBlend(StartConditionedMean):
     :math:`r = y_0 - \\hat y(0)` (zero up to round-off: every candidate
     starts at :math:`y_0`) and :math:`e = \\hat y(1)` (the demonstrations'
     spread around the goal at their end), so the rollout starts exactly at
-    :math:`X_0` and ends exactly at the goal. A start at the goal stays there.
+    :math:`X_0` and ends exactly at the goal. Near the goal, for a start with
+    :math:`\\|y_0\\| < \\epsilon \\bar\\rho` (:data:`NEAR_GOAL` :math:`\\epsilon = 0.1`),
+    :math:`\\hat y` is scaled by :math:`\\|y_0\\| / (\\epsilon \\bar\\rho)`: as the start
+    nears the goal the min-norm map tends to a projection and the shift to a
+    demonstration minus its start, neither to the goal, so without the scaling a
+    start next to the goal would make a full-size excursion. With it the skill is
+    continuous in the start and a start at the goal stays there.
     Time-driven; goal handling (congruence to a new goal, no mid-movement
     switch), online rollout and save/load are those of
     :class:`StartConditionedMean`.
@@ -292,9 +301,12 @@ class TransferBlend(StartConditionedMean):
             k = np.exp(others - others.max(axis=1, keepdims=True))
             k /= k.sum(axis=1, keepdims=True)
             reliability = np.einsum("fde,de->fd", np.nan_to_num(errors), k)
-        level = reliability.mean()
-        penalty = ((reliability - reliability.min()) / (self.temperature * level)
-                   if level > 0 else np.zeros_like(reliability))
+        spread = reliability - reliability.min()
+        # errors that differ by round-off only (every map exact) must not weigh
+        if spread.max() > 1e-9 * radius:
+            penalty = spread / (self.temperature * reliability.mean())
+        else:
+            penalty = np.zeros_like(reliability)
         log_w = log_near[None, :] - penalty
         w = np.exp(log_w - log_w.max())
         return w / w.sum()
@@ -304,8 +316,8 @@ class TransferBlend(StartConditionedMean):
         key = (np.asarray(y0).tobytes(), self._state_key())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        # a start at the goal up to round-off (e.g. the goal matrix itself, whose whitened
-        # log is ~1e-16, not 0) stays there; the maps are not continuous at y0 = 0
+        radius = float(np.mean(np.linalg.norm(self.curves_[:, 0], axis=1)))
+        # the goal matrix itself has a whitened log of ~1e-16, not 0
         if np.linalg.norm(y0) < 1e-12:
             out = np.zeros_like(self.curves_[0])
         else:
@@ -320,12 +332,14 @@ class TransferBlend(StartConditionedMean):
                                                 n_align=self.n_align))
                 for k, (wk, c) in enumerate(zip(weights, candidates))
             ) / weights.sum()
+            out = out * min(1.0, float(np.linalg.norm(y0)) / (NEAR_GOAL * radius))
         self._cache = (key, out)
         return out
 
     def _state_key(self) -> tuple[Any, ...]:
         return (np.asarray(self.curves_).tobytes(), np.asarray(self.transfer_errors_).tobytes(),
-                self.bandwidth, self.temperature, tuple(self.maps), self.n_align)
+                np.asarray(self.phase_).tobytes(), self.bandwidth, self.temperature,
+                tuple(self.maps), self.n_align)
 
     def _curve(self, y0: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         blend = self.blend(y0)

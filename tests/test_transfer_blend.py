@@ -287,6 +287,34 @@ def test_starts_at_the_start_ends_at_the_goal_and_is_spd(fitted):
     assert np.max(log_euclidean(X, fitted.goal_)) < 1e-10
 
 
+def test_the_skill_shrinks_to_the_goal_with_the_start(fitted):
+    # near the goal the maps alone give a full-size excursion (the min-norm map tends to
+    # a projection); the scaled blend's excursion is proportional to the start's distance
+    root = sqrtm(fitted.goal_)
+    direction = np.array([0.3, -0.2, 0.5])
+    excursions = []
+    for size in (1e-8, 1e-5, 1e-3):
+        x0 = exp_map(fitted.goal_, root @ mat(size * direction) @ root)
+        X = fitted.reproduce(np.linspace(0, 3.0, 200), start=x0)
+        excursions.append(np.max(log_euclidean(X, fitted.goal_)) / log_euclidean(x0, fitted.goal_))
+    # the same shape at every scale (measured: 3.77 times the start's distance), so a
+    # start 1e-8 from the goal stays within 4e-8 of it
+    np.testing.assert_allclose(excursions, excursions[0], rtol=1e-3)
+    assert excursions[0] < 10.0
+    far = fitted.reproduce(np.linspace(0, 3.0, 200), start=random_spd(2, rng=8, cond=10.0,
+                                                                      scale=5.0))
+    assert np.max(log_euclidean(far, fitted.goal_)) > 0.1
+
+
+def test_round_off_transfer_errors_do_not_weigh():
+    # straight lines to the goal: every map carries one onto another exactly, so the
+    # errors are round-off, and with a huge bandwidth every candidate weighs the same
+    ys = [np.outer(1.0 - U, s) for s in ([0.5, 0.2, 0.1], [0.3, 0.6, -0.2], [-0.4, 0.3, 0.5])]
+    model = TransferBlend(bandwidth=1e6, maps=MAPS).fit([_demo(y) for y in ys])
+    assert np.nanmax(model.transfer_errors_) < 1e-12
+    np.testing.assert_allclose(model.weights(ys[0][0]), np.full((3, 3), 1 / 9), rtol=1e-9)
+
+
 def test_new_goal_online_and_save_load(fitted, tmp_path):
     model = copy.deepcopy(fitted)
     model.maps = ["shift", "similarity"]

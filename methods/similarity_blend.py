@@ -34,13 +34,15 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods.base import as_demonstrations
 from methods.registry import register
-from methods.sds_rm import _tangent
-from methods.start_conditioned import StartConditionedMean
+from methods.start_conditioned import (
+    StartConditionedMean,
+    check_n_phase,
+    phase_curves,
+    refuse_starts_at_goal,
+)
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
-from spd_envs.manifold import _sqrt_invsqrt, frechet_mean
 
 __all__ = ["SimilarityBlend", "similarity"]
 
@@ -127,12 +129,7 @@ class SimilarityBlend(StartConditionedMean):
 
     def _check_params(self) -> None:
         positive_float(self.bandwidth, "bandwidth")
-        if self.n_phase is not None and (
-            isinstance(self.n_phase, bool)
-            or not isinstance(self.n_phase, (int, np.integer))
-            or self.n_phase < 2
-        ):
-            raise ValueError(f"n_phase must be None or an integer >= 2; found {self.n_phase!r}")
+        check_n_phase(self.n_phase)
 
     def fit(self, demos: Demonstration | Sequence[Demonstration]) -> SimilarityBlend:
         """Store the demonstrations in whitened coordinates at their mean goal.
@@ -144,28 +141,10 @@ class SimilarityBlend(StartConditionedMean):
             that starts at the goal (it has no direction to rotate).
         """
         self._check_params()
-        items = as_demonstrations(demos, min_samples=2)
-        goal = frechet_mean(np.stack([d.X[-1] for d in items]))
-        start = frechet_mean(np.stack([d.X[0] for d in items]))
-        _, inv_root = _sqrt_invsqrt(goal, "goal")
-        n_phase = items[0].n_samples if self.n_phase is None else int(self.n_phase)
-        phase = np.linspace(0.0, 1.0, n_phase)
-        curves = []
-        for k, d in enumerate(items):
-            u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
-            y = _tangent(d.X, inv_root)
-            curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
-            if np.linalg.norm(curves[-1][0]) < 1e-12:
-                raise ValueError(
-                    f"demos[{k}] starts at the demonstrations' mean goal, so it has no "
-                    "direction to rotate onto a new start; drop it or use "
-                    "methods.StartConditionedMean"
-                )
-        self.curves_, self.phase_ = np.stack(curves), phase
-        self.goal_, self.start_ = goal, start
-        self.duration_ = float(np.mean([d.t[-1] - d.t[0] for d in items]))
-        self.t_ = np.array(items[0].t)
-        self._derive()
+        data = phase_curves(demos, self.n_phase)
+        refuse_starts_at_goal(data.curves, "rotate onto a new start")
+        self.curves_ = data.curves
+        self._store(data)
         return self
 
     def _check_model_arrays(self, p: int, n: int) -> None:

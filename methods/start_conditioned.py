@@ -26,7 +26,7 @@ interpolating them exactly (which would be memorization). The output is
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,7 +39,8 @@ from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
 
-__all__ = ["StartConditionedMean"]
+__all__ = ["PhaseCurves", "StartConditionedMean", "check_n_phase", "phase_curves",
+           "refuse_starts_at_goal"]
 
 
 class StartConditionedMean(Policy):
@@ -103,12 +104,7 @@ class StartConditionedMean(Policy):
 
     def _check_params(self) -> None:
         positive_float(self.shrinkage, "shrinkage")
-        if self.n_phase is not None and (
-            isinstance(self.n_phase, bool)
-            or not isinstance(self.n_phase, (int, np.integer))
-            or self.n_phase < 2
-        ):
-            raise ValueError(f"n_phase must be None or an integer >= 2; found {self.n_phase!r}")
+        check_n_phase(self.n_phase)
 
     def fit(self, demos: Demonstration | Sequence[Demonstration]) -> StartConditionedMean:
         """Learn the mean and the start regression from one demonstration or several.
@@ -121,35 +117,28 @@ class StartConditionedMean(Policy):
             On bad hyper-parameters or mixed matrix sizes.
         """
         self._check_params()
-        items = as_demonstrations(demos, min_samples=2)
-        goal = frechet_mean(np.stack([d.X[-1] for d in items]))
-        start = frechet_mean(np.stack([d.X[0] for d in items]))
-        _, inv_root = _sqrt_invsqrt(goal, "goal")
-        n_phase = items[0].n_samples if self.n_phase is None else int(self.n_phase)
-        phase = np.linspace(0.0, 1.0, n_phase)
-        ys = []
-        for d in items:
-            u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
-            y = _tangent(d.X, inv_root)
-            ys.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
-        Y = np.stack(ys)
+        data = phase_curves(demos, self.n_phase)
+        Y = data.curves
         mean = Y.mean(axis=0)
         dev = Y - mean
         delta = dev[:, 0]
         n = Y.shape[2]
-        scatter = delta.T @ delta / len(items)
+        scatter = delta.T @ delta / len(Y)
         level = np.trace(scatter) / n
         if level > 0:
-            cross = np.einsum("dpi,dj->pij", dev, delta) / len(items)
+            cross = np.einsum("dpi,dj->pij", dev, delta) / len(Y)
             regression = cross @ np.linalg.inv(scatter + self.shrinkage * level * np.eye(n))
         else:
-            regression = np.zeros((n_phase, n, n))
-        self.mean_, self.regression_, self.phase_ = mean, regression, phase
-        self.goal_, self.start_ = goal, start
-        self.duration_ = float(np.mean([d.t[-1] - d.t[0] for d in items]))
-        self.t_ = np.array(items[0].t)
-        self._derive()
+            regression = np.zeros((len(data.phase), n, n))
+        self.mean_, self.regression_ = mean, regression
+        self._store(data)
         return self
+
+    def _store(self, data: PhaseCurves) -> None:
+        """Keep what every model on the phase grid keeps, then derive the rest."""
+        self.phase_, self.goal_, self.start_ = data.phase, data.goal, data.start
+        self.duration_, self.t_ = data.duration, data.t
+        self._derive()
 
     def _restore(self) -> None:
         self._check_params()
@@ -263,6 +252,64 @@ class StartConditionedMean(Policy):
         u = np.array([min(state["k"] * state["dt"] / self.duration_, 1.0)])
         state["k"] += 1
         return _to_spd(self._curve(state["y0"], u), state["root"])[0]
+
+
+class PhaseCurves(NamedTuple):
+    """Demonstrations in whitened coordinates at their mean goal, on one phase grid."""
+
+    curves: NDArray[np.float64]
+    """shape (D, P, n): demonstration d at phase ``phase[p]``."""
+    phase: NDArray[np.float64]
+    """shape (P,), from 0 to 1."""
+    goal: NDArray[np.float64]
+    """Fréchet mean of the last samples."""
+    start: NDArray[np.float64]
+    """Fréchet mean of the first samples."""
+    duration: float
+    """Mean duration of the demonstrations."""
+    t: NDArray[np.float64]
+    """The first demonstration's times."""
+
+
+def check_n_phase(n_phase: Any) -> None:
+    """Refuse an ``n_phase`` that is neither None nor an integer >= 2."""
+    if n_phase is not None and (
+        isinstance(n_phase, bool) or not isinstance(n_phase, (int, np.integer)) or n_phase < 2
+    ):
+        raise ValueError(f"n_phase must be None or an integer >= 2; found {n_phase!r}")
+
+
+def phase_curves(
+    demos: Demonstration | Sequence[Demonstration], n_phase: int | None
+) -> PhaseCurves:
+    """The demonstrations as :math:`y_d(u)` at their mean goal :math:`G`.
+
+    :math:`y = vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))` at the phase
+    :math:`u = (t - t_0) / T_d`, linearly interpolated on ``n_phase`` phases
+    from 0 to 1 (the first demonstration's number of samples for None).
+    """
+    items = as_demonstrations(demos, min_samples=2)
+    goal = frechet_mean(np.stack([d.X[-1] for d in items]))
+    start = frechet_mean(np.stack([d.X[0] for d in items]))
+    _, inv_root = _sqrt_invsqrt(goal, "goal")
+    phase = np.linspace(0.0, 1.0, items[0].n_samples if n_phase is None else int(n_phase))
+    curves = []
+    for d in items:
+        u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
+        y = _tangent(d.X, inv_root)
+        curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
+    return PhaseCurves(np.stack(curves), phase, goal, start,
+                       float(np.mean([d.t[-1] - d.t[0] for d in items])), np.array(items[0].t))
+
+
+def refuse_starts_at_goal(curves: NDArray[np.float64], use: str) -> None:
+    """Raise if a demonstration starts at the goal: it has no start direction to ``use``."""
+    for k, c in enumerate(curves):
+        if np.linalg.norm(c[0]) < 1e-12:
+            raise ValueError(
+                f"demos[{k}] starts at the demonstrations' mean goal, so it has no start "
+                f"direction to {use}; drop it or use methods.StartConditionedMean"
+            )
 
 
 register("start-conditioned", StartConditionedMean, label="Start-conditioned mean")

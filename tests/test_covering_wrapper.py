@@ -67,6 +67,8 @@ def test_every_box_point_and_corner_is_a_valid_stiffness(dim):
     np.testing.assert_allclose([w[0], w[-1]], [LO, HI], rtol=1e-12)
 
 
+# the wrapper is what is checked, so Gymnasium's advice to check env.unwrapped does not apply
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_check_env_passes_and_float32_box(dtype):
     env = SpectralAction(gym.make(ENV_ID, dtype=dtype).unwrapped, dtype=dtype)

@@ -10,8 +10,9 @@ divergence):
 The compared methods are method specs of the registry (``methods=``;
 default :meth:`evaluation.settings.Settings.default_methods`: ``spd-dmp``,
 ``euclidean-dmp``, ``cholesky-dmp``, ``log-euclidean-dmp``, ``gmr-4``,
-``gmr-7``, ``gmr-10``). A method with a goal (``supports_goal_switching``,
-such as the DMPs) gives three rows:
+``gmr-7``, ``gmr-10``). A method whose ``reproduce`` takes a ``goal`` or a
+``start`` (the DMPs, SDS-RM, the start-conditioned mean and the blends) gives
+three rows:
 
 ``<spec>-single``
     fitted on one demonstration, reproducing it (split ``fit`` only: one
@@ -25,7 +26,7 @@ such as the DMPs) gives three rows:
     ``start``, the start) of the demonstration it is compared with: the
     task parameters, known at run time.
 
-A method without a goal (such as GMR, which has no start or goal input)
+A method with neither input (such as GMR)
 gives one row, ``<spec>``: fitted on all demonstrations. Last comes
 
 ``pointwise-mean``
@@ -99,7 +100,7 @@ def _plan(
     """``(row name, spec, variant)`` in table order; variant: single, all, adapt or own."""
     plan = []
     for spec in specs:
-        if make_policy(spec, settings or Settings()).supports_goal_switching:
+        if _task_inputs(make_policy(spec, settings or Settings())):
             plan += [(spec + suffix, spec, variant) for variant, suffix in _SUFFIXES.items()]
         else:
             plan.append((spec, spec, "own"))
@@ -138,12 +139,27 @@ class _PointwiseMean:
         return self.mean_
 
 
+def _task_inputs(policy: Any) -> list[str]:
+    """The task parameters a policy is reproduced with in the ``adapt`` rows.
+
+    ``start`` if its ``reproduce`` takes one; ``goal`` if it takes one and the
+    method has a goal to move (it switches goals, or it takes a start too: a
+    start-driven model carried to a new goal); none for a method such as GMR,
+    whose ``goal`` argument only refuses.
+    """
+    parameters = inspect.signature(policy.reproduce).parameters
+    has_start = "start" in parameters
+    inputs = ["start"] if has_start else []
+    if "goal" in parameters and (policy.supports_goal_switching or has_start):
+        inputs.append("goal")
+    return inputs
+
+
 def _reproduce(variant: str, policy: Any, target: Demonstration) -> np.ndarray:
     if variant != "adapt":
         return policy.reproduce(target.t)
-    if "start" in inspect.signature(policy.reproduce).parameters:
-        return policy.reproduce(target.t, start=target.X[0], goal=target.X[-1])
-    return policy.reproduce(target.t, goal=target.X[-1])
+    given = {"start": target.X[0], "goal": target.X[-1]}
+    return policy.reproduce(target.t, **{name: given[name] for name in _task_inputs(policy)})
 
 
 def _errors(target: Demonstration, estimate: np.ndarray) -> dict[str, np.ndarray]:

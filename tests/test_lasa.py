@@ -270,6 +270,32 @@ def test_row_names_of_the_methods():
         ("pointwise-mean", "")]
 
 
+def test_start_driven_methods_are_reproduced_from_the_compared_start():
+    import methods
+    from evaluation.lasa_experiment import _reproduce, _task_inputs, method_names
+
+    assert method_names(["transfer-blend"])[:3] == [
+        "transfer-blend-single", "transfer-blend-all", "transfer-blend-all-adapt"]
+    demos = [_demo_like(k) for k in range(3)]
+    blend = methods.make("start-conditioned").fit(demos)
+    assert _task_inputs(blend) == ["start", "goal"]
+    assert _task_inputs(methods.make("gmr-2")) == []
+    X = _reproduce("adapt", blend, demos[1])
+    np.testing.assert_allclose(X[0], demos[1].X[0], rtol=1e-9)
+    np.testing.assert_allclose(X[-1], demos[1].X[-1], rtol=1e-9)
+
+
+def _demo_like(k):
+    from spd_envs import Demonstration
+    from spd_envs.manifold import exp_map, mat
+
+    u = np.linspace(0.0, 1.0, 40)
+    goal = np.diag([2.0, 1.0 + 0.1 * k])
+    y = np.outer(1.0 - u, [0.5 + 0.1 * k, -0.3, 0.2 * k]) + 0.1 * np.sin(3 * u)[:, None]
+    y -= np.outer(u, y[-1])
+    return Demonstration(t=u, X=exp_map(goal, mat(y)))
+
+
 # --------------------------------------------------------------------------- spd-eval lasa
 
 

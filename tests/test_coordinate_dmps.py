@@ -217,6 +217,7 @@ def test_not_fitted_and_online_before_reset(name, demo):
     "params, match",
     [
         ({"n_basis": 1}, "n_basis"),
+        ({"n_basis": 2.5}, "n_basis"),
         ({"alpha_z": -1.0}, "alpha_z"),
         ({"beta_z": 0.0}, "beta_z"),
         ({"alpha_x": np.nan}, "alpha_x"),
@@ -237,6 +238,7 @@ def test_bad_hyper_parameters(name, demo, params, match):
         ({"goal": np.diag([1.0, -2.0])}, "goal must be symmetric positive definite"),
         ({"start": np.ones((2, 2, 2, 2))}, "start must have shape"),
         ({"t": [0.0, 0.2, 0.1]}, "t must be strictly increasing"),
+        ({"t": [[0.0, 1.0]]}, "t must have shape"),
         ({"tau": 0.0}, "tau must be"),
         ({"goal_switch": (1.0,)}, "goal_switch must be a pair"),
         ({"goal_switch": (np.nan, np.eye(2))}, "t_switch"),
@@ -258,6 +260,8 @@ def test_bad_online_arguments(fitted):
     with pytest.raises(ValueError, match="goal must have shape"):
         fitted.reset(dt=0.01, goal=np.stack([np.eye(2)] * 2))
     fitted.reset(dt=0.01)
+    with pytest.raises(ValueError, match="goal must have shape"):
+        fitted.set_goal(np.eye(3))
     with pytest.raises(ValueError, match="goal must be symmetric positive definite"):
         fitted.set_goal(-np.eye(2))
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import methods
-from methods import SPDDMP, NotFittedError, StepSizeWarning
+from methods import SPDDMP, StepSizeWarning
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
 from spd_envs.demos import rotating_stiffness
@@ -41,15 +41,6 @@ def _rotated_90(x: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ reproduction
-
-
-def test_reproduces_the_paper_demonstration(demo, dmp):
-    out = dmp.reproduce()
-    assert out.shape == demo.X.shape
-    np.testing.assert_allclose(out[0], demo.X[0], rtol=1e-12)
-    error = mf.log_euclidean(out, demo.X)
-    assert error.mean() <= 1e-4
-    assert error.max() <= 1e-3
 
 
 @pytest.mark.parametrize("whiten", [False, True])
@@ -283,14 +274,6 @@ def test_a_perturbed_state_returns_to_the_learned_behaviour(demo, dmp):
     assert np.all(mf.is_spd(np.array(online)))
 
 
-def test_online_calls_need_reset(demo):
-    dmp = SPDDMP().fit(demo)
-    with pytest.raises(RuntimeError, match="reset"):
-        dmp.act()
-    with pytest.raises(RuntimeError, match="reset"):
-        dmp.set_goal(demo.X[0])
-
-
 def test_supports_goal_switching():
     assert SPDDMP.supports_goal_switching is True
 
@@ -298,9 +281,9 @@ def test_supports_goal_switching():
 # ------------------------------------------------------------------ persistence
 
 
-@pytest.mark.parametrize("whiten", [False, True])
-def test_save_load_round_trip(tmp_path, demo, whiten):
-    dmp = SPDDMP(n_basis=30, alpha_z=50.0, beta_z=12.0, whiten=whiten).fit(demo)
+def test_save_load_round_trip_of_whitened_coordinates(tmp_path, demo):
+    # the default coordinates go through the round trip of every DMP (test_coordinate_dmps.py)
+    dmp = SPDDMP(n_basis=30, alpha_z=50.0, beta_z=12.0, whiten=True).fit(demo)
     path = tmp_path / "dmp.npz"
     dmp.save(path)
     for loaded in (SPDDMP.load(path), methods.load(path)):
@@ -311,19 +294,6 @@ def test_save_load_round_trip(tmp_path, demo, whiten):
         np.testing.assert_array_equal(
             loaded.reproduce(goal_switch=switch), dmp.reproduce(goal_switch=switch)
         )
-
-
-def test_load_rejects_inconsistent_arrays(tmp_path, demo):
-    dmp = SPDDMP(n_basis=10).fit(demo)
-    path = tmp_path / "dmp.npz"
-    dmp.save(path)
-    with np.load(path) as data:
-        arrays = dict(data)
-    arrays["weights_"] = arrays["weights_"][:5]
-    bad = tmp_path / "bad.npz"
-    np.savez(bad, **arrays)
-    with pytest.raises(ValueError, match="weights_"):
-        methods.load(bad)
 
 
 # ------------------------------------------------------------------ fitted attributes
@@ -404,13 +374,6 @@ def test_editing_the_model_during_a_rollout_asks_for_reset(dmp):
 # ------------------------------------------------------------------ bad input
 
 
-def test_not_fitted(demo):
-    with pytest.raises(NotFittedError):
-        SPDDMP().reproduce()
-    with pytest.raises(NotFittedError):
-        SPDDMP().reset(dt=0.01)
-
-
 def test_too_few_samples():
     short = Demonstration(t=[0.0, 0.1], X=np.stack([np.eye(2), 2 * np.eye(2)]))
     with pytest.raises(ValueError, match="at least 3 samples"):
@@ -448,56 +411,16 @@ def test_failed_fit_leaves_the_previous_fit_intact(demo):
     np.testing.assert_array_equal(dmp.reproduce(), before)
 
 
-@pytest.mark.parametrize(
-    "params, match",
-    [
-        ({"n_basis": 1}, "n_basis"),
-        ({"n_basis": 2.5}, "n_basis"),
-        ({"alpha_z": -1.0}, "alpha_z"),
-        ({"beta_z": 0.0}, "beta_z"),
-        ({"alpha_x": np.nan}, "alpha_x"),
-        ({"alpha_g": "fast"}, "alpha_g"),
-        ({"regularization": -1e-3}, "regularization"),
-        ({"whiten": "yes"}, "whiten"),
-    ],
-)
-def test_bad_hyper_parameters(demo, params, match):
-    with pytest.raises(ValueError, match=match):
-        SPDDMP(**params).fit(demo)
+# the bad gains, rollout and online arguments every DMP shares: test_coordinate_dmps.py
 
 
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        ({"goal": np.eye(3)}, "goal must have shape"),
-        ({"goal": np.full((2, 2), np.nan)}, "goal must contain only finite"),
-        ({"goal": np.diag([1.0, -2.0])}, "goal must be symmetric positive definite"),
-        ({"start": np.ones((2, 2, 2, 2))}, "start must have shape"),
-        ({"t": [0.0, 0.2, 0.1]}, "t must be strictly increasing"),
-        ({"t": [[0.0, 1.0]]}, "t must have shape"),
-        ({"tau": 0.0}, "tau must be"),
-        ({"goal_switch": (1.0,)}, "goal_switch must be a pair"),
-        ({"goal_switch": (np.nan, np.eye(2))}, "t_switch"),
-        ({"goal_switch": (1.0, np.eye(3))}, "new_goal"),
-        (
-            {"goal": np.stack([np.eye(2)] * 2), "start": np.stack([np.eye(2)] * 3)},
-            "same batch size",
-        ),
-    ],
-)
-def test_bad_reproduction_arguments(dmp, kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        dmp.reproduce(**kwargs)
+def test_bad_whiten(demo):
+    with pytest.raises(ValueError, match="whiten"):
+        SPDDMP(whiten="yes").fit(demo)
 
 
-def test_bad_online_arguments(dmp):
-    with pytest.raises(ValueError, match="dt"):
-        dmp.reset(dt=-0.01)
-    with pytest.raises(ValueError, match="goal must have shape"):
-        dmp.reset(dt=0.01, goal=np.stack([np.eye(2)] * 2))
+def test_bad_online_state(dmp):
     dmp.reset(dt=0.01)
-    with pytest.raises(ValueError, match="goal must have shape"):
-        dmp.set_goal(np.eye(3))
     with pytest.raises(ValueError, match="X must be symmetric positive definite"):
         dmp.set_state(-np.eye(2))
 

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._dmp_common import check_matrix, dmp_gains, parse_switch, run_tau, warn_if_unstable
+from methods._dmp_common import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.base import Policy, as_demonstrations
 from methods.dmp import SPDDMP
 from spd_envs import Demonstration
@@ -345,27 +345,13 @@ class CoordinateDMP(Policy):
             they are positive definite depends on the coordinates.
         """
         self._check_fitted()
-        tau_run = run_tau(tau, self.tau_)
-        if t is None:
-            grid = self.t_[0] + (self.t_ - self.t_[0]) * (tau_run / self.tau_)
-        else:
-            grid = check_times(t, "t")
-        m = self._m
-        goal_x = self.goal_ if goal is None else check_matrix(goal, "goal", m, batch=True)
-        start_x = self.start_ if start is None else check_matrix(start, "start", m, batch=True)
-        switch = None if goal_switch is None else parse_switch(goal_switch, m)
-        batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
-        try:
-            batch = np.broadcast_shapes(*batches)
-        except ValueError:
-            raise ValueError(
-                f"goal, start and the new goal must have the same batch size B; found "
-                f"batch shapes {batches}"
-            ) from None
+        run = rollout_arguments(
+            t, goal, goal_switch, start, tau,
+            fitted=(self.t_, self.tau_, self.goal_, self.start_), m=self._m,
+            gains=self._gain[:2],
+        )
+        grid, s, tau_run, goal_x, start_x, switch, batch = run
         alpha_z, beta_z, alpha_x, alpha_g = self._gain
-        s = np.diff(grid) / tau_run
-        if s.size:
-            warn_if_unstable(float(s.max()), *self._gain[:2])
         forcing = self._forcing(nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0]))
         g = self._encode(goal_x)
         goals = np.broadcast_to(g, (1,) + batch + g.shape[-1:])
@@ -413,12 +399,10 @@ class CoordinateDMP(Policy):
             As in :meth:`reproduce`.
         """
         self._check_fitted()
-        dt = positive_float(dt, "dt")
-        tau_run = run_tau(tau, self.tau_)
-        m = self._m
-        goal_x = self.goal_ if goal is None else check_matrix(goal, "goal", m, batch=False)
-        start_x = self.start_ if start is None else check_matrix(start, "start", m, batch=False)
-        warn_if_unstable(dt / tau_run, *self._gain[:2])
+        dt, tau_run, goal_x, start_x = online_arguments(
+            dt, goal, start, tau, fitted=(self.tau_, self.goal_, self.start_), m=self._m,
+            gains=self._gain[:2],
+        )
         alpha_z, beta_z = self._gain[:2]
         s = dt / tau_run
         y0 = self._encode(start_x)

@@ -12,16 +12,26 @@ import math
 import os
 import sys
 import warnings
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
 from spd_envs._validation import positive_float, positive_int
+from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 
-__all__ = ["check_matrix", "dmp_gains", "parse_switch", "run_tau", "warn_if_unstable"]
+__all__ = [
+    "Rollout",
+    "check_matrix",
+    "dmp_gains",
+    "online_arguments",
+    "parse_switch",
+    "rollout_arguments",
+    "run_tau",
+    "warn_if_unstable",
+]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
@@ -119,3 +129,97 @@ def parse_switch(goal_switch: Any, m: int) -> tuple[float, NDArray[np.float64]]:
     if not math.isfinite(t_switch):
         raise ValueError(f"goal_switch[0] (t_switch) must be a finite time; found {t_switch}")
     return t_switch, check_matrix(new_goal, "goal_switch[1] (new_goal)", m, batch=True)
+
+
+class Rollout(NamedTuple):
+    """The validated arguments of a DMP's ``reproduce``."""
+
+    #: The time grid, shape (T,).
+    grid: NDArray[np.float64]
+    #: The steps dt_l / tau of the grid, shape (T - 1,).
+    steps: NDArray[np.float64]
+    #: The time constant of the rollout.
+    tau: float
+    #: SPD goal and start, (m, m) or (B, m, m).
+    goal: NDArray[np.float64]
+    start: NDArray[np.float64]
+    #: ``(t_switch, new_goal)`` or None.
+    switch: tuple[float, NDArray[np.float64]] | None
+    #: The broadcast batch shape of goal, start and new goal: () or (B,).
+    batch: tuple[int, ...]
+
+
+def rollout_arguments(
+    t: ArrayLike | None,
+    goal: ArrayLike | None,
+    goal_switch: Any,
+    start: ArrayLike | None,
+    tau: float | None,
+    *,
+    fitted: tuple[NDArray[np.float64], float, NDArray[np.float64], NDArray[np.float64]],
+    m: int,
+    gains: tuple[float, float],
+) -> Rollout:
+    """Validate the arguments of ``reproduce`` and warn about an unstable step.
+
+    ``fitted`` is the DMP's ``(t_, tau_, goal_, start_)``, the defaults;
+    without ``t`` the grid is ``t_`` stretched by ``tau / tau_``;
+    ``gains`` is ``(alpha_z, beta_z)`` (:func:`warn_if_unstable`).
+
+    Raises
+    ------
+    ValueError
+        On a ``t``, ``tau``, ``goal``, ``start`` or ``goal_switch`` that is
+        invalid, checked in that order, or batches of different sizes.
+    """
+    t_fit, tau_fit, goal_fit, start_fit = fitted
+    tau_run = run_tau(tau, tau_fit)
+    if t is None:
+        grid = t_fit[0] + (t_fit - t_fit[0]) * (tau_run / tau_fit)
+    else:
+        grid = check_times(t, "t")
+    goal_x = goal_fit if goal is None else check_matrix(goal, "goal", m, batch=True)
+    start_x = start_fit if start is None else check_matrix(start, "start", m, batch=True)
+    switch = None if goal_switch is None else parse_switch(goal_switch, m)
+    batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
+    try:
+        batch = np.broadcast_shapes(*batches)
+    except ValueError:
+        raise ValueError(
+            f"goal, start and the new goal must have the same batch size B; found "
+            f"batch shapes {batches}"
+        ) from None
+    steps = np.diff(grid) / tau_run
+    if steps.size:
+        warn_if_unstable(float(steps.max()), *gains)
+    return Rollout(grid, steps, tau_run, goal_x, start_x, switch, batch)
+
+
+def online_arguments(
+    dt: float,
+    goal: ArrayLike | None,
+    start: ArrayLike | None,
+    tau: float | None,
+    *,
+    fitted: tuple[float, NDArray[np.float64], NDArray[np.float64]],
+    m: int,
+    gains: tuple[float, float],
+) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]]:
+    """Validated ``(dt, tau, goal, start)`` of a DMP's ``reset``; warn about an unstable step.
+
+    ``fitted`` is the DMP's ``(tau_, goal_, start_)``, the defaults; goal and
+    start are single ``(m, m)`` matrices; ``gains`` is ``(alpha_z, beta_z)``.
+
+    Raises
+    ------
+    ValueError
+        On a ``dt``, ``tau``, ``goal`` or ``start`` that is invalid, checked in
+        that order.
+    """
+    tau_fit, goal_fit, start_fit = fitted
+    dt = positive_float(dt, "dt")
+    tau_run = run_tau(tau, tau_fit)
+    goal_x = goal_fit if goal is None else check_matrix(goal, "goal", m, batch=False)
+    start_x = start_fit if start is None else check_matrix(start, "start", m, batch=False)
+    warn_if_unstable(dt / tau_run, *gains)
+    return dt, tau_run, goal_x, start_x

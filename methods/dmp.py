@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
-from methods._dmp_common import check_matrix, dmp_gains, parse_switch, run_tau, warn_if_unstable
+from methods._dmp_common import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float, real_array
@@ -386,28 +386,12 @@ class SPDDMP(Policy):
             new goal is a batch.
         """
         md = self._model()
-        tau_run = run_tau(tau, md.tau)
-        if t is None:
-            grid = md.t[0] + (md.t - md.t[0]) * (tau_run / md.tau)
-        else:
-            grid = check_times(t, "t")
-        goal_x = md.goal if goal is None else check_matrix(goal, "goal", md.m, batch=True)
-        start_x = md.start if start is None else check_matrix(start, "start", md.m, batch=True)
-        switch = None
-        if goal_switch is not None:
-            switch = parse_switch(goal_switch, md.m)
-        batches = [a.shape[:-2] for a in (goal_x, start_x) + ((switch[1],) if switch else ())]
-        try:
-            batch = np.broadcast_shapes(*batches)
-        except ValueError:
-            raise ValueError(
-                f"goal, start and the new goal must have the same batch size B; found "
-                f"batch shapes {batches}"
-            ) from None
+        run = rollout_arguments(
+            t, goal, goal_switch, start, tau,
+            fitted=(md.t, md.tau, md.goal, md.start), m=md.m, gains=md.gains[1:3],
+        )
+        grid, s, tau_run, goal_x, start_x, switch, batch = run
         alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
-        s = np.diff(grid) / tau_run
-        if s.size:
-            warn_if_unstable(float(s.max()), *md.gains[1:3])
         phases = nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0])
         forcing = self._forcing(phases, md)
         g = nx.to_frame(goal_x, md.inv_root)
@@ -455,11 +439,9 @@ class SPDDMP(Policy):
             As in :meth:`reproduce`.
         """
         md = self._model()
-        dt = positive_float(dt, "dt")
-        tau_run = run_tau(tau, md.tau)
-        goal_x = md.goal if goal is None else check_matrix(goal, "goal", md.m, batch=False)
-        start_x = md.start if start is None else check_matrix(start, "start", md.m, batch=False)
-        warn_if_unstable(dt / tau_run, *md.gains[1:3])
+        dt, tau_run, goal_x, start_x = online_arguments(
+            dt, goal, start, tau, fitted=(md.tau, md.goal, md.start), m=md.m, gains=md.gains[1:3],
+        )
         n = md.m * (md.m + 1) // 2
         self._online = {
             "model": md,

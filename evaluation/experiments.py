@@ -47,13 +47,16 @@ __all__ = [
     "compare",
     "check_methods",
     "demonstration",
+    "demonstration_kwargs",
     "demonstration_seed",
     "goal_switch",
     "make_policy",
     "method_names",
     "policy_params",
+    "recording_environment",
     "reproduce",
     "rotate_goal",
+    "run_methods",
     "table_one",
 ]
 
@@ -74,8 +77,28 @@ def demonstration_seed(seed: int) -> int:
     return _seed_int(trial_seed_sequence("demonstration", seed))
 
 
-def _demo_kwargs(settings: Settings, seed: int) -> dict[str, Any]:
+def demonstration_kwargs(settings: Settings, seed: int) -> dict[str, Any]:
+    """Keyword arguments of :func:`spd_envs.demos.rotating_stiffness` for :func:`demonstration`.
+
+    ``seed`` is :func:`demonstration_seed` unless ``settings.demo_params`` sets
+    its own; the other arguments are ``settings.demo_params``.
+    """
     return {"seed": demonstration_seed(seed), **settings.demo_params}
+
+
+def recording_environment(settings: Settings, seed: int) -> tuple[dict[str, Any], int]:
+    """The environment arguments and reset seed of the demonstration's recording.
+
+    The force profile and ``env_kwargs`` that :func:`demonstration` records
+    under, so an episode with these sees the same external forces; callers
+    add their own arguments (and ``settings.env_params``) on top.
+    """
+    recording = demonstration_kwargs(settings, seed)
+    params = {
+        "force": recording.get("force", demos.DEFAULT_FORCE),
+        **recording.get("env_kwargs", {}),
+    }
+    return params, int(recording["seed"])
 
 
 def demonstration(settings: Settings, seed: int) -> Any:
@@ -85,7 +108,7 @@ def demonstration(settings: Settings, seed: int) -> Any:
     ``settings.demo_params`` sets its own ``seed``), with the other arguments
     from ``settings.demo_params``.
     """
-    return demos.rotating_stiffness(**_demo_kwargs(settings, seed))
+    return demos.rotating_stiffness(**demonstration_kwargs(settings, seed))
 
 
 def method_names(settings: Settings) -> list[str]:
@@ -187,18 +210,12 @@ def _episode(
     reward is minus the Log-Euclidean distance to it; ``settings.env_params``
     override.
     """
-    recording = _demo_kwargs(settings, seed)
-    params = {
-        "force": recording.get("force", demos.DEFAULT_FORCE),
-        **recording.get("env_kwargs", {}),
-        "reference": demo.X,
-        **settings.env_params,
-    }
+    recorded, reset_seed = recording_environment(settings, seed)
+    params = {**recorded, "reference": demo.X, **settings.env_params}
     env = make_env(dim=demo.dim, dt=float(demo.t[1] - demo.t[0]), n_steps=demo.n_samples,
                    **params)
     try:
-        return run_episode(env, policy, seed=recording["seed"], n_steps=demo.n_samples,
-                           **kwargs)
+        return run_episode(env, policy, seed=reset_seed, n_steps=demo.n_samples, **kwargs)
     finally:
         env.close()
 
@@ -295,6 +312,31 @@ def _reproduce_trial(
     }
 
 
+def run_methods(
+    name: str,
+    trial: Callable[..., Any],
+    specs: Sequence[str],
+    seeds: Sequence[int],
+    kwargs: dict[str, Any],
+    *,
+    n_jobs: int = 1,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Any]:
+    """Run ``trial`` once per method spec and seed; the results in that order (methods first).
+
+    The trial ``f"{name}/{spec}"`` of seed ``s`` is called with ``kwargs``,
+    ``seed=s`` and ``method=spec`` (:class:`evaluation.parallel.Trial`), on
+    :func:`evaluation.parallel.run_trials` with ``n_jobs``, ``backend``,
+    ``scheduler`` and ``progress``.
+    """
+    trials = [Trial(f"{name}/{m}", s, trial, {**kwargs, "seed": s, "method": m})
+              for m in specs for s in seeds]
+    return run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
+                      progress=progress)
+
+
 def _collect(
     name: str, results: list[dict], keys: Sequence[str], flags: Sequence[str] = ()
 ) -> ExperimentResult:
@@ -341,11 +383,8 @@ def reproduce(
     """
     settings = settings or Settings.default()
     specs = check_methods(methods, settings.default_methods("reproduce"))
-    trials = [Trial(f"reproduce/{m}", s, _reproduce_trial,
-                    {"settings": settings, "seed": s, "method": m})
-              for m in specs for s in seeds]
-    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                         progress=progress)
+    results = run_methods("reproduce", _reproduce_trial, specs, seeds, {"settings": settings},
+                          n_jobs=n_jobs, backend=backend, scheduler=scheduler, progress=progress)
     out = _collect("reproduce", results, ("method", "setting", "status"))
     out.notes["reproduce_summary"] = (
         f"{_labels(specs)} vs the demonstration; errors are means over samples, then over "
@@ -473,11 +512,9 @@ def goal_switch(
     """
     settings = settings or Settings.default()
     specs = check_methods(methods, settings.default_methods("goal-switch"))
-    trials = [Trial(f"goal-switch/{m}", s, _goal_switch_trial,
-                    {"settings": settings, "seed": s, "method": m})
-              for m in specs for s in seeds]
-    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                         progress=progress)
+    results = run_methods("goal-switch", _goal_switch_trial, specs, seeds,
+                          {"settings": settings}, n_jobs=n_jobs, backend=backend,
+                          scheduler=scheduler, progress=progress)
     out = _collect("goal-switch", results, ("method", "setting", "status"),
                    flags=("goal_reached",))
     out.notes["goal_switch_summary"] = (
@@ -604,13 +641,8 @@ def compare(
     """
     settings = settings or Settings.default()
     specs = check_methods(methods, method_names(settings))
-    trials = [
-        Trial(f"compare/{method}", s, _compare_trial,
-              {"settings": settings, "seed": s, "method": method})
-        for method in specs for s in seeds
-    ]
-    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                         progress=progress)
+    results = run_methods("compare", _compare_trial, specs, seeds, {"settings": settings},
+                          n_jobs=n_jobs, backend=backend, scheduler=scheduler, progress=progress)
     out = _collect("compare", results, ("method", "model", "n_states"))
     out.notes["compare_summary"] = (
         f"errors against the demonstration, means over samples then {len(seeds)} seed(s)"

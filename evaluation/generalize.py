@@ -102,16 +102,21 @@ import pandas as pd
 
 from evaluation import plots_generalize
 from evaluation.episode import make_env, run_episode, stiffness_columns
-from evaluation.experiments import _demo_kwargs, demonstration, policy_params
+from evaluation.experiments import (
+    demonstration,
+    policy_params,
+    recording_environment,
+    run_methods,
+)
 from evaluation.metrics import log_det, min_eigenvalues
-from evaluation.parallel import Trial, run_trials, trial_seed_sequence
+from evaluation.parallel import trial_seed_sequence
 from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, Settings
 from methods import registry
 from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
-from spd_envs import demos, manifold
+from spd_envs import manifold
 from spd_envs._validation import positive_int
 from spd_envs.mass_spring_damper import DEFAULT_MAX_STIFFNESS, DEFAULT_MIN_STIFFNESS
 from spd_envs.spaces import EIG_RTOL, SPDSpace
@@ -325,10 +330,9 @@ def _episode(env: _EnergyLog, policy: Any, seed: int, **kwargs: Any) -> dict[str
 def _make_env(demo: Any, settings: Settings, seed: int) -> tuple[_EnergyLog, int, SPDSpace]:
     """The episodes' environment, its reset seed, and the space the targets come from."""
 
-    recording = _demo_kwargs(settings, seed)
+    recorded, reset_seed = recording_environment(settings, seed)
     params = {
-        "force": recording.get("force", demos.DEFAULT_FORCE),
-        **recording.get("env_kwargs", {}),
+        **recorded,
         "min_stiffness": EPISODE_BOUNDS[0],
         "max_stiffness": EPISODE_BOUNDS[1],
         **settings.env_params,
@@ -340,7 +344,7 @@ def _make_env(demo: Any, settings: Settings, seed: int) -> tuple[_EnergyLog, int
     )
     env = make_env(dim=demo.dim, dt=float(demo.t[1] - demo.t[0]), n_steps=demo.n_samples,
                    **params)
-    return _EnergyLog(env), int(recording["seed"]), space
+    return _EnergyLog(env), reset_seed, space
 
 
 def _profile_frame(method: str, condition: str, t: np.ndarray, X: np.ndarray) -> pd.DataFrame:
@@ -569,14 +573,11 @@ def generalize(
             f"generalize needs a method that can adapt its goal (supports_goal_switching); "
             f"found only {skipped}"
         )
-    trials = [
-        Trial(f"generalize/{m}", s, _generalize_trial,
-              {"settings": settings, "seed": s, "method": m, "n_goals": int(n_goals),
-               "n_episodes": int(n_episodes)})
-        for m in adaptable for s in seeds
-    ]
-    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                         progress=progress)
+    results = run_methods(
+        "generalize", _generalize_trial, adaptable, seeds,
+        {"settings": settings, "n_goals": int(n_goals), "n_episodes": int(n_episodes)},
+        n_jobs=n_jobs, backend=backend, scheduler=scheduler, progress=progress,
+    )
     out = ExperimentResult("generalize")
     out.tables["generalize"] = pd.concat([r["summary"] for r in results], ignore_index=True)
     out.tables["generalize_profiles"] = pd.concat(

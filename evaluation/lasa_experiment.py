@@ -62,7 +62,7 @@ from evaluation.experiments import check_methods, make_policy
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DMP_METHODS, Settings
+from evaluation.settings import Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
 from spd_envs._validation import distinct_choices
@@ -81,9 +81,9 @@ __all__ = [
 #: Shapes drawn by :func:`figure_lasa_ellipses` when selected (a smooth S, sharp
 #: corners, loops).
 DEFAULT_FIGURE_SHAPES: tuple[str, ...] = ("Sshape", "Zshape", "heee")
-#: Methods compared by default (:meth:`Settings.default_methods` of ``"lasa"``
-#: under the default settings): the four DMPs, then GMR with 4, 7, 10 states.
-DEFAULT_METHODS: tuple[str, ...] = (*DMP_METHODS, "gmr-4", "gmr-7", "gmr-10")
+#: Methods compared by default: :meth:`Settings.default_methods` of ``"lasa"``
+#: under the default settings (the four DMPs, then GMR with 4, 7, 10 states).
+DEFAULT_METHODS: tuple[str, ...] = tuple(Settings.default().default_methods("lasa"))
 DEFAULT_SAMPLES = 100
 STATISTICS = ("mean", "median", "max")
 METRICS = {"log_euclidean": "log_euclidean_distance", "jbld": "jbld_divergence"}

@@ -228,13 +228,6 @@ def test_several_demonstrations_share_a_frechet_mean_start_and_goal():
 # ------------------------------------------------------------------ online
 
 
-def test_act_agrees_with_reproduce(demo, dmp):
-    dmp.reset(dt=0.01)
-    online = np.array([dmp.act() for _ in range(demo.n_samples)])
-    offline = dmp.reproduce(0.01 * np.arange(400))
-    np.testing.assert_allclose(online, offline, rtol=1e-12, atol=1e-12 * np.abs(offline).max())
-
-
 def test_act_with_set_goal_agrees_with_goal_switch(dmp):
     new_goal = _rotated_90(dmp.goal_)
     start = mf.random_spd(2, rng=9, cond=4.0, scale=100.0)

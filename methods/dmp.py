@@ -38,7 +38,7 @@ from methods import _dmp_numerics as nx
 from methods._dmp_common import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
-from spd_envs._validation import positive_float, real_array
+from spd_envs._validation import boolean, positive_float, real_array
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import (
     _geodesic_at,
@@ -179,8 +179,7 @@ class SPDDMP(Policy):
     def _gains(self) -> tuple[int, float, float, float, float, float]:
         """Validated ``(n_basis, alpha_z, beta_z, alpha_x, alpha_g, regularization)``."""
         gains = dmp_gains(self)
-        if not isinstance(self.whiten, (bool, np.bool_)):
-            raise ValueError(f"whiten must be True or False; found {self.whiten!r}")
+        boolean(self.whiten, "whiten")
         return gains
 
     # ------------------------------------------------------------------ learning

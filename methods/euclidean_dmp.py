@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from methods._coordinate_dmp import SPD_DMP_DEFAULTS, CoordinateDMP
 from methods.registry import register
-from spd_envs._validation import positive_float
+from spd_envs._validation import boolean, positive_float
 from spd_envs.manifold import project_spd
 from spd_envs.spaces import SPDSpace
 
@@ -82,8 +82,7 @@ class EuclideanDMP(CoordinateDMP):
         self.min_eig = min_eig
 
     def _gains(self) -> tuple[int, float, float, float, float, float]:
-        if not isinstance(self.project, (bool, np.bool_)):
-            raise ValueError(f"project must be True or False; found {self.project!r}")
+        boolean(self.project, "project")
         positive_float(self.min_eig, "min_eig")
         return super()._gains()
 

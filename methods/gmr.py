@@ -16,7 +16,7 @@ from methods._riemannian_gmm import (
 )
 from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
-from spd_envs._validation import one_of, positive_float, positive_int, real_array
+from spd_envs._validation import boolean, one_of, positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 
@@ -272,8 +272,7 @@ class RiemannianGMR(Policy):
                 f"loglik_ must have shape (n_iter_ + 1,); found n_iter_ = "
                 f"{n_iter} and loglik_ of shape {loglik.shape}"
             )
-        if not isinstance(self.converged_, (bool, np.bool_)):
-            raise ValueError(f"converged_ must be True or False; found {self.converged_!r}")
+        boolean(self.converged_, "converged_")
         t = check_times(real_array(self.t_, "t_"), "t_")
         params = GMMParams(priors, means_t, means_x, cov)
         copies = (priors, means_t, means_x, cov, loglik, int(n_iter), bool(self.converged_), t)

@@ -32,7 +32,7 @@ from methods._dmp_common import check_matrix, parse_switch
 from methods.base import Policy, as_demonstrations
 from methods.registry import register
 from spd_envs import Demonstration
-from spd_envs._validation import positive_float, positive_int
+from spd_envs._validation import boolean, positive_float, positive_int
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import (
     _apply,
@@ -244,8 +244,7 @@ class SDSRM(Policy):
                 f"found {self.dense_end!r}"
             )
         positive_float(self.remainder_decay, "remainder_decay")
-        if not isinstance(self.residual, (bool, np.bool_)):
-            raise ValueError(f"residual must be True or False; found {self.residual!r}")
+        boolean(self.residual, "residual")
         if self.start_state not in _START_STATES:
             raise ValueError(
                 f"start_state must be one of {_START_STATES}; found {self.start_state!r}"

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "boolean",
     "distinct_choices",
     "finite_float",
     "positive_float",
@@ -193,3 +194,14 @@ def distinct_choices(
             + (f" (unknown: {bad})" if bad else "")
         )
     return values
+
+
+def boolean(value: Any, name: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (a Python or numpy bool), as a ``bool``.
+
+    Unlike the number checks, ``0``, ``1``, ``"yes"`` or None are refused: a
+    switch is set explicitly.
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False; found {value!r}")
+    return bool(value)

@@ -13,7 +13,14 @@ from hypothesis import strategies as st
 from evaluation.parallel import trial_seed_sequence
 from evaluation.timing import time_call
 from spd_envs import forces
-from spd_envs._validation import finite_float, one_of, positive_float, positive_int, real_array
+from spd_envs._validation import (
+    boolean,
+    finite_float,
+    one_of,
+    positive_float,
+    positive_int,
+    real_array,
+)
 from spd_envs.mass_spring_damper import MAX_EPISODE_MEMORY, MassSpringDamperEnv
 
 # ------------------------------------------------------------------ the validators
@@ -89,6 +96,14 @@ def test_one_of():
         one_of("k-means", "init", ("time", "kmeans"))
     with pytest.raises(ValueError, match="flag must be one of"):
         one_of(1, "flag", (True, False))
+
+
+def test_boolean_takes_only_true_and_false():
+    assert boolean(True, "whiten") is True
+    assert boolean(np.bool_(False), "whiten") is False
+    for bad in (0, 1, "yes", None, np.array([True])):
+        with pytest.raises(ValueError, match=r"whiten must be True or False; found "):
+            boolean(bad, "whiten")
 
 
 # ------------------------------------------------------------------ their users

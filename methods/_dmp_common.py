@@ -140,8 +140,9 @@ class Rollout(NamedTuple):
     steps: NDArray[np.float64]
     #: The time constant of the rollout.
     tau: float
-    #: SPD goal and start, (m, m) or (B, m, m).
+    #: The SPD goal, (m, m) or (B, m, m).
     goal: NDArray[np.float64]
+    #: The SPD start, (m, m) or (B, m, m).
     start: NDArray[np.float64]
     #: ``(t_switch, new_goal)`` or None.
     switch: tuple[float, NDArray[np.float64]] | None

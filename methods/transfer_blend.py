@@ -59,7 +59,7 @@ from methods.start_conditioned import (
     refuse_starts_at_goal,
 )
 from spd_envs import Demonstration
-from spd_envs._validation import distinct_choices, positive_float, positive_int
+from spd_envs._validation import boolean, distinct_choices, positive_float, positive_int
 
 __all__ = ["MAPS", "NEAR_GOAL", "TransferBlend", "transfer"]
 
@@ -139,6 +139,12 @@ class TransferBlend(StartConditionedMean):
         transferred best.
     maps : sequence of str, default ("min-norm", "shift")
         Transfer maps among :data:`MAPS`.
+    retime : bool, default True
+        Re-time the candidates to the heaviest one's pace before blending
+        (the module docstring). ``False`` averages them as they are, paces
+        included: better where the skill is judged sample by sample, at a
+        fixed time, rather than along its path (docs/stable-skills.md has
+        both measured).
     n_align : int, default 200
         Samples of the dynamic time warping that re-times the candidates.
     n_phase : int, optional
@@ -176,12 +182,14 @@ class TransferBlend(StartConditionedMean):
         temperature: float = 0.5,
         *,
         maps: Sequence[str] = ("min-norm", "shift"),
+        retime: bool = True,
         n_align: int = 200,
         n_phase: int | None = None,
     ) -> None:
         self.bandwidth = bandwidth
         self.temperature = temperature
         self.maps = maps
+        self.retime = retime
         self.n_align = n_align
         self.n_phase = n_phase
 
@@ -195,6 +203,7 @@ class TransferBlend(StartConditionedMean):
                 f"{type(self.maps).__name__}"
             )
         distinct_choices(self.maps, MAPS, "maps")
+        boolean(self.retime, "retime")
         positive_int(self.n_align, "n_align", minimum=2)
         check_n_phase(self.n_phase)
 
@@ -306,11 +315,11 @@ class TransferBlend(StartConditionedMean):
             weights = np.array([w[f, d] for f, d in keep])
             candidates = [transfer(self.curves_[d], y0, self.phase_, kinds[f]) for f, d in keep]
             top = int(np.argmax(weights))
-            out = sum(
-                wk * (c if k == top else retime(candidates[top], c, self.phase_,
-                                                n_align=self.n_align))
-                for k, (wk, c) in enumerate(zip(weights, candidates))
-            ) / weights.sum()
+            if self.retime:
+                candidates = [c if k == top else retime(candidates[top], c, self.phase_,
+                                                        n_align=self.n_align)
+                              for k, c in enumerate(candidates)]
+            out = sum(wk * c for wk, c in zip(weights, candidates)) / weights.sum()
             out = out * min(1.0, float(np.linalg.norm(y0)) / (NEAR_GOAL * radius))
         self._cache = (key, out)
         return out
@@ -318,7 +327,7 @@ class TransferBlend(StartConditionedMean):
     def _state_key(self) -> tuple[Any, ...]:
         return (np.asarray(self.curves_).tobytes(), np.asarray(self.transfer_errors_).tobytes(),
                 np.asarray(self.phase_).tobytes(), self.bandwidth, self.temperature,
-                tuple(self.maps), self.n_align)
+                tuple(self.maps), self.retime, self.n_align)
 
     def _curve(self, y0: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         blend = self.blend(y0)

@@ -188,6 +188,22 @@ def test_weights_are_a_distribution_and_flatten_with_huge_bandwidth_and_temperat
     np.testing.assert_allclose(flat, np.full((3, 4), 1 / 12), rtol=1e-5)
 
 
+def test_without_retiming_the_blend_is_the_weighted_mean_of_the_carried_demonstrations():
+    ys = _varied()
+    model = TransferBlend(retime=False).fit([_demo(y) for y in ys])
+    y0 = np.array([0.5, -0.2, 0.6])
+    w = model.weights(y0)
+    u = model.phase_
+    carried = []
+    for y in model.curves_:  # the maps written out here, from their formulas
+        a = y[0]
+        carried.append([y + np.outer(y @ a / (a @ a), y0 - a), y + np.outer(1 - u, y0 - a)])
+    expected = np.einsum("df,dfpi->pi", w.T, np.array(carried))
+    np.testing.assert_allclose(model.blend(y0), expected, rtol=1e-12, atol=1e-14)
+    retimed = TransferBlend().fit([_demo(y) for y in ys]).blend(y0)
+    assert np.max(np.abs(retimed - expected)) > 1e-3  # the default re-times
+
+
 def test_a_demonstration_is_reproduced_from_its_own_start():
     ys = _varied()
     demos = [_demo(y) for y in ys]
@@ -366,6 +382,7 @@ def test_editing_the_curves_changes_the_output(fitted):
     ({"maps": []}, "maps must be distinct"),
     ({"maps": None}, "maps must be a list or tuple of names.*found NoneType"),
     ({"maps": iter(["shift"])}, "maps must be a list or tuple of names.*found list_iterator"),
+    ({"retime": 1}, "retime must be True or False"),
     ({"n_align": 1}, "n_align"),
     ({"n_align": 2.5}, "n_align"),
     ({"n_phase": 1}, "n_phase"),

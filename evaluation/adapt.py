@@ -432,7 +432,8 @@ def adapt(
         term the searches explore.
     learners : sequence of str, optional
         Among ``"pibb"``, ``"cma"`` (the ``cma`` extra) and ``"ppo"`` (the
-        ``rl`` extra; opt-in: its matched budget takes minutes). Default:
+        ``rl`` extra; opt-in: its matched budget takes about 25 minutes a seed on
+        2 cores). Default:
         ``pibb`` and, when installed, ``cma``. The references are always run.
     seeds : sequence of int
         User seeds; each gives its own demonstration recording, training
@@ -517,7 +518,7 @@ def adapt(
 def add_arguments(group: Any) -> None:
     """``spd-eval adapt`` options: ``--learners``, ``--iterations``."""
     group.add_argument("--learners", nargs="+", choices=LEARNERS, metavar="LEARNER",
-                       help="adapt: pibb, cma (cma extra), ppo (rl extra; minutes); "
+                       help="adapt: pibb, cma (cma extra), ppo (rl extra; ~25 min a seed); "
                        "default pibb and cma when installed")
     group.add_argument("--iterations", type=int, default=100,
                        help="adapt: policy-search iterations (default 100)")

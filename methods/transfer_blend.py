@@ -49,7 +49,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods.alignment import retime, time_tolerant_error
+from methods.alignment import as_trajectory, retime, time_tolerant_error
 from methods.registry import register
 from methods.similarity_blend import similarity
 from methods.start_conditioned import (
@@ -59,7 +59,13 @@ from methods.start_conditioned import (
     refuse_starts_at_goal,
 )
 from spd_envs import Demonstration
-from spd_envs._validation import boolean, distinct_choices, positive_float, positive_int
+from spd_envs._validation import (
+    boolean,
+    distinct_choices,
+    positive_float,
+    positive_int,
+    real_array,
+)
 
 __all__ = ["MAPS", "NEAR_GOAL", "TransferBlend", "transfer"]
 
@@ -93,15 +99,34 @@ def transfer(
     -------
     ndarray, shape (P, n)
         Starts at ``y0``; ends where ``curve`` ends, moved by the map.
+
+    Raises
+    ------
+    ValueError
+        On an unknown ``kind``, mismatched shapes, non-finite input, or a
+        curve starting at the goal for a map that needs its start direction.
     """
+    if kind not in MAPS:
+        raise ValueError(f"kind must be one of {list(MAPS)}; found {kind!r}")
+    curve = as_trajectory(curve, "curve")
+    y0 = real_array(y0, "y0")
+    phase = real_array(phase, "phase")
+    if y0.shape != curve.shape[1:] or phase.shape != curve.shape[:1]:
+        raise ValueError(
+            f"y0 and phase must have shapes {curve.shape[1:]} and {curve.shape[:1]} to match "
+            f"curve {curve.shape}; found {y0.shape} and {phase.shape}"
+        )
     a = curve[0]
+    if kind != "shift" and not np.any(a):
+        raise ValueError(
+            f"curve starts at the goal, so the {kind!r} map has no start direction to "
+            "carry; use kind='shift'"
+        )
     if kind == "min-norm":
         return curve + np.outer(curve @ a / (a @ a), y0 - a)
     if kind == "shift":
         return curve + np.outer(1.0 - phase, y0 - a)
-    if kind == "similarity":
-        return curve @ similarity(a, y0).T
-    raise ValueError(f"kind must be one of {list(MAPS)}; found {kind!r}")
+    return curve @ similarity(a, y0).T
 
 
 class TransferBlend(StartConditionedMean):

@@ -115,6 +115,20 @@ def test_unknown_kind_names_kind():
         transfer(BASE, BASE[0], U, "affine")
 
 
+def test_transfer_refuses_bad_arrays_naming_them():
+    with pytest.raises(ValueError, match=r"y0 and phase must have shapes \(3,\) and \(150,\)"):
+        transfer(BASE, BASE[0, :2], U, "shift")
+    with pytest.raises(ValueError, match="y0 and phase"):
+        transfer(BASE, BASE[0], U[:-1], "min-norm")
+    with pytest.raises(ValueError, match="curve must be finite"):
+        transfer(np.where(U[:, None] > 0.5, np.nan, BASE), BASE[0], U, "shift")
+    with pytest.raises(ValueError, match="y0 must be an array of real numbers"):
+        transfer(BASE, BASE[0] + 0j, U, "shift")
+    with pytest.raises(ValueError, match="curve starts at the goal, so the 'min-norm' map"):
+        transfer(BASE - BASE[0], BASE[0], U, "min-norm")
+    np.testing.assert_allclose(transfer(BASE - BASE[0], BASE[0], U, "shift")[0], BASE[0])
+
+
 # ---------------------------------------------------------------------- registry
 
 

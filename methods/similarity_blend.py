@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from methods.registry import register
 from methods.start_conditioned import (
     StartConditionedMean,
+    check_curves,
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
@@ -148,11 +149,7 @@ class SimilarityBlend(StartConditionedMean):
         return self
 
     def _check_model_arrays(self, p: int, n: int) -> None:
-        curves = np.asarray(self.curves_)
-        if curves.ndim != 3 or curves.shape[1:] != (p, n) or not np.all(np.isfinite(curves)):
-            raise ValueError(
-                f"curves_ must be a finite array of shape (D, {p}, {n}); found {curves.shape}"
-            )
+        check_curves(self.curves_, p, n)
 
     def weights(self, y0: NDArray[np.float64]) -> NDArray[np.float64]:
         """The blend weights :math:`w_d` of a whitened start ``y0`` (sum 1), shape (D,)."""

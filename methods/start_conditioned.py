@@ -39,8 +39,8 @@ from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
 
-__all__ = ["PhaseCurves", "StartConditionedMean", "check_n_phase", "phase_curves",
-           "refuse_starts_at_goal"]
+__all__ = ["PhaseCurves", "StartConditionedMean", "check_curves", "check_n_phase",
+           "phase_curves", "refuse_starts_at_goal"]
 
 
 class StartConditionedMean(Policy):
@@ -300,6 +300,16 @@ def phase_curves(
         curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
     return PhaseCurves(np.stack(curves), phase, goal, start,
                        float(np.mean([d.t[-1] - d.t[0] for d in items])), np.array(items[0].t))
+
+
+def check_curves(curves: Any, p: int, n: int) -> NDArray[np.float64]:
+    """``curves`` as a finite array of shape ``(D, p, n)``, or a ValueError naming ``curves_``."""
+    arr = np.asarray(curves)
+    if arr.ndim != 3 or arr.shape[1:] != (p, n) or not np.all(np.isfinite(arr)):
+        raise ValueError(
+            f"curves_ must be a finite array of shape (D, {p}, {n}); found {arr.shape}"
+        )
+    return arr
 
 
 def refuse_starts_at_goal(curves: NDArray[np.float64], use: str) -> None:

@@ -54,6 +54,7 @@ from methods.registry import register
 from methods.similarity_blend import similarity
 from methods.start_conditioned import (
     StartConditionedMean,
+    check_curves,
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
@@ -266,11 +267,7 @@ class TransferBlend(StartConditionedMean):
         return errors
 
     def _check_model_arrays(self, p: int, n: int) -> None:
-        curves = np.asarray(self.curves_)
-        if curves.ndim != 3 or curves.shape[1:] != (p, n) or not np.all(np.isfinite(curves)):
-            raise ValueError(
-                f"curves_ must be a finite array of shape (D, {p}, {n}); found {curves.shape}"
-            )
+        curves = check_curves(self.curves_, p, n)
         n_demos = curves.shape[0]
         errors = np.asarray(self.transfer_errors_)
         shape = (len(list(self.maps)), n_demos, n_demos)
@@ -303,7 +300,7 @@ class TransferBlend(StartConditionedMean):
             Non-negative, summing to 1.
         """
         starts = self.curves_[:, 0]
-        radius = float(np.mean(np.linalg.norm(starts, axis=1)))
+        radius = self._start_radius()
         log_near = -0.5 * (np.linalg.norm(starts - y0, axis=1) / (self.bandwidth * radius)) ** 2
         errors = np.asarray(self.transfer_errors_)
         n_demos = len(starts)
@@ -329,7 +326,7 @@ class TransferBlend(StartConditionedMean):
         key = (np.asarray(y0).tobytes(), self._state_key())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        radius = float(np.mean(np.linalg.norm(self.curves_[:, 0], axis=1)))
+        radius = self._start_radius()
         # the goal matrix itself has a whitened log of ~1e-16, not 0
         if np.linalg.norm(y0) < 1e-12:
             out = np.zeros_like(self.curves_[0])
@@ -348,6 +345,10 @@ class TransferBlend(StartConditionedMean):
             out = out * min(1.0, float(np.linalg.norm(y0)) / (NEAR_GOAL * radius))
         self._cache = (key, out)
         return out
+
+    def _start_radius(self) -> float:
+        """:math:`\\bar\\rho`, the mean distance of the demonstrations' starts from the goal."""
+        return float(np.mean(np.linalg.norm(self.curves_[:, 0], axis=1)))
 
     def _state_key(self) -> tuple[Any, ...]:
         return (np.asarray(self.curves_).tobytes(), np.asarray(self.transfer_errors_).tobytes(),

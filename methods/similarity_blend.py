@@ -11,7 +11,11 @@ rotation-and-scale about the goal that takes its own start to :math:`y_0`,
     A_d = \\frac{\\|y_0\\|}{\\|y_d(0)\\|} R(y_d(0) \\to y_0),
 
 :math:`R(a \\to b)` the rotation by the angle between :math:`a` and :math:`b`
-in their plane, the identity on its orthogonal complement. The carried
+in their plane, the identity on its orthogonal complement. (A demonstration
+that goes out more than ``MAX_EXCURSION`` times as far as it started is
+scaled by :math:`\\|y_0\\| / \\rho_d` instead, :math:`\\rho_d` the bounded start
+distance of :func:`methods.start_conditioned.start_radii`, so its excursion
+is not multiplied without bound.) The carried
 demonstrations start at :math:`y_0` and end at the goal; they are blended
 with Gaussian weights in that angle,
 
@@ -41,6 +45,7 @@ from methods.start_conditioned import (
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
+    start_radii,
 )
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
@@ -94,7 +99,8 @@ class SimilarityBlend(StartConditionedMean):
 
     .. math:: y(u) = \\hat y(u) + w(u)\\, r - u\\, e, \\qquad w(u) = (1 - u) e^{-5u},
 
-    :math:`r = y_0 - \\hat y(0)` (zero unless :math:`y_0 = 0`) and
+    :math:`r = y_0 - \\hat y(0)` (zero unless :math:`y_0 = 0` or a demonstration's
+    scale is bounded, see :meth:`maps`) and
     :math:`e = \\hat y(1)` (the demonstrations' residual at their end), so the
     rollout starts exactly at :math:`X_0` and ends exactly at the goal. A start
     at the goal stays there. Time-driven, like :class:`StartConditionedMean`,
@@ -162,12 +168,24 @@ class SimilarityBlend(StartConditionedMean):
         w = np.exp(logw - logw.max())
         return w / w.sum()
 
+    def maps(self, y0: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        """The maps :math:`A_d` onto the whitened start ``y0``, each (n, n).
+
+        :math:`A_d = \\frac{\\|y_0\\|}{\\rho_d} R(y_d(0) \\to y_0)` with the bounded
+        start distance :math:`\\rho_d` of :func:`methods.start_conditioned.start_radii`
+        (:math:`\\|y_d(0)\\|` unless the demonstration goes out more than
+        ``MAX_EXCURSION`` times as far as it started).
+        """
+        radii = start_radii(self.curves_)
+        return [similarity(c[0], y0) * (np.linalg.norm(c[0]) / rho)
+                for c, rho in zip(self.curves_, radii)]
+
     def _curve(self, y0: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         w = self.weights(y0)
-        blend = sum(wd * self._at(u, c) @ similarity(c[0], y0).T
-                    for wd, c in zip(w, self.curves_))
-        start = sum(wd * similarity(c[0], y0) @ c[0] for wd, c in zip(w, self.curves_))
-        end = sum(wd * similarity(c[0], y0) @ c[-1] for wd, c in zip(w, self.curves_))
+        maps = self.maps(y0)
+        blend = sum(wd * self._at(u, c) @ A.T for wd, c, A in zip(w, self.curves_, maps))
+        start = sum(wd * A @ c[0] for wd, c, A in zip(w, self.curves_, maps))
+        end = sum(wd * A @ c[-1] for wd, c, A in zip(w, self.curves_, maps))
         fade = (1.0 - u) * np.exp(-5.0 * u)
         return blend + fade[:, None] * (y0 - start) - u[:, None] * end
 

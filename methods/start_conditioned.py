@@ -31,16 +31,29 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods.base import Policy, as_demonstrations
+from methods.base import GoalSwitchingNotSupported, Policy, as_demonstrations
 from methods.registry import register
 from methods.sds_rm import _tangent, _to_spd
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
-from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
+from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean, is_spd
 
-__all__ = ["PhaseCurves", "StartConditionedMean", "check_curves", "check_n_phase",
-           "phase_curves", "refuse_starts_at_goal"]
+__all__ = ["COINCIDE_RTOL", "MAX_EXCURSION", "PhaseCurves", "StartConditionedMean",
+           "check_curves", "check_n_phase", "check_output", "phase_curves",
+           "refuse_starts_at_goal", "start_radii"]
+
+#: Starts whose RMS distance from their mean is at most this fraction of the
+#: data's RMS size (both in whitened coordinates) coincide: their spread is
+#: round-off, and the start regression is zero.
+COINCIDE_RTOL = 1e-8
+#: How far a demonstration may go beyond its start's distance from the goal,
+#: as a factor, before the maps that carry it onto a new start stop scaling
+#: its excursion with that distance (:func:`start_radii`).
+MAX_EXCURSION = 10.0
+#: A start nearer the goal than this fraction of its demonstration's excursion
+#: has a direction made of round-off: such a demonstration is refused.
+_DIRECTION_RTOL = 1e-8
 
 
 class StartConditionedMean(Policy):
@@ -109,7 +122,10 @@ class StartConditionedMean(Policy):
     def fit(self, demos: Demonstration | Sequence[Demonstration]) -> StartConditionedMean:
         """Learn the mean and the start regression from one demonstration or several.
 
-        With one demonstration, or starts that all coincide, :math:`B = 0`.
+        With one demonstration, or starts that all coincide, :math:`B = 0`:
+        starts coincide when their RMS distance from their mean is at most
+        :data:`COINCIDE_RTOL` times the RMS norm of the demonstrations'
+        samples (round-off is not spread).
 
         Raises
         ------
@@ -125,7 +141,8 @@ class StartConditionedMean(Policy):
         n = Y.shape[2]
         scatter = delta.T @ delta / len(Y)
         level = np.trace(scatter) / n
-        if level > 0:
+        size = float(np.sqrt(np.mean(np.sum(Y**2, axis=2))))
+        if np.sqrt(n * level) > COINCIDE_RTOL * size:
             cross = np.einsum("dpi,dj->pij", dev, delta) / len(Y)
             regression = cross @ np.linalg.inv(scatter + self.shrinkage * level * np.eye(n))
         else:
@@ -213,19 +230,34 @@ class StartConditionedMean(Policy):
         goal : array_like, shape (m, m), optional
             The goal (class Notes); ``goal_`` by default.
         goal_switch
-            Not supported (a ValueError).
+            Not supported (:class:`~methods.GoalSwitchingNotSupported`).
+
+        Raises
+        ------
+        ValueError
+            If the skill from ``start`` is not a finite SPD matrix at every
+            time (a start so far from the demonstrations that the model's
+            extrapolation overflows).
         """
         self._check_fitted()
         if goal_switch is not None:
-            raise ValueError(
-                "goal_switch is not supported by StartConditionedMean (a time-indexed skill "
-                "has no attractor to move mid-movement); use methods.SDSRM or methods.SPDDMP"
-            )
+            self._refuse_goal_switching("reproduce(goal_switch=...)")
         grid = self.t_ if t is None else check_times(t, "t")
         x0 = self.start_ if start is None else self._spd(start, "start")
         root, inv_root = self._goal_roots(goal)
         u = np.minimum((grid - grid[0]) / self.duration_, 1.0)
-        return _to_spd(self._curve(_tangent(x0[None], inv_root)[0], u), root)
+        y = self._curve(_tangent(x0[None], inv_root)[0], u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            X = _to_spd(y, root)
+        return check_output(X, type(self).__name__)
+
+    def _refuse_goal_switching(self, what: str) -> None:
+        raise GoalSwitchingNotSupported(
+            f"{type(self).__name__} cannot switch its goal during a movement, so {what} is "
+            "not available (a time-indexed skill has no attractor to move; "
+            "supports_goal_switching is False); pass goal=... for the whole movement, or use "
+            "methods.SDSRM or methods.SPDDMP"
+        )
 
     def _goal_roots(self, goal: ArrayLike | None) -> tuple[NDArray, NDArray]:
         return self._roots if goal is None else _sqrt_invsqrt(self._spd(goal, "goal"), "goal")
@@ -251,7 +283,10 @@ class StartConditionedMean(Policy):
             raise RuntimeError("call reset(dt=...) before act")
         u = np.array([min(state["k"] * state["dt"] / self.duration_, 1.0)])
         state["k"] += 1
-        return _to_spd(self._curve(state["y0"], u), state["root"])[0]
+        y = self._curve(state["y0"], u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            X = _to_spd(y, state["root"])
+        return check_output(X, type(self).__name__)[0]
 
 
 class PhaseCurves(NamedTuple):
@@ -313,13 +348,58 @@ def check_curves(curves: Any, p: int, n: int) -> NDArray[np.float64]:
 
 
 def refuse_starts_at_goal(curves: NDArray[np.float64], use: str) -> None:
-    """Raise if a demonstration starts at the goal: it has no start direction to ``use``."""
+    """Raise if a demonstration starts at the goal: it has no start direction to ``use``.
+
+    A start is at the goal when its distance from it is below ``1e-12`` or
+    below ``1e-8`` times the demonstration's excursion
+    :math:`\\max_u \\|y_d(u)\\|` (its direction is then round-off).
+    """
     for k, c in enumerate(curves):
-        if np.linalg.norm(c[0]) < 1e-12:
+        radius = float(np.linalg.norm(c[0]))
+        excursion = float(np.linalg.norm(c, axis=1).max())
+        if radius < 1e-12 or radius <= _DIRECTION_RTOL * excursion:
             raise ValueError(
-                f"demos[{k}] starts at the demonstrations' mean goal, so it has no start "
+                f"demos[{k}] starts at the demonstrations' mean goal (distance {radius:.3g} "
+                f"for an excursion of {excursion:.3g}, whitened), so it has no start "
                 f"direction to {use}; drop it or use methods.StartConditionedMean"
             )
+
+
+def start_radii(curves: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The start distances the maps scale by: :math:`\\rho_d = \\max(\\|y_d(0)\\|, E_d / K)`.
+
+    :math:`E_d = \\max_u \\|y_d(u)\\|` is the demonstration's excursion and
+    :math:`K` = :data:`MAX_EXCURSION`. Carrying a demonstration onto a start
+    :math:`y_0` scales it by about :math:`\\|y_0\\| / \\rho_d`; for a
+    demonstration that starts near the goal and goes far out, the plain
+    :math:`\\|y_d(0)\\|` would multiply its excursion without bound (to
+    matrices that are not finite or not SPD). With :math:`\\rho_d` the carried
+    excursion stays below :math:`K \\|y_0\\|`; the carried curve then starts
+    short of :math:`y_0`, which the blends' fading start term makes up.
+    Every packaged dataset has :math:`E_d < 6 \\|y_d(0)\\|`, so there
+    :math:`\\rho_d = \\|y_d(0)\\|`. Shape (D,).
+    """
+    curves = np.asarray(curves)
+    norms = np.linalg.norm(curves, axis=2)
+    return np.maximum(norms[:, 0], norms.max(axis=1) / MAX_EXCURSION)
+
+
+def check_output(X: NDArray[np.float64], method: str) -> NDArray[np.float64]:
+    """``X`` if every matrix is finite and SPD, else a ValueError naming the start.
+
+    The models are SPD by construction; only an extrapolation so far that the
+    matrix exponential overflows (or underflows to a singular matrix) fails.
+    """
+    ok = is_spd(X)
+    if not np.all(ok):
+        k = int(np.argmin(np.reshape(ok, -1)))
+        raise ValueError(
+            f"{method}'s skill from this start is not a finite SPD matrix (sample {k} of "
+            f"{np.size(ok)}): the start is too far from the demonstrations' starts for the "
+            "model to extrapolate; use a start nearer the demonstrations' or add a "
+            "demonstration that starts near it"
+        )
+    return X
 
 
 register("start-conditioned", StartConditionedMean, label="Start-conditioned mean")

@@ -58,6 +58,7 @@ from methods.start_conditioned import (
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
+    start_radii,
 )
 from spd_envs import Demonstration
 from spd_envs._validation import (
@@ -81,7 +82,12 @@ NEAR_GOAL = 0.1
 
 
 def transfer(
-    curve: NDArray[np.float64], y0: NDArray[np.float64], phase: NDArray[np.float64], kind: str
+    curve: NDArray[np.float64],
+    y0: NDArray[np.float64],
+    phase: NDArray[np.float64],
+    kind: str,
+    *,
+    radius: float | None = None,
 ) -> NDArray[np.float64]:
     """``curve`` (shape (P, n), ending at the goal 0) carried onto the start ``y0``.
 
@@ -95,11 +101,19 @@ def transfer(
         From 0 to 1.
     kind : {"min-norm", "shift", "similarity"}
         The map (module docstring).
+    radius : float, optional
+        The start distance :math:`\\rho \\ge \\|a\\|` that ``"min-norm"`` and
+        ``"similarity"`` scale by, :math:`\\|a\\|` by default: min-norm
+        becomes :math:`A = I + (y_0 - a) a^T / (\\|a\\| \\rho)` and the
+        similarity's scale :math:`\\|y_0\\| / \\rho`, which bounds the gain on a
+        curve that goes far beyond its start
+        (:func:`methods.start_conditioned.start_radii`).
 
     Returns
     -------
     ndarray, shape (P, n)
-        Starts at ``y0``; ends where ``curve`` ends, moved by the map.
+        Starts at ``y0`` (between ``curve[0]`` and the map's image of it for
+        ``radius > ||a||``); ends where ``curve`` ends, moved by the map.
 
     Raises
     ------
@@ -123,11 +137,15 @@ def transfer(
             f"curve starts at the goal, so the {kind!r} map has no start direction to "
             "carry; use kind='shift'"
         )
+    norm = float(np.linalg.norm(a))
+    rho = norm if radius is None else positive_float(radius, "radius")
+    if kind != "shift" and rho < norm:
+        raise ValueError(f"radius must be >= ||curve[0]|| = {norm:.6g}; found {rho!r}")
     if kind == "min-norm":
-        return curve + np.outer(curve @ a / (a @ a), y0 - a)
+        return curve + np.outer(curve @ a / (norm * rho), y0 - a)
     if kind == "shift":
         return curve + np.outer(1.0 - phase, y0 - a)
-    return curve @ similarity(a, y0).T
+    return curve @ (similarity(a, y0) * (norm / rho)).T
 
 
 class TransferBlend(StartConditionedMean):
@@ -139,8 +157,11 @@ class TransferBlend(StartConditionedMean):
 
     .. math:: y(u) = \\hat y(u) + w(u)\\, r - u\\, e, \\qquad w(u) = (1 - u) e^{-5u},
 
-    :math:`r = y_0 - \\hat y(0)` (zero up to round-off: every candidate
-    starts at :math:`y_0`) and :math:`e = \\hat y(1)` (the demonstrations'
+    :math:`r = y_0 - \\hat y(0)` (zero up to round-off, since every candidate
+    starts at :math:`y_0`, unless a demonstration goes out more than
+    ``MAX_EXCURSION`` times as far as it started: its maps then scale by the
+    bounded start distance of :func:`methods.start_conditioned.start_radii`
+    and its candidates start short of :math:`y_0`) and :math:`e = \\hat y(1)` (the demonstrations'
     spread around the goal at their end), so the rollout starts exactly at
     :math:`X_0` and ends exactly at the goal. Near the goal, for a start with
     :math:`\\|y_0\\| < \\epsilon \\bar\\rho` (:data:`NEAR_GOAL` :math:`\\epsilon = 0.1`),
@@ -256,12 +277,14 @@ class TransferBlend(StartConditionedMean):
         curves, phase = self.curves_, self.phase_
         n_demos = len(curves)
         errors = np.full((len(self.maps), n_demos, n_demos), np.nan)
+        radii = start_radii(curves)
         for f, kind in enumerate(self.maps):
             for d in range(n_demos):
                 for e in range(n_demos):
                     if d != e:
-                        carried = _end_corrected(transfer(curves[d], curves[e][0], phase, kind),
-                                                 phase)
+                        carried = _end_corrected(
+                            transfer(curves[d], curves[e][0], phase, kind, radius=radii[d]),
+                            phase)
                         errors[f, d, e] = time_tolerant_error(curves[e], carried,
                                                               self.pairing_scale_)
         return errors
@@ -335,7 +358,9 @@ class TransferBlend(StartConditionedMean):
             kinds = list(self.maps)
             keep = np.argwhere(w >= _NEGLIGIBLE * w.max())
             weights = np.array([w[f, d] for f, d in keep])
-            candidates = [transfer(self.curves_[d], y0, self.phase_, kinds[f]) for f, d in keep]
+            radii = start_radii(self.curves_)
+            candidates = [transfer(self.curves_[d], y0, self.phase_, kinds[f], radius=radii[d])
+                          for f, d in keep]
             top = int(np.argmax(weights))
             if self.retime:
                 candidates = [c if k == top else retime(candidates[top], c, self.phase_,

@@ -116,5 +116,5 @@ def test_bad_input_names_the_argument():
         SimilarityBlend(n_phase=1).fit(demos)
     with pytest.raises(ValueError, match=r"demos\[1\] starts at"):
         SimilarityBlend().fit([_demo(BASE), _demo(0 * BASE)])
-    with pytest.raises(ValueError, match="goal_switch"):
+    with pytest.raises(methods.GoalSwitchingNotSupported, match="goal_switch"):
         SimilarityBlend().fit(demos).reproduce(goal_switch=(1.0, GOAL))

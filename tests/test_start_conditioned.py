@@ -6,6 +6,7 @@ import pytest
 import methods
 from methods.start_conditioned import StartConditionedMean
 from spd_envs import Demonstration
+from spd_envs.demos import rotating_stiffness
 from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
 
 GOAL = random_spd(2, rng=11, cond=3.0, scale=5.0)
@@ -105,7 +106,40 @@ def test_bad_input(params, match):
     with pytest.raises(ValueError, match=match):
         StartConditionedMean(**params).fit(demos)
     model = StartConditionedMean().fit(demos)
-    with pytest.raises(ValueError, match="goal_switch"):
+    with pytest.raises(methods.GoalSwitchingNotSupported, match="goal_switch"):
         model.reproduce(goal_switch=(0.5, GOAL))
     with pytest.raises(ValueError, match="start"):
         model.reproduce(start=np.eye(3))
+
+
+def test_copies_of_one_demonstration_learn_no_start_regression():
+    # before: |B| = 0.75 from round-off, 1.58 (Log-Euclidean) from the one-copy model
+    demo = rotating_stiffness()
+    one = StartConditionedMean().fit(demo)
+    three = StartConditionedMean().fit([demo, demo, demo])
+    assert np.all(three.regression_ == 0)
+    start = np.diag([150.0, 300.0])
+    np.testing.assert_allclose(three.reproduce(start=start), one.reproduce(start=start),
+                               rtol=1e-10, atol=1e-10 * 400)
+
+
+def test_different_demonstrations_that_share_a_start_learn_no_start_regression():
+    # before: |B| = 1.4e16 and NaN or inf from any other start, with no warning
+    demos = [rotating_stiffness(angle=a) for a in (np.pi / 2, np.pi / 3, 2 * np.pi / 3)]
+    model = StartConditionedMean().fit(demos)
+    assert np.all(model.regression_ == 0)
+    assert np.all(is_spd(model.reproduce(start=np.diag([150.0, 300.0]))))
+
+
+def test_a_start_the_model_cannot_extrapolate_to_is_an_error_not_nan():
+    # a regression that extrapolates a start's offset a thousandfold overflows expm
+    model = StartConditionedMean().fit([_skill(s) for s in _starts(3, 8)])
+    model.regression_ = 1e3 * model.regression_
+    start = model.reproduce()[0] * 3.0
+    with pytest.raises(ValueError, match="not a finite SPD matrix"):
+        model.reproduce(start=start)
+    model.reset(dt=0.02, start=start)
+    model.act()
+    with pytest.raises(ValueError, match="not a finite SPD matrix"):
+        for _ in range(U.size):
+            model.act()

@@ -410,7 +410,7 @@ def test_bad_hyper_parameters_name_the_argument(params, match):
 def test_bad_demonstrations_and_goal_switch(fitted):
     with pytest.raises(ValueError, match=r"demos\[1\] starts at the demonstrations' mean goal"):
         TransferBlend().fit([_demo(BASE), _demo(0 * BASE)])
-    with pytest.raises(ValueError, match="goal_switch"):
+    with pytest.raises(methods.GoalSwitchingNotSupported, match="goal_switch"):
         fitted.reproduce(goal_switch=(1.0, GOAL))
     with pytest.raises(ValueError, match="start"):
         fitted.reproduce(start=np.eye(3))

@@ -20,10 +20,14 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._validation import positive_float
 from spd_envs.manifold import _apply, _congruence, _sqrt_invsqrt
 from spd_envs.mass_spring_damper import MassSpringDamperEnv
 
 __all__ = ["EnergyTank"]
+
+#: Spacing of floats just below 1: the finest bisection step on ``s`` in [0, 1].
+_EPS = float(np.finfo(float).eps)
 
 
 class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -69,7 +73,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
     initial_level : float, optional
         Level at reset, in ``[0, capacity]``; ``capacity`` by default.
     tolerance : float
-        Bisection tolerance on ``s``.
+        Bisection tolerance on ``s``, in ``[2.2e-16, 1]`` (the spacing of
+        floats near 1 is the finest step the bisection can take).
     """
 
     def __init__(
@@ -87,19 +92,19 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(
                 f"env must wrap a MassSpringDamperEnv; found {type(env.unwrapped).__name__}"
             )
-        if not np.isscalar(capacity) or not np.isfinite(capacity) or capacity <= 0:
-            raise ValueError(f"capacity must be a finite number > 0 (J); found {capacity!r}")
-        level = capacity if initial_level is None else initial_level
-        if not np.isscalar(level) or not np.isfinite(level) or not 0 <= level <= capacity:
+        capacity = positive_float(capacity, "capacity", remedy="the tank capacity in J")
+        level = capacity if initial_level is None else positive_float(
+            initial_level, "initial_level", allow_zero=True, maximum=capacity,
+            remedy=f"a level in J in [0, capacity = {capacity:g}]")
+        tolerance = positive_float(tolerance, "tolerance", maximum=1.0)
+        if tolerance < _EPS:
             raise ValueError(
-                f"initial_level must be a number in [0, capacity = {capacity:g}]; "
-                f"found {initial_level!r}"
+                f"tolerance must be >= {_EPS:.3g}, the spacing of floats near s = 1, which "
+                f"the bisection on s in [0, 1] cannot get below; found {tolerance!r}"
             )
-        if not np.isscalar(tolerance) or not 0 < tolerance < 1:
-            raise ValueError(f"tolerance must be a number in (0, 1); found {tolerance!r}")
-        self.capacity = float(capacity)
-        self.initial_level = float(level)
-        self.tolerance = float(tolerance)
+        self.capacity = capacity
+        self.initial_level = level
+        self.tolerance = tolerance
         self.level = self.initial_level
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -160,6 +165,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
         lo, hi = 0.0, 1.0
         while hi - lo > self.tolerance:
             mid = 0.5 * (lo + hi)
+            if not lo < mid < hi:
+                break
             if injected(mid) <= self.level:
                 lo = mid
             else:

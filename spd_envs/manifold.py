@@ -106,6 +106,13 @@ def _real_array(x: ArrayLike, name: str) -> NDArray[np.float64]:
                 f"{name} must be real; found dtype {raw.dtype} (complex values are not "
                 "supported: pass the real matrix, e.g. x.real if the imaginary part is zero)"
             )
+        if raw.dtype.kind in "US" or (
+            raw.dtype == object and any(isinstance(v, (str, bytes)) for v in raw.flat)
+        ):
+            raise ValueError(
+                f"{name} must be real numbers, not strings; found dtype {raw.dtype} (convert "
+                "them with float() first)"
+            )
         return np.asarray(raw, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         if "must be real" in str(exc):

@@ -164,15 +164,17 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
                 f"{asym / scale:.3g} > {SYMMETRY_RTOL:.0e} (symmetrize with (K + K^T) / 2) "
                 f"{remedy}"
             )
-        sym = 0.5 * (arr + arr.T)
+        # halves first: (K + K^T) / 2 overflows to inf for entries near the largest float
+        sym = 0.5 * arr + 0.5 * arr.T
         w, v = np.linalg.eigh(sym)
-        if w[0] <= 0:
+        if not w[0] > 0:
             raise ValueError(
                 f"{name} must be positive definite; found smallest eigenvalue {w[0]:.6g} "
                 f"{remedy}"
             )
-        if w[0] < self.min_eig * (1.0 - EIG_RTOL) or w[-1] > self.max_eig * (1.0 + EIG_RTOL):
-            bad = w[0] if w[0] < self.min_eig * (1.0 - EIG_RTOL) else w[-1]
+        low_ok = w[0] >= self.min_eig * (1.0 - EIG_RTOL)
+        if not (low_ok and w[-1] <= self.max_eig * (1.0 + EIG_RTOL)):
+            bad = w[-1] if low_ok else w[0]
             raise ValueError(
                 f"{name} must have eigenvalues in [{self.min_eig:g}, {self.max_eig:g}]; "
                 f"found eigenvalue {bad:.6g} {remedy}"

@@ -20,6 +20,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs.manifold import _real_array
 from spd_envs.mass_spring_damper import MassSpringDamperEnv, _expm_step
 from spd_envs.spaces import EIG_RTOL, SYMMETRY_RTOL
 
@@ -691,10 +692,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
 
     def _as_batch(self, actions: ArrayLike) -> NDArray[np.float64]:
         n, m = self.num_envs, self.dim
-        try:
-            k = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions must be a real ({n}, {m}, {m}) array; {exc}") from None
+        k = _real_array(actions, "actions")
         if k.shape != (n, m, m):
             raise ValueError(
                 f"actions must be a batch of {n} stiffness matrices, shape ({n}, {m}, {m}); "
@@ -719,7 +717,9 @@ class MassSpringDamperVectorEnv(VectorEnv):
                 if n else np.zeros(0)
             )
         ok = finite & (asym <= SYMMETRY_RTOL * scale)
-        w, v = batched_eigh(k if ok.all() else np.where(ok[:, None, None], k, 1.0))
+        # entries near the largest float overflow the closed form: refused below
+        with np.errstate(over="ignore", invalid="ignore"):
+            w, v = batched_eigh(k if ok.all() else np.where(ok[:, None, None], k, 1.0))
         ok &= (
             (w[:, 0] > 0.0)
             & (w[:, 0] >= space.min_eig * (1.0 - EIG_RTOL))

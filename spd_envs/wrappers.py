@@ -283,19 +283,20 @@ class SpectralAction(
         self.action_space = spaces.Box(-1.0, 1.0, (spd.n,), dtype=np.dtype(dtype).type)
 
     def _check_box(self, action: ArrayLike) -> NDArray[np.float64]:
-        a = np.asarray(action, dtype=np.float64)
+        a = _real_array(action, "action")
         n = self.action_space.shape[0]
         if a.shape != (n,):
             raise ValueError(f"action must have shape ({n},); found shape {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite; found {a.tolist()!r}")
         largest = float(np.max(np.abs(a)))
-        if largest > 1.0:
+        if largest > _BOX_LIMIT:
             raise ValueError(
-                f"action must lie in [-1, 1]; found max |a| = {largest:.6g} "
-                "(clip it to the Box, as RL libraries do)"
+                f"action must lie in [-1, 1] (up to {_BOX_ULPS} ulps of round-off); found "
+                f"max |a| = {largest!r} (clip it to the Box, as RL libraries do)"
             )
-        return a
+        # round-off of a rescaling wrapper: the Box corner it was meant to be
+        return np.clip(a, -1.0, 1.0) if largest > 1.0 else a
 
     def action(self, action: ArrayLike) -> NDArray[np.float64]:
         """The stiffness :math:`K(a)` of a Box action ``a``.

@@ -105,3 +105,29 @@ def test_bad_arguments():
     tank.reset(seed=0)
     with pytest.raises(ValueError, match="eigenvalues"):
         tank.step(np.diag([1.0, 100.0]))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"tolerance": 1e-300}, "tolerance must be >="),
+    ({"tolerance": 0.0}, "tolerance"),
+    ({"tolerance": float("nan")}, "tolerance"),
+    ({"capacity": True}, "capacity must be a finite number > 0"),
+    ({"capacity": "1"}, "capacity must be a finite number > 0"),
+    ({"initial_level": True}, "initial_level"),
+    ({"initial_level": -1.0}, "initial_level"),
+])
+def test_bad_parameters_are_a_value_error_naming_them(kwargs, match):
+    # before: tolerance=1e-300 hung the first scaled-back step; capacity=True was 1 J
+    # and capacity="1" a TypeError
+    env = MassSpringDamperEnv()
+    with pytest.raises(ValueError, match=match):
+        EnergyTank(env, **kwargs)
+
+
+def test_the_finest_tolerance_returns():
+    tank = EnergyTank(MassSpringDamperEnv(), capacity=1e-6, tolerance=np.finfo(float).eps)
+    tank.reset(seed=0, options={"position": np.array([0.05, -0.03])})
+    tank.step(20.0 * np.eye(2))
+    _, _, _, _, info = tank.step(900.0 * np.eye(2))
+    assert info["tank_scale"] < 1.0
+    assert info["tank_injected"] <= 1e-6 + 1e-12

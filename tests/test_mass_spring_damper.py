@@ -371,3 +371,17 @@ def test_complex_actions_and_options_are_refused():
         env.reset(options={"position": np.array([0.0, 1j])})
     with pytest.raises(ValueError, match="must be real"):
         MassSpringDamperEnv(reference=np.stack([200.0 * np.eye(2) + 0j] * 400))
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.diag([1e308, 1e308]), "must have eigenvalues in"),
+    (np.array([["100", "0"], ["0", "100"]]), "not strings"),
+])
+def test_step_refuses_overflowing_and_string_actions(action, match):
+    # before: diag(1e308, 1e308) was contained and gave NaN observations and rewards
+    env = MassSpringDamperEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+    obs, reward, *_ = env.step(100.0 * np.eye(2))
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward)

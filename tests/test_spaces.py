@@ -218,3 +218,23 @@ def test_eig_lists_closed_form_matches_eigh(seed):
     np.testing.assert_allclose(w, ref_w, rtol=1e-13)
     for u, ref in zip(vecs, ref_v.T):
         assert abs(abs(np.dot(u, ref)) - 1.0) < 1e-12
+
+
+@pytest.mark.parametrize("huge", [1e308, -1e308, np.finfo(float).max])
+def test_entries_near_the_largest_float_are_not_contained(huge):
+    # before: (K + K^T) / 2 overflowed to inf, eigh gave NaN, and NaN passed the bounds
+    space = SPDSpace(2, 10.0, 1000.0)
+    action = np.diag([huge, huge])
+    assert not space.contains(action)
+    with pytest.raises(ValueError, match="action must"):
+        space.check(action)
+
+
+@pytest.mark.parametrize("text", [np.array([["100", "0"], ["0", "100"]]),
+                                  np.array([[b"100", b"0"], [b"0", b"100"]]),
+                                  [["100", "0"], ["0", "100"]]])
+def test_numeric_strings_are_refused(text):
+    space = SPDSpace(2, 10.0, 1000.0)
+    assert not space.contains(text)
+    with pytest.raises(ValueError, match="not strings"):
+        space.check(text)

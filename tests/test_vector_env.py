@@ -1,5 +1,7 @@
 """The natively vectorized environment against SyncVectorEnv, step by step."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -272,3 +274,23 @@ def test_returned_arrays_are_not_reused_by_later_steps():
         assert set(out[-1]) == set(copy[-1])
         for key in copy[-1]:
             np.testing.assert_array_equal(out[-1][key], copy[-1][key])
+
+
+@pytest.mark.parametrize("actions, match", [
+    (np.array([np.diag([1e308, 1e308])] * 3), r"actions\[0\] must have eigenvalues in"),
+    (np.array([100.0 * np.eye(2) + 1e-3j] * 3), "must be real"),
+    (np.array([100.0 * np.eye(2) + 0j] * 3), "must be real"),
+    (np.array([[["100", "0"], ["0", "100"]]] * 3), "not strings"),
+])
+def test_actions_that_the_single_env_refuses_are_refused_the_same_way(actions, match):
+    # before: complex actions lost their imaginary part behind a ComplexWarning, strings
+    # were parsed, and 1e308 got a vague message
+    fast, slow = _pair(3)
+    fast.reset(seed=0)
+    slow.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=match):
+            fast.step(actions)
+    with pytest.raises(ValueError):
+        slow.step(actions)

@@ -14,7 +14,7 @@ from hypothesis.extra.numpy import arrays
 
 from spd_envs import MassSpringDamperEnv, SPDSpace
 from spd_envs.manifold import exp_map, mat, sqrtm
-from spd_envs.wrappers import ProjectAction, TangentAction, safe_tangent_scale
+from spd_envs.wrappers import ProjectAction, SpectralAction, TangentAction, safe_tangent_scale
 
 ENV_ID = "spd_envs/MassSpringDamper-v0"
 PROFILE = settings(derandomize=True, deadline=None, max_examples=60)
@@ -201,3 +201,33 @@ def test_tangent_action_message_prints_the_value_with_all_its_digits():
 def test_wrappers_refuse_complex_input(call):
     with pytest.raises(ValueError, match="must be real"):
         call()
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.array([0.5, 0.0, 0.0j]), "must be real"),
+    (np.array([0.5, 0.0, 0.1 + 1.0j]), "must be real"),
+    (np.array(["0.5", "0", "0"]), "not strings"),
+])
+def test_spectral_action_refuses_complex_and_string_actions(action, match):
+    # before: the imaginary part was cut behind numpy's ComplexWarning, strings parsed
+    env = SpectralAction(gym.make(ENV_ID))
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=match):
+            env.step(action)
+
+
+def test_spectral_action_takes_the_round_off_of_rescale_action():
+    # RescaleAction maps these bounds' high to 1 + 1 ulp, which SpectralAction refused
+    low = np.array([-6.1538511148125385, -3.8367755426188346, -9.97209935789211])
+    high = np.array([9.8083533877623, 6.855419844806947, 6.504592762678163])
+    spectral = SpectralAction(gym.make(ENV_ID))
+    env = gym.wrappers.RescaleAction(spectral, low, high)
+    assert np.abs(env.action(high)).max() > 1.0
+    np.testing.assert_array_equal(spectral.action(env.action(high)),
+                                  spectral.action(np.ones(3)))
+    env.reset(seed=0)
+    env.step(high)
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        spectral.action(np.array([1.0 + 1e-12, 0.0, 0.0]))

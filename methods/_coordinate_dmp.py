@@ -40,6 +40,7 @@ so the reproduction error is that of the basis functions only.
 from __future__ import annotations
 
 import inspect
+import math
 from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any, ClassVar
@@ -124,7 +125,8 @@ def linear_rollout(
     batch = np.broadcast_shapes(y0.shape[:-1], goals.shape[1:-1])
     u = alpha_z * beta_z * np.broadcast_to(goals, (goals.shape[0],) + batch + (n,))
     u = u + forcing.reshape((k,) + (1,) * len(batch) + (n,))
-    u = np.broadcast_to(u, (k,) + batch + (n,)).reshape(k, -1)
+    # reshape(k, -1) cannot infer the width of a one-sample grid (k = 0)
+    u = np.broadcast_to(u, (k,) + batch + (n,)).reshape(k, math.prod(batch) * n)
     # all coordinates of all rollouts share A_l: one (2, 2) @ (2, N) product per step
     b = np.stack([s * s, s], axis=-1)
     c = b[:, :, None] * u[:, None, :]
@@ -365,7 +367,10 @@ class CoordinateDMP(Policy):
                 goals[: k + 1] = g
                 goals[k + 1 :] = g + u * (new - g)
         y = linear_rollout(self._encode(start_x), goals, forcing, s, alpha_z, beta_z)
-        out = self._decode(y, self._m)
+        with np.errstate(over="ignore", invalid="ignore"):  # reported below
+            out = self._decode(y, self._m)
+        if self.spd_output:
+            return nx.spd_or_diverged(out)
         if not np.all(np.isfinite(out)):
             raise ValueError(
                 "the DMP integration overflowed (the profile is no longer finite); use a "
@@ -434,6 +439,8 @@ class CoordinateDMP(Policy):
         forcing = self._forcing(nx.phase(np.array([t_now]), tau=state["tau"], alpha_x=alpha_x))
         current = state["state"]
         out = self._decode(current[0], self._m)
+        if self.spd_output:
+            nx.spd_or_diverged(out)
         u = alpha_z * beta_z * state["g"] + forcing[0]
         nxt = state["a"] @ current
         nxt += state["b"] * u

@@ -613,6 +613,26 @@ def _diverged() -> ValueError:
     )
 
 
+def spd_or_diverged(out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``out`` if every matrix is finite and positive definite, else the divergence error.
+
+    A step too coarse for the gains can take the state so far out that its
+    exponential overflows or underflows: finite entries, no longer SPD. The
+    2x2 test is Sylvester's criterion (NaN fails it); larger matrices use
+    ``eigvalsh``.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        if out.shape[-1] == 2:
+            a, b, d = out[..., 0, 0], out[..., 0, 1], out[..., 1, 1]
+            ok = bool(np.all(a > 0.0)) and bool(np.all(a * d - b * b > 0.0))
+        else:
+            ok = bool(np.all(np.isfinite(out))) and bool(
+                np.all(np.linalg.eigvalsh(out)[..., 0] > 0.0))
+    if not ok or not np.all(np.isfinite(out)):
+        raise _diverged()
+    return out
+
+
 def rollout(
     y0: NDArray[np.float64],
     goals: NDArray[np.float64],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import inspect
 import json
 import os
+import warnings
 import zipfile
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
@@ -20,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs import Demonstration, __version__
+from spd_envs.manifold import is_spd
 
 __all__ = [
     "Policy",
@@ -124,6 +126,12 @@ class Policy(ABC):
     method: ClassVar[str] = ""
     #: Learned attributes written by :meth:`save` (arrays or scalars).
     _fitted_attributes: ClassVar[tuple[str, ...]] = ()
+    #: Fitted attributes that may hold NaN (as a "not applicable" marker); every
+    #: other one is refused by :meth:`load` unless finite.
+    _nan_attributes: ClassVar[tuple[str, ...]] = ()
+    #: Whether :meth:`reproduce` returns SPD matrices from every valid input. The
+    #: entry-wise baseline sets it False: its profile may leave the cone, as computed.
+    spd_output: ClassVar[bool] = True
 
     # ------------------------------------------------------------------ learning
 
@@ -242,10 +250,18 @@ class Policy(ABC):
     def load(cls: type[P], path: str | os.PathLike) -> P:
         """Read a policy written by :meth:`save`.
 
+        Every method's file gets the same checks: each learned array must be
+        real and numeric (no strings, complex or objects) and finite (except
+        the ``_nan_attributes``), the method's own ``_restore`` checks its
+        shapes and invariants, and the loaded policy must reproduce its skill
+        on its default grid as finite (SPD, where ``spd_output``) matrices,
+        so that a file that loads also works.
+
         Raises
         ------
         ValueError
-            If the file is not a saved policy, is corrupt, or holds another method.
+            If the file is not a saved policy, is corrupt or inconsistent, or
+            holds another method.
         """
         meta, arrays = _read(path)
         saved = _class_for(meta["method"])
@@ -324,7 +340,7 @@ def _read(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
     if not isinstance(listed, list) or not all(isinstance(name, str) for name in listed):
         raise ValueError(f"{where} is not a valid spd-dmp policy file: bad attribute list")
     expected = cls._fitted_attributes
-    missing = [name for name in (*listed, *expected) if name not in arrays]
+    missing = [name for name in dict.fromkeys((*listed, *expected)) if name not in arrays]
     if missing or not isinstance(meta.get("params"), dict):
         raise ValueError(f"{where} is incomplete: missing {missing or 'params'}")
     return meta, arrays
@@ -362,13 +378,46 @@ def _build(cls: type[P], meta: dict[str, Any], arrays: dict[str, NDArray]) -> P:
         raise ValueError(f"saved hyper-parameters do not fit {cls.__name__}: {exc}") from None
     try:
         for name in cls._fitted_attributes:
-            value = arrays[name]
+            value = _check_saved_array(arrays[name], name, name in cls._nan_attributes)
             setattr(policy, name, value.item() if value.ndim == 0 else value)
         policy._restore()
+        _check_reproduction(policy)
     except (ValueError, TypeError, IndexError, KeyError, np.linalg.LinAlgError) as exc:
         # the file's arrays are foreign data: any failure to rebuild is a bad file
         raise ValueError(f"the saved {cls.__name__} is inconsistent: {exc}") from None
     return policy
+
+
+def _check_saved_array(value: NDArray, name: str, nan_allowed: bool) -> NDArray:
+    """A saved array if it is real, numeric and finite (NaN allowed where declared)."""
+    if value.dtype.kind not in "biuf":
+        raise ValueError(
+            f"{name} must be a real numeric array; found dtype {value.dtype} "
+            "(strings, complex numbers and objects are not a fitted policy's data)"
+        )
+    if value.dtype.kind == "f":
+        bad = ~np.isfinite(value) & ~(np.isnan(value) if nan_allowed else False)
+        if np.any(bad):
+            raise ValueError(f"{name} must be finite; found {int(np.count_nonzero(bad))} "
+                             "NaN or inf entries")
+    return value
+
+
+def _check_reproduction(policy: Policy) -> None:
+    """Refuse a restored policy whose default reproduction is not finite (SPD)."""
+    with warnings.catch_warnings():
+        # the caller's own reproduce warns again; here only the result counts
+        warnings.simplefilter("ignore")
+        try:
+            out = np.asarray(policy.reproduce())
+        except (FloatingPointError, OverflowError, ZeroDivisionError) as exc:
+            raise ValueError(f"its reproduction fails: {exc}") from None
+    ok = np.all(np.isfinite(out)) and (not policy.spd_output or bool(np.all(is_spd(out))))
+    if not ok:
+        raise ValueError(
+            "its reproduction on its own time grid is not "
+            + ("a finite SPD profile" if policy.spd_output else "finite")
+        )
 
 
 def load(path: str | os.PathLike) -> Policy:

@@ -410,7 +410,7 @@ class SPDDMP(Policy):
             y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
         except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
             raise nx._diverged() from None
-        return nx.from_frame(y, md.root)
+        return nx.spd_or_diverged(nx.from_frame(y, md.root))
 
     # ------------------------------------------------------------------ online
 
@@ -487,7 +487,7 @@ class SPDDMP(Policy):
         phases = nx.phase(np.array([t_now]), tau=state["tau"], alpha_x=alpha_x)
         forcing = self._forcing(phases, md)
         y = state["y"]
-        out = nx.from_frame(y, md.root)
+        out = nx.spd_or_diverged(nx.from_frame(y, md.root))
         try:
             state["y"], state["z"] = nx.single_step(
                 y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z

@@ -57,6 +57,7 @@ class EuclideanDMP(CoordinateDMP):
     """
 
     method: ClassVar[str] = "euclidean-dmp"
+    spd_output: ClassVar[bool] = False
 
     def __init__(
         self,

@@ -358,7 +358,15 @@ class RiemannianGMR(Policy):
         if goal_switch is not None:
             self._refuse_goal_switching("reproduce(goal_switch=...)")
         self._check_fitted()
-        return self.predict(self.t_ if t is None else t)
+        if t is None:
+            return self.predict(self.t_)
+        times = _as_times(t)
+        if not np.all(np.diff(times) > 0):
+            raise ValueError(
+                f"t must be strictly increasing (a time grid); found {times[:6].tolist()}"
+                + ("..." if times.size > 6 else "")
+            )
+        return self.predict(times)
 
     # ------------------------------------------------------------------ online
 
@@ -382,6 +390,7 @@ class RiemannianGMR(Policy):
         ``observation`` is ignored: the policy is indexed by time only. The
         result equals ``reproduce(t_[0] + dt * arange(k + 1))[k]`` up to round-off.
         """
+        self._check_fitted()
         if not hasattr(self, "_step"):
             raise RuntimeError("call reset(dt=...) before act()")
         time = self.t_[0] + self._step * self._dt

@@ -155,7 +155,7 @@ class SimilarityBlend(StartConditionedMean):
         return self
 
     def _check_model_arrays(self, p: int, n: int) -> None:
-        check_curves(self.curves_, p, n)
+        refuse_starts_at_goal(check_curves(self.curves_, p, n), "rotate onto a new start")
 
     def weights(self, y0: NDArray[np.float64]) -> NDArray[np.float64]:
         """The blend weights :math:`w_d` of a whitened start ``y0`` (sum 1), shape (D,)."""

@@ -51,6 +51,8 @@ COINCIDE_RTOL = 1e-8
 #: as a factor, before the maps that carry it onto a new start stop scaling
 #: its excursion with that distance (:func:`start_radii`).
 MAX_EXCURSION = 10.0
+#: Largest whitened logarithm a stored curve may hold: log of the largest float.
+MAX_LOG = float(np.log(np.finfo(float).max))
 #: A start nearer the goal than this fraction of its demonstration's excursion
 #: has a direction made of round-off: such a demonstration is refused.
 _DIRECTION_RTOL = 1e-8
@@ -166,7 +168,7 @@ class StartConditionedMean(Policy):
             raise ValueError(f"goal_ and start_ must have shape (m, m); found {goal.shape}")
         phase = np.asarray(self.phase_, dtype=np.float64)
         p = phase.shape[0] if phase.ndim == 1 else -1
-        if p < 2 or phase[0] != 0.0 or phase[-1] != 1.0 or np.any(np.diff(phase) <= 0):
+        if p < 2 or phase[0] != 0.0 or phase[-1] != 1.0 or not np.all(np.diff(phase) > 0):
             raise ValueError("phase_ must increase strictly from 0 to 1")
         self._check_model_arrays(p, n)
         positive_float(self.duration_, "duration_")
@@ -181,6 +183,7 @@ class StartConditionedMean(Policy):
                 raise ValueError(
                     f"{name} must be a finite array of shape {shape}; found {arr.shape}"
                 )
+        check_curves(np.asarray(self.mean_)[None], p, n, "mean_")
 
     def _derive(self) -> None:
         self._m = self.goal_.shape[-1]
@@ -337,12 +340,22 @@ def phase_curves(
                        float(np.mean([d.t[-1] - d.t[0] for d in items])), np.array(items[0].t))
 
 
-def check_curves(curves: Any, p: int, n: int) -> NDArray[np.float64]:
-    """``curves`` as a finite array of shape ``(D, p, n)``, or a ValueError naming ``curves_``."""
+def check_curves(curves: Any, p: int, n: int, name: str = "curves_") -> NDArray[np.float64]:
+    """``curves`` as a finite array of shape ``(D, p, n)``, or a ValueError naming ``name``.
+
+    Its entries are whitened logarithms: beyond :data:`MAX_LOG` in magnitude
+    their exponential overflows, so no demonstration could have given them.
+    """
     arr = np.asarray(curves)
     if arr.ndim != 3 or arr.shape[1:] != (p, n) or not np.all(np.isfinite(arr)):
         raise ValueError(
-            f"curves_ must be a finite array of shape (D, {p}, {n}); found {arr.shape}"
+            f"{name} must be a finite array of shape (D, {p}, {n}); found {arr.shape}"
+        )
+    largest = float(np.abs(arr).max()) if arr.size else 0.0
+    if largest > MAX_LOG:
+        raise ValueError(
+            f"{name} must hold whitened logarithms, at most {MAX_LOG:.0f} in magnitude; "
+            f"found {largest:.3g}"
         )
     return arr
 

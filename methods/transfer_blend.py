@@ -222,6 +222,7 @@ class TransferBlend(StartConditionedMean):
         "curves_", "transfer_errors_", "pairing_scale_", "phase_", "goal_", "start_",
         "duration_", "t_",
     )
+    _nan_attributes: ClassVar[tuple[str, ...]] = ("transfer_errors_",)
 
     def __init__(
         self,
@@ -291,6 +292,7 @@ class TransferBlend(StartConditionedMean):
 
     def _check_model_arrays(self, p: int, n: int) -> None:
         curves = check_curves(self.curves_, p, n)
+        refuse_starts_at_goal(curves, "transfer onto a new start")
         n_demos = curves.shape[0]
         errors = np.asarray(self.transfer_errors_)
         shape = (len(list(self.maps)), n_demos, n_demos)

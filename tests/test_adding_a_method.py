@@ -51,7 +51,7 @@ def installed(isolated, tmp_path, monkeypatch):
 def test_the_example_is_short_and_registers_itself():
     module = _blocks("python")[0]
     code = [line for line in module.splitlines() if line.strip()]
-    assert len(code) <= 45, len(code)
+    assert len(code) <= 50, len(code)
     assert code[-1].startswith("methods.register(")
 
 

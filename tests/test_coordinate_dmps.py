@@ -15,8 +15,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import methods
-from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFittedError, registry
+from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, registry
 from methods._coordinate_dmp import CoordinateDMP, linear_rollout
+from methods.testing import policy_checks
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
 from spd_envs.demos import rotating_stiffness
@@ -138,13 +139,6 @@ def test_temporal_scaling_keeps_the_path(fitted, demo):
     assert mf.log_euclidean(slow[::2], demo.X).mean() < 2e-3
 
 
-def test_act_agrees_with_reproduce(fitted, demo):
-    fitted.reset(dt=0.01)
-    online = np.array([fitted.act() for _ in range(demo.n_samples)])
-    offline = fitted.reproduce(0.01 * np.arange(demo.n_samples))
-    np.testing.assert_allclose(online, offline, rtol=1e-12, atol=1e-12 * np.abs(offline).max())
-
-
 def test_act_with_set_goal_agrees_with_goal_switch(fitted):
     # (a rotated goal from a new start takes the entry-wise DMP out of the cone,
     # where act refuses: see the tests of the baselines below)
@@ -175,18 +169,13 @@ def test_larger_matrices(name, m):
     np.testing.assert_allclose(online, out, rtol=1e-10, atol=1e-12 * np.abs(out).max())
 
 
-def test_save_load_round_trip(tmp_path, name, demo):
-    dmp = _make(name, n_basis=30, alpha_z=50.0, beta_z=12.0).fit(demo)
-    path = tmp_path / f"{name}.npz"
-    dmp.save(path)
-    for loaded in (type(dmp).load(path), methods.load(path)):
-        assert type(loaded) is type(dmp)
-        assert loaded.get_params() == dmp.get_params()
-        np.testing.assert_array_equal(loaded.reproduce(), dmp.reproduce())
-        switch = (1.0, _rotated_90(demo.X[-1]))
-        np.testing.assert_array_equal(
-            loaded.reproduce(goal_switch=switch), dmp.reproduce(goal_switch=switch)
-        )
+def test_save_load_round_trip_with_other_gains(name):
+    # the contract's save/load check (class, parameters, profile, goal switch) on
+    # non-default hyper-parameters; act, not-fitted and online-before-reset checks
+    # of the shared contract run on every method in tests/test_policy_contract.py
+    checks = dict(policy_checks(_make(name, n_basis=30, alpha_z=50.0, beta_z=12.0)))
+    checks["save_load"]()
+    checks["act_equals_reproduce"]()
 
 
 def test_load_rejects_inconsistent_arrays(tmp_path, name, demo):
@@ -199,18 +188,6 @@ def test_load_rejects_inconsistent_arrays(tmp_path, name, demo):
     np.savez(bad, **arrays)
     with pytest.raises(ValueError, match="weights_"):
         methods.load(bad)
-
-
-def test_not_fitted_and_online_before_reset(name, demo):
-    with pytest.raises(NotFittedError):
-        _make(name).reproduce()
-    with pytest.raises(NotFittedError):
-        _make(name).reset(dt=0.01)
-    dmp = _make(name).fit(demo)
-    with pytest.raises(RuntimeError, match="reset"):
-        dmp.act()
-    with pytest.raises(RuntimeError, match="reset"):
-        dmp.set_goal(demo.X[0])
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,9 @@
+"""The Franka Emika Panda in MuJoCo: model, kinematics, impedance control, contact tasks.
+
+Needs the ``robot`` extra (``pip install "spd-dmp[robot]"``, MuJoCo 3.3).
+
+- ``assets/panda.xml``: a mesh-free Panda written from MuJoCo Menagerie's
+  published kinematic and inertial parameters (Apache-2.0), torque motors.
+- :mod:`spd_envs.robot.kinematics`: tip pose, Jacobians, mass matrix, bias
+  forces, Cartesian inertia, damped pseudo-inverses.
+"""

@@ -1,0 +1,1 @@
+"""The Franka Panda in MuJoCo, and the manipulability of serial arms."""

@@ -1,0 +1,700 @@
+"""Manipulability ellipsoids of serial arms, their Jacobian, and their tracking.
+
+The velocity manipulability ellipsoid of an arm with task Jacobian :math:`J(q)`
+(Yoshikawa 1985) is
+
+.. math:: M(q) = J(q)\\, W W^T J(q)^T,
+
+the image :math:`\\{\\dot x = J \\dot q : \\|W^{-1} \\dot q\\| \\le 1\\}` of the
+joint-velocity ball, with :math:`W` the diagonal of the joints' velocity limits
+(identity by default). :math:`J` is a chosen block of rows of the 6 x n geometric
+Jacobian (linear velocity over angular velocity, base frame): the translation
+(3 x 3, the default), the rotation, or the full 6 x 6 ellipsoid (:data:`TASKS`).
+
+The manipulability Jacobian (Jaquier, Rozo, Caldwell & Calinon, "Geometry-aware
+manipulability learning, tracking and transfer", IJRR 2021) is the matrix of
+:math:`\\dot q \\mapsto vec(\\dot M)`, column by column the product rule
+
+.. math:: \\frac{\\partial M}{\\partial q_i} = \\frac{\\partial J}{\\partial q_i} W W^T J^T
+          + J W W^T \\frac{\\partial J}{\\partial q_i}^T, \\qquad
+          J_m = [vec(\\partial M / \\partial q_1), \\dots, vec(\\partial M / \\partial q_n)],
+
+in the package's Mandel vectorization (:func:`spd_envs.manifold.vec`, the one of
+the published code too). The joint derivatives of a geometric Jacobian of revolute
+joints are closed-form (:func:`jacobian_derivative`).
+
+Tracking a desired ellipsoid :math:`M_d` (:class:`ManipulabilityController`):
+
+- main task: :math:`\\dot q = J_m^{+} K_m\\, vec(\\mathrm{Log}_M(M_d))`, the
+  affine-invariant logarithm at the current ellipsoid;
+- secondary task, in the null space of a tip position task
+  :math:`\\dot x_r = \\dot x_d + K_p (x_d - x)`: the published form
+  :math:`\\dot q = J^{+} \\dot x_r + (I - J^{+} J)\\, K_m J_m^{+} vec(\\mathrm{Log}_M(M_d))`,
+  or the task-priority form of Nakamura, Hanafusa & Yoshikawa (1987),
+  :math:`\\dot q = J^{+} \\dot x_r + (J_m N)^{+} (K_m vec(\\mathrm{Log}_M(M_d)) - J_m J^{+}
+  \\dot x_r)` with :math:`N = I - J^{+} J`;
+- baselines: the Euclidean error :math:`vec(M_d - M)` in place of the logarithm,
+  and no manipulability task at all (a joint posture in the null space).
+
+Every :math:`A^{+}` applied to a task is the damped least-squares inverse
+:math:`A^T (A A^T + \\lambda^2 I)^{-1}` (:func:`damped_pinv`, Nakamura & Hanafusa
+1986; Wampler 1986) with :math:`\\lambda` stated by the caller; null-space
+projectors use the exact pseudo-inverse, so that they are projectors. Joint limits
+are respected by clamping: a joint whose step would cross its limit is stopped at
+the limit and the tasks are solved again with the other joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spd_envs import manifold
+from spd_envs._validation import finite_float, one_of, positive_float, real_array
+
+__all__ = [
+    "ERRORS",
+    "MODES",
+    "NULLSPACE_FORMS",
+    "TASKS",
+    "ManipulabilityController",
+    "TrackingResult",
+    "damped_pinv",
+    "jacobian_derivative",
+    "manipulability",
+    "manipulability_jacobian",
+    "task_rows",
+    "track",
+    "tracking_error",
+]
+
+#: Rows of the 6 x n geometric Jacobian behind each named ellipsoid.
+TASKS: dict[str, tuple[int, ...]] = {
+    "translation": (0, 1, 2),
+    "rotation": (3, 4, 5),
+    "full": (0, 1, 2, 3, 4, 5),
+    "planar": (0, 1),
+}
+#: Errors the controller can drive to zero: the affine-invariant logarithm or the difference.
+ERRORS: tuple[str, ...] = ("geometric", "euclidean")
+#: What the controller does: the ellipsoid alone, the ellipsoid below a tip task, or the
+#: tip task with a joint posture below it (no manipulability task).
+MODES: tuple[str, ...] = ("main", "secondary", "posture")
+#: How a secondary task enters the null space of the tip task.
+NULLSPACE_FORMS: tuple[str, ...] = ("projected", "task-priority")
+
+Error = Literal["geometric", "euclidean"]
+Mode = Literal["main", "secondary", "posture"]
+NullspaceForm = Literal["projected", "task-priority"]
+Kinematics = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def task_rows(task: str | Sequence[int]) -> tuple[int, ...]:
+    """Rows of the geometric Jacobian for ``task``: a name of :data:`TASKS` or row indices.
+
+    Raises
+    ------
+    ValueError
+        On an unknown name, or indices outside 0-5 or repeated.
+    """
+    if isinstance(task, str):
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {list(TASKS)} or a sequence of row "
+                             f"indices 0-5; found {task!r}")
+        return TASKS[task]
+    try:
+        rows = tuple(int(r) for r in task)
+    except TypeError:
+        raise TypeError(f"task must be a name of {list(TASKS)} or a sequence of row "
+                        f"indices 0-5; found {type(task).__name__}") from None
+    if not rows or len(set(rows)) != len(rows) or min(rows) < 0 or max(rows) > 5:
+        raise ValueError(f"task must list distinct row indices 0-5 of the 6 x n geometric "
+                         f"Jacobian; found {list(rows)}")
+    return rows
+
+
+def _geometric_jacobian(jacobian: ArrayLike, name: str = "jacobian") -> NDArray[np.float64]:
+    jac = real_array(jacobian, name)
+    if jac.ndim < 2 or jac.shape[-2] != 6 or jac.shape[-1] < 1:
+        raise ValueError(
+            f"{name} must be geometric Jacobians of shape (..., 6, n), linear velocity rows "
+            f"first, then angular; found shape {jac.shape}"
+        )
+    return jac
+
+
+def _weights(weights: ArrayLike | None, n: int) -> NDArray[np.float64] | None:
+    """The diagonal of :math:`W W^T`, or None for the identity."""
+    if weights is None:
+        return None
+    w = real_array(weights, "weights")
+    if w.shape != (n,) or np.any(w <= 0):
+        raise ValueError(
+            f"weights must be {n} positive joint-velocity scales (the diagonal of W); "
+            f"found {np.array2string(w, precision=4)}"
+        )
+    return w**2
+
+
+# --------------------------------------------------------------------------- kinematics
+
+
+def jacobian_derivative(jacobian: ArrayLike) -> NDArray[np.float64]:
+    """Joint derivatives of a geometric Jacobian of revolute joints.
+
+    With :math:`J_i = (v_i, \\omega_i)` the i-th column (linear over angular) and
+    joints numbered from the base (Bruyninckx & De Schutter 1996):
+
+    .. math::
+
+        \\frac{\\partial J_i}{\\partial q_j} =
+        \\begin{cases}
+            (\\omega_j \\times v_i,\\; \\omega_j \\times \\omega_i) & j \\le i \\\\
+            (\\omega_i \\times v_j,\\; 0) & j > i
+        \\end{cases}
+
+    (joint ``j`` before ``i`` rotates both the axis of ``i`` and its lever arm;
+    a joint after ``i`` moves only the tip).
+
+    Parameters
+    ----------
+    jacobian : array_like, shape (..., 6, n)
+        Geometric Jacobians in the base frame of arms whose joints are all revolute.
+
+    Returns
+    -------
+    ndarray, shape (..., 6, n, n)
+        ``out[..., :, i, j]`` is :math:`\\partial J_i / \\partial q_j`.
+    """
+    return _jacobian_derivative(_geometric_jacobian(jacobian))
+
+
+def _jacobian_derivative(jac: NDArray[np.float64]) -> NDArray[np.float64]:
+    v = np.swapaxes(jac[..., :3, :], -1, -2)  # (..., n, 3)
+    w = np.swapaxes(jac[..., 3:, :], -1, -2)
+    # cross[..., i, j, :] = w_j x v_i and w_j x w_i
+    lin = np.cross(w[..., None, :, :], v[..., :, None, :])
+    ang = np.cross(w[..., None, :, :], w[..., :, None, :])
+    n = jac.shape[-1]
+    lower = np.tril(np.ones((n, n), dtype=bool))  # j <= i
+    lin = np.where(lower[..., None], lin, np.swapaxes(lin, -2, -3))
+    ang = np.where(lower[..., None], ang, 0.0)
+    return np.moveaxis(np.concatenate([lin, ang], axis=-1), -1, -3)
+
+
+def manipulability(
+    jacobian: ArrayLike,
+    *,
+    task: str | Sequence[int] = "translation",
+    weights: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """Velocity manipulability ellipsoid :math:`M = J_T W W^T J_T^T`.
+
+    Parameters
+    ----------
+    jacobian : array_like, shape (..., 6, n)
+        Geometric Jacobians (linear rows first).
+    task : str or sequence of int
+        The rows :math:`T` (:func:`task_rows`): ``"translation"`` (3 x 3, default),
+        ``"rotation"``, ``"full"`` (6 x 6) or ``"planar"`` (the first two).
+    weights : array_like, shape (n,), optional
+        The diagonal of :math:`W`, e.g. the joints' velocity limits; identity if None.
+
+    Returns
+    -------
+    ndarray, shape (..., r, r)
+        ``r = len(task_rows(task))``; positive definite where :math:`J_T` has full row rank.
+    """
+    jac = _geometric_jacobian(jacobian)
+    ww = _weights(weights, jac.shape[-1])
+    return _manipulability(jac[..., task_rows(task), :], ww)
+
+
+def _manipulability(jt: NDArray[np.float64], ww: NDArray[np.float64] | None) -> NDArray:
+    left = jt if ww is None else jt * ww
+    out = left @ np.swapaxes(jt, -1, -2)
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+def manipulability_jacobian(
+    jacobian: ArrayLike,
+    *,
+    task: str | Sequence[int] = "translation",
+    weights: ArrayLike | None = None,
+    derivative: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """The manipulability Jacobian :math:`J_m`, with :math:`vec(\\dot M) = J_m \\dot q`.
+
+    Column ``i`` is :math:`vec(\\partial J_T/\\partial q_i\\, W W^T J_T^T + J_T W W^T
+    \\partial J_T/\\partial q_i^T)` (module docstring), Mandel vectorization.
+
+    Parameters
+    ----------
+    jacobian : array_like, shape (..., 6, n)
+        Geometric Jacobians.
+    task, weights
+        As :func:`manipulability`.
+    derivative : array_like, shape (..., 6, n, n), optional
+        :math:`\\partial J_i / \\partial q_j` as :func:`jacobian_derivative` returns it,
+        for arms that are not all revolute; computed from ``jacobian`` if None.
+
+    Returns
+    -------
+    ndarray, shape (..., r (r + 1) / 2, n)
+    """
+    jac = _geometric_jacobian(jacobian)
+    ww = _weights(weights, jac.shape[-1])
+    if derivative is None:
+        dj = _jacobian_derivative(jac)
+    else:
+        dj = real_array(derivative, "derivative")
+        want = jac.shape[:-2] + (6, jac.shape[-1], jac.shape[-1])
+        if dj.shape != want:
+            raise ValueError(f"derivative must have shape {want} (..., 6, n, n), "
+                             f"d J_i / d q_j at [..., :, i, j]; found {dj.shape}")
+    rows = task_rows(task)
+    return _manipulability_jacobian(jac[..., rows, :], dj[..., rows, :, :], ww)
+
+
+def _manipulability_jacobian(
+    jt: NDArray[np.float64], djt: NDArray[np.float64], ww: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
+    """``jt`` (..., r, n), ``djt`` (..., r, n, n) -> (..., d, n)."""
+    right = jt if ww is None else jt * ww
+    # dM_j = dJ_j (J W W^T)^T + its transpose, with dJ_j = djt[..., :, :, j]
+    dj = np.moveaxis(djt, -1, -3)  # (..., n, r, n): dj[..., j] = dJ/dq_j
+    half = dj @ np.swapaxes(right, -1, -2)[..., None, :, :]
+    dm = half + np.swapaxes(half, -1, -2)
+    return np.swapaxes(manifold._vec(dm), -1, -2)
+
+
+def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cross-product matrices :math:`[a]_\\times`, (k, 3) -> (k, 3, 3)."""
+    out = np.zeros(a.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -a[..., 2], a[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = a[..., 2], -a[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -a[..., 1], a[..., 0]
+    return out
+
+
+def _translation_manipulability_jacobian(
+    jac: NDArray[np.float64], ww: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
+    """:math:`J_m` of the translation ellipsoid of one (6, n) Jacobian, without the tensor.
+
+    Summing the product rule over the columns of :func:`jacobian_derivative`,
+
+    .. math:: \\tfrac12 \\partial M / \\partial q_j = [\\omega_j]_\\times S_j
+              - [v_j]_\\times P_j, \\qquad
+              S_j = \\sum_{i \\ge j} w_i^2 v_i v_i^T, \\quad
+              P_j = \\sum_{i < j} w_i^2 \\omega_i v_i^T
+
+    plus its transpose (:math:`w_i` the weights), with :math:`S` and :math:`P`
+    running sums: a handful of array operations for the control loop.
+    """
+    v, w = jac[:3].T, jac[3:].T  # (n, 3)
+    vr = v if ww is None else v * ww[:, None]
+    outer_vv = v[:, :, None] * vr[:, None, :]
+    outer_wv = w[:, :, None] * vr[:, None, :]
+    suffix = np.cumsum(outer_vv[::-1], axis=0)[::-1]
+    prefix = np.cumsum(outer_wv, axis=0) - outer_wv
+    half = _skew(w) @ suffix - _skew(v) @ prefix
+    return manifold._vec(half + np.swapaxes(half, -1, -2)).T
+
+
+# --------------------------------------------------------------------------- inverses
+
+
+def damped_pinv(a: ArrayLike, damping: float) -> NDArray[np.float64]:
+    """Damped least-squares inverse :math:`A^T (A A^T + \\lambda^2 I)^{-1}`.
+
+    Equal to :math:`V \\mathrm{diag}(\\sigma_k / (\\sigma_k^2 + \\lambda^2)) U^T`: the
+    Moore-Penrose inverse for :math:`\\lambda = 0`, and a bounded gain
+    :math:`\\le 1 / (2\\lambda)` along every direction for :math:`\\lambda > 0`.
+
+    Parameters
+    ----------
+    a : array_like, shape (..., r, n)
+    damping : float
+        :math:`\\lambda \\ge 0`, in the units of ``a``'s singular values.
+
+    Returns
+    -------
+    ndarray, shape (..., n, r)
+    """
+    arr = real_array(a, "a")
+    if arr.ndim < 2:
+        raise ValueError(f"a must have shape (..., r, n); found {arr.shape}")
+    lam = finite_float(damping, "damping")
+    if lam < 0:
+        raise ValueError(f"damping must be >= 0 (lambda of the damped least squares); "
+                         f"found {lam}")
+    if lam == 0:
+        return np.linalg.pinv(arr)
+    return _damped_pinv(arr, lam)
+
+
+def _damped_pinv(a: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
+    gram = a @ np.swapaxes(a, -1, -2)
+    gram[..., np.arange(a.shape[-2]), np.arange(a.shape[-2])] += lam * lam
+    return np.swapaxes(np.linalg.solve(gram, a), -1, -2)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def tracking_error(
+    current: ArrayLike, desired: ArrayLike, error: Error = "geometric"
+) -> NDArray[np.float64]:
+    """The ellipsoid error a controller drives to zero, Mandel coordinates.
+
+    .. math:: e = vec(\\mathrm{Log}_M(M_d)) \\;\\; (\\text{geometric}), \\qquad
+              e = vec(M_d - M) \\;\\; (\\text{euclidean})
+
+    Both are tangent vectors at :math:`M`, in the coordinates of :math:`vec(\\dot M)`;
+    the first points along the affine-invariant geodesic to :math:`M_d`, the second
+    along the straight line.
+
+    Parameters
+    ----------
+    current, desired : array_like, shape (..., r, r)
+        SPD matrices :math:`M` and :math:`M_d`.
+    error : {"geometric", "euclidean"}
+    """
+    one_of(error, "error", ERRORS)
+    if error == "geometric":
+        return manifold.vec(manifold.log_map(base=current, point=desired))
+    cur = manifold.check_spd(current, "current")
+    des = manifold.check_spd(desired, "desired")
+    return manifold._vec(des - cur)
+
+
+# --------------------------------------------------------------------------- control
+
+
+def _log_map(base: NDArray[np.float64], point: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:math:`\\mathrm{Log}_M(M_d) = L \\log(L^{-1} M_d L^{-T}) L^T` with :math:`M = L L^T`.
+
+    The affine-invariant logarithm of :func:`spd_envs.manifold.log_map`, by its
+    congruence invariance from a Cholesky factor: one factorization and one
+    eigendecomposition, without the validation and rescaling of the public function
+    (whose cost dominates a 1 kHz control step).
+    """
+    low = np.linalg.cholesky(base)
+    inv = np.linalg.inv(low)
+    w, u = np.linalg.eigh(inv @ point @ inv.T)
+    lu = low @ u
+    return (lu * np.log(w)) @ lu.T
+
+
+def _pinv_exact(j: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:math:`J^T (J J^T)^{-1}`, for full-row-rank task Jacobians (the projector's)."""
+    return np.linalg.solve(j @ j.T, j).T
+
+
+@dataclass(frozen=True)
+class ManipulabilityController:
+    """Joint velocities that track a manipulability ellipsoid (module docstring).
+
+    Parameters
+    ----------
+    mode : {"main", "secondary", "posture"}
+        ``"main"``: the ellipsoid is the only task; ``"secondary"``: below the tip
+        task; ``"posture"``: the tip task with :math:`K_q (q_{rest} - q)` in its null
+        space and no ellipsoid task (the baseline).
+    error : {"geometric", "euclidean"}
+        :func:`tracking_error` of the ellipsoid task.
+    gain : float
+        :math:`K_m`, 1/s.
+    position_gain : float
+        :math:`K_p` of the tip task, 1/s.
+    posture_gain : float
+        :math:`K_q` of the posture, 1/s (``"posture"`` mode).
+    rest_posture : array_like, optional
+        :math:`q_{rest}` (``"posture"`` mode).
+    damping : float
+        :math:`\\lambda` of the damped inverse of :math:`J_m` (units of :math:`J_m`,
+        m^2/rad for the translation ellipsoid).
+    position_damping : float
+        :math:`\\lambda` of the damped inverse of the tip Jacobian (m/rad).
+    nullspace : {"projected", "task-priority"}
+        How the secondary task enters the tip task's null space.
+    task, weights
+        The ellipsoid, as :func:`manipulability`.
+    tip_task : str or sequence of int
+        Rows of the geometric Jacobian of the tip task (:func:`task_rows`):
+        ``"translation"`` (default) or ``"planar"`` for a planar arm.
+    lower, upper : array_like, optional
+        Joint limits, radians; both or neither.
+    """
+
+    mode: Mode = "main"
+    error: Error = "geometric"
+    gain: float = 3.0
+    position_gain: float = 8.0
+    posture_gain: float = 1.0
+    rest_posture: ArrayLike | None = None
+    damping: float = 1e-3
+    position_damping: float = 1e-3
+    nullspace: NullspaceForm = "projected"
+    task: str | Sequence[int] = "translation"
+    weights: ArrayLike | None = None
+    tip_task: str | Sequence[int] = "translation"
+    lower: ArrayLike | None = None
+    upper: ArrayLike | None = None
+    _rows: tuple[int, ...] = field(init=False, repr=False)
+    _tip_rows: tuple[int, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        one_of(self.mode, "mode", MODES)
+        one_of(self.error, "error", ERRORS)
+        one_of(self.nullspace, "nullspace", NULLSPACE_FORMS)
+        for name in ("gain", "position_gain", "posture_gain"):
+            positive_float(getattr(self, name), name)
+        for name in ("damping", "position_damping"):
+            value = finite_float(getattr(self, name), name)
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0; found {value}")
+        object.__setattr__(self, "_rows", task_rows(self.task))
+        tip = task_rows(self.tip_task)
+        if max(tip) > 2:
+            raise ValueError(f"tip_task must select position rows 0-2; found {list(tip)}")
+        object.__setattr__(self, "_tip_rows", tip)
+        if (self.lower is None) != (self.upper is None):
+            raise ValueError("lower and upper must be given together (joint limits, "
+                             "radians); found only one")
+        if self.lower is not None:
+            lo, hi = real_array(self.lower, "lower"), real_array(self.upper, "upper")
+            if lo.shape != hi.shape or lo.ndim != 1 or np.any(lo >= hi):
+                raise ValueError("lower and upper must be vectors of one length with "
+                                 f"lower < upper; found {lo} and {hi}")
+            object.__setattr__(self, "lower", lo)
+            object.__setattr__(self, "upper", hi)
+        if self.mode == "posture":
+            if self.rest_posture is None:
+                raise ValueError("mode='posture' needs rest_posture (the joint posture "
+                                 "held in the tip task's null space); found None")
+            object.__setattr__(self, "rest_posture", real_array(self.rest_posture,
+                                                                "rest_posture"))
+
+    # ------------------------------------------------------------------ one step
+
+    def velocity(
+        self,
+        q: NDArray[np.float64],
+        jacobian: NDArray[np.float64],
+        desired: NDArray[np.float64] | None,
+        *,
+        position: NDArray[np.float64] | None = None,
+        target: NDArray[np.float64] | None = None,
+        target_velocity: NDArray[np.float64] | None = None,
+        dt: float | None = None,
+    ) -> NDArray[np.float64]:
+        """Joint velocity at ``q`` (no validation: the inner loop of :func:`track`).
+
+        Parameters
+        ----------
+        q : ndarray, shape (n,)
+        jacobian : ndarray, shape (6, n)
+            Geometric Jacobian at ``q``.
+        desired : ndarray, shape (r, r) or None
+            :math:`M_d` (None in ``"posture"`` mode).
+        position, target, target_velocity : ndarray, shape (3,), optional
+            Tip position :math:`x`, :math:`x_d` and :math:`\\dot x_d` (tip task).
+        dt : float, optional
+            The step the velocity is applied for; with joint limits, a joint whose
+            step would cross its limit is stopped at it (clamping).
+        """
+        n = q.shape[0]
+        active = np.ones(n, dtype=bool)
+        fixed = np.zeros(n)
+        parts = self._parts(q, jacobian, desired, position, target, target_velocity)
+        for _ in range(n):
+            qdot = fixed.copy()
+            qdot[active] = self._solve(parts, active, fixed)
+            if self.lower is None or dt is None:
+                return qdot
+            nxt = q + qdot * dt
+            over = active & ((nxt > self.upper) | (nxt < self.lower))
+            if not over.any():
+                return qdot
+            fixed[over] = (np.clip(nxt[over], self.lower[over], self.upper[over]) - q[over]) / dt
+            active &= ~over
+            if not active.any():
+                return fixed
+        return qdot
+
+    def _parts(self, q, jacobian, desired, position, target, target_velocity) -> dict:
+        parts: dict = {"q": q}
+        if self.mode != "main":
+            rows = list(self._tip_rows)
+            xr = self.position_gain * (target[rows] - position[rows])
+            if target_velocity is not None:
+                xr = xr + target_velocity[rows]
+            parts["J"] = jacobian[rows]
+            parts["xr"] = xr
+        if self.mode != "posture":
+            ww = None if self.weights is None else np.asarray(self.weights) ** 2
+            jt = jacobian[self._rows, :]
+            M = _manipulability(jt, ww)
+            if self.error == "geometric":
+                e = manifold._vec(_log_map(M, desired))
+            else:
+                e = manifold._vec(desired - M)
+            if self._rows == TASKS["translation"]:
+                parts["Jm"] = _translation_manipulability_jacobian(jacobian, ww)
+            else:
+                parts["Jm"] = _manipulability_jacobian(
+                    jt, _jacobian_derivative(jacobian)[self._rows, :, :], ww)
+            parts["em"] = self.gain * e
+        return parts
+
+    def _solve(self, parts: dict, active: NDArray[np.bool_], fixed: NDArray) -> NDArray:
+        if self.mode == "main":
+            jm = parts["Jm"][:, active]
+            rhs = parts["em"] - parts["Jm"] @ fixed
+            return _damped_pinv(jm, self.damping) @ rhs if self.damping > 0 \
+                else np.linalg.pinv(jm) @ rhs
+        j = parts["J"][:, active]
+        xr = parts["xr"] - parts["J"] @ fixed
+        jp = _damped_pinv(j, self.position_damping) if self.position_damping > 0 \
+            else np.linalg.pinv(j)
+        qdot = jp @ xr
+        proj = np.eye(j.shape[1]) - _pinv_exact(j) @ j
+        if self.mode == "posture":
+            q = parts["q"][active]
+            return qdot + proj @ (self.posture_gain * (self.rest_posture[active] - q))
+        jm = parts["Jm"][:, active]
+        em = parts["em"] - parts["Jm"] @ fixed
+        inv = (lambda a: _damped_pinv(a, self.damping)) if self.damping > 0 else np.linalg.pinv
+        if self.nullspace == "projected":
+            # the published law: the gain K_m applies to J_m^+ vec(Log), inside em here
+            return qdot + proj @ (inv(jm) @ em)
+        return qdot + inv(jm @ proj) @ (em - jm @ qdot)
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """A tracking run: one row per control step, the state before the step.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+    q : ndarray, shape (T, n)
+    position : ndarray, shape (T, 3)
+        Tip positions.
+    manipulability : ndarray, shape (T, r, r)
+    distance : ndarray, shape (T,)
+        Affine-invariant distance :math:`\\|\\log(M_d^{-1/2} M M_d^{-1/2})\\|_F` to the
+        desired ellipsoid of the step (NaN in ``"posture"`` mode without a desired one).
+    position_error : ndarray, shape (T,)
+        :math:`\\|x_d - x\\|` over the tip task's rows, metres (NaN without a tip task).
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    position: NDArray[np.float64]
+    manipulability: NDArray[np.float64]
+    distance: NDArray[np.float64]
+    position_error: NDArray[np.float64]
+
+
+def _per_step(value: ArrayLike | None, name: str, n_steps: int, shape: tuple[int, ...]):
+    """A constant broadcast to every step, or one value per step, as float arrays."""
+    if value is None:
+        return None
+    arr = real_array(value, name)
+    if arr.shape == shape:
+        return np.broadcast_to(arr, (n_steps,) + shape)
+    if arr.shape == (n_steps,) + shape:
+        return arr
+    raise ValueError(f"{name} must have shape {shape} (constant) or {(n_steps,) + shape} "
+                     f"(one per step); found {arr.shape}")
+
+
+def track(
+    kinematics: Kinematics,
+    q0: ArrayLike,
+    controller: ManipulabilityController,
+    *,
+    n_steps: int,
+    dt: float,
+    desired: ArrayLike | None = None,
+    target: ArrayLike | None = None,
+    target_velocity: ArrayLike | None = None,
+) -> TrackingResult:
+    """Integrate the controller's joint velocity, :math:`q \\leftarrow q + \\dot q\\, dt`.
+
+    Parameters
+    ----------
+    kinematics : callable
+        ``kinematics(q) -> (tip_position (3,), geometric_jacobian (6, n))``, e.g.
+        :meth:`spd_envs.robot.planar.PlanarArm.kinematics`.
+    q0 : array_like, shape (n,)
+    controller : ManipulabilityController
+    n_steps : int
+        Control steps; the result holds the states before each of them.
+    dt : float
+        Control period, seconds.
+    desired : array_like, shape (r, r) or (n_steps, r, r)
+        :math:`M_d`, constant or a profile (required unless ``mode="posture"``).
+    target, target_velocity : array_like, shape (3,) or (n_steps, 3), optional
+        :math:`x_d` and :math:`\\dot x_d` of the tip task (``target`` required
+        unless ``mode="main"``); a constant target is held.
+
+    Returns
+    -------
+    TrackingResult
+    """
+    q = real_array(q0, "q0").copy()
+    if q.ndim != 1:
+        raise ValueError(f"q0 must be a joint vector of shape (n,); found {q.shape}")
+    n_steps = int(n_steps)
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1; found {n_steps}")
+    dt = positive_float(dt, "dt")
+    r = len(controller._rows)
+    if desired is None and controller.mode != "posture":
+        raise ValueError(f"mode={controller.mode!r} needs desired (the ellipsoid M_d); "
+                         "found None")
+    if target is None and controller.mode != "main":
+        raise ValueError(f"mode={controller.mode!r} needs target (the tip position x_d); "
+                         "found None")
+    des = _per_step(desired, "desired", n_steps, (r, r))
+    if des is not None:
+        manifold.check_spd(des, "desired")
+    tgt = _per_step(target, "target", n_steps, (3,))
+    vel = _per_step(target_velocity, "target_velocity", n_steps, (3,))
+    if controller.lower is not None and controller.lower.shape != q.shape:
+        raise ValueError(f"the controller's joint limits are for {controller.lower.shape[0]} "
+                         f"joints; q0 has {q.shape[0]}")
+    ww = None if controller.weights is None else np.asarray(controller.weights) ** 2
+    qs = np.empty((n_steps, q.size))
+    xs = np.empty((n_steps, 3))
+    ms = np.empty((n_steps, r, r))
+    for k in range(n_steps):
+        x, jac = kinematics(q)
+        qs[k], xs[k] = q, x
+        ms[k] = _manipulability(jac[controller._rows, :], ww)
+        qdot = controller.velocity(
+            q, jac, None if des is None else des[k],
+            position=x, target=None if tgt is None else tgt[k],
+            target_velocity=None if vel is None else vel[k], dt=dt)
+        q = q + qdot * dt
+    dist = (manifold.affine_invariant(des, ms) if des is not None
+            else np.full(n_steps, np.nan))
+    rows = list(controller._tip_rows)
+    perr = (np.linalg.norm(tgt[:, rows] - xs[:, rows], axis=1)
+            if tgt is not None and controller.mode != "main" else np.full(n_steps, np.nan))
+    return TrackingResult(t=dt * np.arange(n_steps), q=qs, position=xs, manipulability=ms,
+                          distance=np.asarray(dist), position_error=perr)

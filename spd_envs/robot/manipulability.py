@@ -275,13 +275,14 @@ def _manipulability_jacobian(
     return np.swapaxes(manifold._vec(dm), -1, -2)
 
 
+#: ``a @ _SKEW`` is the row-major flattening of the cross-product matrix of ``a``.
+_SKEW = np.zeros((3, 9))
+_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1, 1, 1, -1, -1, 1
+
+
 def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cross-product matrices :math:`[a]_\\times`, (k, 3) -> (k, 3, 3)."""
-    out = np.zeros(a.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -a[..., 2], a[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = a[..., 2], -a[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -a[..., 1], a[..., 0]
-    return out
+    return (a @ _SKEW).reshape(a.shape[:-1] + (3, 3))
 
 
 def _translation_manipulability_jacobian(

@@ -130,8 +130,7 @@ def test_damped_pinv_is_the_damped_svd_inverse(shape):
     lam = 0.3
     u, s, vt = np.linalg.svd(a, full_matrices=False)
     ref = np.einsum("...ik,...k,...jk->...ij", np.swapaxes(vt, -1, -2), s / (s**2 + lam**2), u)
-    np.testing.assert_allclose(mm.damped_pinv(a, lam), ref, atol=1e-12)
-    np.testing.assert_allclose(mm.damped_pinv(a, 0.0), np.linalg.pinv(a), atol=1e-12)
+    np.testing.assert_allclose(mm._damped_pinv(a, lam), ref, atol=1e-12)
 
 
 def test_tracking_error_forms():
@@ -231,8 +230,6 @@ def test_functions_refuse_bad_input():
         mm.manipulability(np.zeros((3, 7)))
     with pytest.raises(ValueError, match="weights"):
         mm.manipulability(np.ones((6, 3)), weights=[1.0, -1.0, 1.0])
-    with pytest.raises(ValueError, match="damping"):
-        mm.damped_pinv(np.eye(3), -1.0)
     with pytest.raises(ValueError, match="distinct row indices"):
         mm.task_rows((0, 0))
     arm = PlanarArm((1.0, 1.0))

@@ -37,11 +37,11 @@ Tracking a desired ellipsoid :math:`M_d` (:class:`ManipulabilityController`):
   and no manipulability task at all (a joint posture in the null space).
 
 Every :math:`A^{+}` applied to a task is the damped least-squares inverse
-:math:`A^T (A A^T + \\lambda^2 I)^{-1}` (:func:`damped_pinv`, Nakamura & Hanafusa
-1986; Wampler 1986) with :math:`\\lambda` stated by the caller; null-space
-projectors use the exact pseudo-inverse, so that they are projectors. Joint limits
-are respected by clamping: a joint whose step would cross its limit is stopped at
-the limit and the tasks are solved again with the other joints.
+:math:`A^T (A A^T + \\lambda^2 I)^{-1}` (Nakamura & Hanafusa 1986; Wampler 1986)
+with :math:`\\lambda` stated by the caller; null-space projectors use the exact
+pseudo-inverse, so that they are projectors. Joint limits are respected by clamping:
+a joint whose step would cross its limit is stopped at the limit and the tasks are
+solved again with the other joints.
 """
 
 from __future__ import annotations
@@ -63,7 +63,6 @@ __all__ = [
     "TASKS",
     "ManipulabilityController",
     "TrackingResult",
-    "damped_pinv",
     "jacobian_derivative",
     "manipulability",
     "manipulability_jacobian",
@@ -313,36 +312,12 @@ def _translation_manipulability_jacobian(
 # --------------------------------------------------------------------------- inverses
 
 
-def damped_pinv(a: ArrayLike, damping: float) -> NDArray[np.float64]:
-    """Damped least-squares inverse :math:`A^T (A A^T + \\lambda^2 I)^{-1}`.
-
-    Equal to :math:`V \\mathrm{diag}(\\sigma_k / (\\sigma_k^2 + \\lambda^2)) U^T`: the
-    Moore-Penrose inverse for :math:`\\lambda = 0`, and a bounded gain
-    :math:`\\le 1 / (2\\lambda)` along every direction for :math:`\\lambda > 0`.
-
-    Parameters
-    ----------
-    a : array_like, shape (..., r, n)
-    damping : float
-        :math:`\\lambda \\ge 0`, in the units of ``a``'s singular values.
-
-    Returns
-    -------
-    ndarray, shape (..., n, r)
-    """
-    arr = real_array(a, "a")
-    if arr.ndim < 2:
-        raise ValueError(f"a must have shape (..., r, n); found {arr.shape}")
-    lam = finite_float(damping, "damping")
-    if lam < 0:
-        raise ValueError(f"damping must be >= 0 (lambda of the damped least squares); "
-                         f"found {lam}")
-    if lam == 0:
-        return np.linalg.pinv(arr)
-    return _damped_pinv(arr, lam)
-
-
 def _damped_pinv(a: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
+    """:math:`A^T (A A^T + \\lambda^2 I)^{-1}`, batched and unvalidated, for the control loop.
+
+    :math:`V \\mathrm{diag}(\\sigma_k / (\\sigma_k^2 + \\lambda^2)) U^T`: the gain along
+    every direction is at most :math:`1 / (2\\lambda)`.
+    """
     gram = a @ np.swapaxes(a, -1, -2)
     gram[..., np.arange(a.shape[-2]), np.arange(a.shape[-2])] += lam * lam
     return np.swapaxes(np.linalg.solve(gram, a), -1, -2)

@@ -49,6 +49,7 @@ from spd_envs.manifold import (
     _apply,
     _apply_many,
     _congruence,
+    _frechet_descent,
     _inv_sqrt,
     _mat,
     _sqrt_invsqrt,
@@ -287,7 +288,8 @@ def m_step(
     with :math:`u_{kn}` the tangent coordinates at the new mean
     (:func:`tangent_coordinates`) and :math:`M_k` from
     :func:`spd_envs.manifold.frechet_mean` (line-searched Gauss-Newton, all
-    components in one batched call). ``reg`` loads the diagonal, as ``reg_covar`` in
+    components in one batched call; given ``previous``, started at the previous
+    means, see :func:`_warm_frechet_means`). ``reg`` loads the diagonal, as ``reg_covar`` in
     scikit-learn: in s² on the time entry and in squared affine-invariant units
     (dimensionless, whitened coordinates) on the SPD entries.
 
@@ -348,33 +350,82 @@ def m_step(
         resp, nk = resp[:, kept], nk[kept]
     weights = resp.T / nk[:, None]
     means_t = weights @ t
-    means_X, info = frechet_mean(
-        X, weights, max_iter=mean_max_iter, tol=mean_tol, return_info=True
-    )
-    if previous is None and not np.all(info.converged):
-        # without previous parameters nothing safeguards an inexact mean
-        bad = np.flatnonzero(~info.converged).tolist()
-        raise ConvergenceError(
-            f"the Fréchet means of mixture components {bad} did not converge in "
-            f"mean_max_iter={mean_max_iter} iterations (relative gradient norm "
-            f"{float(np.max(info.grad_norm / np.maximum(1.0, info.rms_distance))):.3g} > "
-            f"mean_tol={mean_tol:g}); increase mean_max_iter or mean_tol"
+    if previous is None:
+        means_X, info = frechet_mean(
+            X, weights, max_iter=mean_max_iter, tol=mean_tol, return_info=True
         )
-    u = tangent_coordinates(t, X, means_t, means_X)
-    covariances = _scatter(weights, u, reg)
+        if not np.all(info.converged):
+            # without previous parameters nothing safeguards an inexact mean
+            bad = np.flatnonzero(~info.converged).tolist()
+            raise ConvergenceError(
+                f"the Fréchet means of mixture components {bad} did not converge in "
+                f"mean_max_iter={mean_max_iter} iterations (relative gradient norm "
+                f"{float(np.max(info.grad_norm / np.maximum(1.0, info.rms_distance))):.3g} > "
+                f"mean_tol={mean_tol:g}); increase mean_max_iter or mean_tol"
+            )
+        u = tangent_coordinates(t, X, means_t, means_X)
+    else:
+        old, u_old = previous
+        means_X, logs = _warm_frechet_means(
+            X, weights, old.means_X[kept], u_old[kept], mean_max_iter, mean_tol
+        )
+        u = np.concatenate([(t[None, :] - means_t[:, None])[..., None], logs], axis=-1)
+    scatter = _scatter(weights, u)
+    covariances = scatter + reg * np.eye(u.shape[-1])
     if previous is not None:
         means_t, means_X, covariances, u = _safeguard(
-            t, X, weights, reg, (means_t, means_X, covariances, u), previous, kept
+            weights, reg, (means_t, means_X, covariances, u), scatter, previous, kept
         )
     return GMMParams(nk / n, means_t, means_X, covariances), kept, u
 
 
-def _safeguard(
-    t: NDArray[np.float64],
+def _warm_frechet_means(
     X: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    start: NDArray[np.float64],
+    u_start: NDArray[np.float64],
+    max_iter: int,
+    tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r"""Weighted Fréchet means started at the previous means; and the samples' whitened logs.
+
+    The Gauss-Newton iteration of :func:`spd_envs.manifold.frechet_mean`
+    started at :math:`M^{(0)}_k` = ``start`` (factor :math:`F = (M^{(0)}_k)^{1/2}`),
+    whose step and cost come free from the tangent coordinates ``u_start``
+    there: :math:`J = \sum_n w_{kn}\, \mathrm{mat}(u_{kn})`, :math:`f = \sum_n
+    w_{kn} \|u_{kn}\|^2`. It stops at the same tolerance, so it reaches the
+    same mean, in fewer steps when the means move little (late EM iterations).
+    The whitened logs :math:`L_F` at the final factor :math:`F = M^{1/2} Q`
+    (``Q`` orthogonal) give the tangent coordinates at the mean without another
+    decomposition of the samples: :math:`\mathrm{logm}(M^{-1/2} X M^{-1/2}) =
+    Q L_F Q^T`.
+
+    Returns
+    -------
+    means : ndarray, shape (K, m, m)
+    logs : ndarray, shape (K, N, m (m + 1) / 2)
+        ``vec logm(M_k^{-1/2} X_n M_k^{-1/2})``.
+    """
+    m = X.shape[-1]
+    factor = _apply(start, np.sqrt, name="means_X")
+    log_det = 0.5 * np.linalg.slogdet(start)[1]
+    logs = _mat(u_start[..., 1:], m)
+    step = np.einsum("kn,knij->kij", weights, logs)
+    cost = np.einsum("kn,kn->k", weights, np.sum(u_start[..., 1:] ** 2, axis=-1))
+    root_x = None if m == 2 else _apply(X, np.sqrt, name="X")
+    factor, *_, logs = _frechet_descent(
+        X, root_x, weights, factor, log_det, step, cost, logs, max_iter=max_iter, tol=tol
+    )
+    means = _congruence(factor, np.eye(m))
+    _, inv_root = _sqrt_invsqrt(means, "means_X")
+    return means, _vec(_congruence((inv_root @ factor)[:, None], logs))
+
+
+def _safeguard(
     weights: NDArray[np.float64],
     reg: float,
     candidate: tuple[NDArray[np.float64], ...],
+    scatter: NDArray[np.float64],
     previous: tuple[GMMParams, NDArray[np.float64]],
     kept: NDArray[np.bool_],
 ) -> tuple[NDArray[np.float64], ...]:
@@ -384,16 +435,20 @@ def _safeguard(
     refitted covariance (plain EM), the Fréchet mean with the previous
     covariance, the previous mean with the covariance refitted there, and the
     previous parameters. The last one guarantees that :math:`Q_k` does not
-    decrease, hence (generalized EM) the likelihood either.
+    decrease, hence (generalized EM) the likelihood either. ``scatter`` is the
+    unloaded scatter :math:`S_k` at the Fréchet mean; :math:`Q_k` of each
+    candidate comes from the scatters in closed form
+    (:func:`_expected_log_gaussian`).
     """
     means_t, means_X, cov_new, u = (np.array(a) for a in candidate)
     old, u_old = previous
     u_old = u_old[kept]
     old_t, old_X, old_cov = old.means_t[kept], old.means_X[kept], old.covariances[kept]
-    refit_cov = _scatter(weights, u_old, reg)
+    scatter_old = _scatter(weights, u_old)
+    refit_cov = scatter_old + reg * np.eye(u.shape[-1])
     covs = (cov_new, old_cov, refit_cov, old_cov)
-    coords = (u, u, u_old, u_old)
-    q = np.stack([_expected_log_gaussian(weights, c, s) for c, s in zip(coords, covs)])
+    scatters = (scatter, scatter, scatter_old, scatter_old)
+    q = np.stack([_expected_log_gaussian(s, c) for s, c in zip(scatters, covs)])
     choice = np.argmax(q, axis=0)  # the first maximum on ties
     covariances = np.choose(choice[:, None, None], covs)
     back = choice >= 2
@@ -403,20 +458,29 @@ def _safeguard(
     return means_t, means_X, covariances, u
 
 
-def _scatter(
-    weights: NDArray[np.float64], u: NDArray[np.float64], reg: float
-) -> NDArray[np.float64]:
-    r""":math:`\sum_n w_{kn} u_{kn} u_{kn}^T + \mathrm{reg}\, I`, shape (K, d, d)."""
-    out = np.einsum("kn,kni,knj->kij", weights, u, u)
-    out += reg * np.eye(u.shape[-1])
-    return out
+def _scatter(weights: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+    r""":math:`S_k = \sum_n w_{kn} u_{kn} u_{kn}^T`, shape (K, d, d)."""
+    return np.swapaxes(u * weights[..., None], -1, -2) @ u
 
 
 def _expected_log_gaussian(
-    weights: NDArray[np.float64], u: NDArray[np.float64], covariances: NDArray[np.float64]
+    scatter: NDArray[np.float64], covariances: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    r""":math:`\sum_n w_{kn} \log \mathcal{N}(u_{kn}; 0, \Sigma_k)`, shape (K,)."""
-    return np.einsum("kn,nk->k", weights, log_gaussian(u, covariances))
+    r"""Expected log-density of zero-mean Gaussians from the weighted scatter, shape (K,).
+
+    .. math:: \sum_n w_{kn} \log \mathcal{N}(u_{kn}; 0, \Sigma_k) =
+              -\tfrac12 \big(d \log 2\pi + \log\det \Sigma_k
+              + \mathrm{tr}(\Sigma_k^{-1} S_k)\big), \quad
+              S_k = \textstyle\sum_n w_{kn} u_{kn} u_{kn}^T,
+
+    for weights summing to one over ``n``: one ``d x d`` solve per component
+    instead of a pass over the samples.
+    """
+    chol = _cholesky(covariances)
+    inv_chol = np.linalg.inv(chol)
+    trace = np.einsum("kij,kjl,kil->k", inv_chol, scatter, inv_chol)
+    log_det = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)
+    return -0.5 * (scatter.shape[-1] * _LOG_2PI + log_det + trace)
 
 
 # ---------------------------------------------------------------------------

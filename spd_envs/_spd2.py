@@ -64,7 +64,8 @@ def _scaled_entries(x: Array) -> tuple[Array, Array, Array, Array | int]:
     largest entry within ``2**-400 .. 2**400``.
     """
     a, b1, b2, d = x[..., 0, 0], x[..., 0, 1], x[..., 1, 0], x[..., 1, 1]
-    top = np.abs(x).max(axis=(-2, -1))
+    # elementwise: a reduction over the two trailing axes of length 2 is ~20x slower
+    top = np.maximum(np.maximum(np.abs(a), np.abs(d)), np.maximum(np.abs(b1), np.abs(b2)))
     if top.size == 0 or (top.min() > 2.0**-_SAFE_EXP and top.max() < 2.0**_SAFE_EXP):
         return a, 0.5 * (b1 + b2), d, 0
     e = np.frexp(np.where(top > 0, top, 1.0))[1]

@@ -1086,8 +1086,8 @@ def _frechet_terms(
     w: NDArray[np.float64],
     factor: NDArray[np.float64],
     log_det: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The step ``J`` and the cost of :func:`frechet_mean` at :math:`M = F F^T`.
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The step ``J``, the cost and the whitened logs of :func:`frechet_mean` at :math:`M = F F^T`.
 
     ``factor`` is ``F``, ``log_det`` is :math:`\\log\\det F` and ``root_x`` the
     square roots of the samples (for ``m >= 3``). Whitening by ``F`` instead of
@@ -1099,8 +1099,68 @@ def _frechet_terms(
     det = _spd2.det_from_log(2.0 * log_det[:, None]) if x.shape[-1] == 2 else None
     (logs,) = _whitened_apply(inv_f, det, x[None], (np.log,), "x", point_factor=root_x)
     step = np.einsum("kn,knij->kij", w, logs)
-    cost = np.einsum("kn,kn->k", w, np.sum(logs * logs, axis=(-2, -1)))
-    return step, cost
+    cost = np.einsum("kn,knij,knij->k", w, logs, logs)
+    return step, cost, logs
+
+
+def _frechet_descent(
+    x: NDArray[np.float64],
+    root_x: NDArray[np.float64] | None,
+    w: NDArray[np.float64],
+    factor: NDArray[np.float64],
+    log_det: NDArray[np.float64],
+    step: NDArray[np.float64],
+    cost: NDArray[np.float64],
+    logs: NDArray[np.float64] | None,
+    *,
+    max_iter: int,
+    tol: float,
+) -> tuple[NDArray[np.float64], ...]:
+    """The line-searched Gauss-Newton iteration of :func:`frechet_mean` from :math:`M = F F^T`.
+
+    Starts from ``factor`` ``F`` (shape (K, m, m)), ``log_det`` :math:`\\log\\det F`
+    and the :func:`_frechet_terms` there (``step``, ``cost``, and ``logs``
+    (K, N, m, m) or None), all on already-checked data, and returns
+    ``(factor, log_det, step, cost, gnorm, done, n_iter, logs)`` at the last
+    accepted iterates (``logs`` kept up to date only if given; the input arrays
+    are updated in place). A caller that knows a point near the means (the
+    previous means of an EM, say) starts there instead of at the Log-Euclidean
+    mean.
+    """
+    gnorm = np.linalg.norm(step, axis=(-2, -1))
+    t = np.ones(w.shape[0])
+    done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    n_iter = 0
+    while not np.all(done) and n_iter < max_iter:
+        n_iter += 1
+        k = np.flatnonzero(~done)
+        # Exp_M(t F J F^T) = F expm(t J) F^T: the new factor is F expm(t J / 2)
+        half = 0.5 * t[k, None, None] * step[k]
+        t_factor = factor[k] @ _apply(half, np.exp, positive=False)
+        t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
+        t_step, t_cost, t_logs = _frechet_terms(x, root_x, w[k], t_factor, t_log_det)
+        t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
+        # Near the mean f is flat to its round-off (which grows with the
+        # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):
+        # within sqrt(eps) of f, a smaller gradient norm decides.
+        slack = _SQRT_EPS * cost[k]
+        accept = (t_cost <= cost[k] - 2.0 * _ARMIJO * t[k] * gnorm[k] ** 2) | (
+            (t_cost <= cost[k] + slack) & (t_gnorm < gnorm[k])
+        )
+        # Curvature along J from the change of the gradient: J_t ~ (1 - t h) J,
+        # so 1 / h is the step that zeroes the linear model.
+        rho = np.einsum("kij,kij->k", t_step, step[k]) / np.maximum(gnorm[k] ** 2, _TINY)
+        newton = t[k] / np.maximum(1.0 - rho, 0.25)
+        a = k[accept]
+        factor[a], log_det[a], step[a] = t_factor[accept], t_log_det[accept], t_step[accept]
+        cost[a], gnorm[a] = t_cost[accept], t_gnorm[accept]
+        if logs is not None:
+            logs[a] = t_logs[accept]
+        t[a] = np.minimum(1.0, newton[accept])
+        r = k[~accept]
+        t[r] = np.clip(newton[~accept], 0.1 * t[r], 0.5 * t[r])
+        done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    return factor, log_det, step, cost, gnorm, done, n_iter, logs
 
 
 def frechet_mean(
@@ -1201,38 +1261,10 @@ def frechet_mean(
     mean_log = np.einsum("kn,nij->kij", w, log_x)
     factor = _apply(0.5 * mean_log, np.exp, positive=False)
     log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
-    step, cost = _frechet_terms(x, root_x, w, factor, log_det)
-    gnorm = np.linalg.norm(step, axis=(-2, -1))
-    t = np.ones(w.shape[0])
-    done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
-    n_iter = 0
-    while not np.all(done) and n_iter < max_iter:
-        n_iter += 1
-        k = np.flatnonzero(~done)
-        # Exp_M(t F J F^T) = F expm(t J) F^T: the new factor is F expm(t J / 2)
-        half = 0.5 * t[k, None, None] * step[k]
-        t_factor = factor[k] @ _apply(half, np.exp, positive=False)
-        t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
-        t_step, t_cost = _frechet_terms(x, root_x, w[k], t_factor, t_log_det)
-        t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
-        # Near the mean f is flat to its round-off (which grows with the
-        # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):
-        # within sqrt(eps) of f, a smaller gradient norm decides.
-        slack = _SQRT_EPS * cost[k]
-        accept = (t_cost <= cost[k] - 2.0 * _ARMIJO * t[k] * gnorm[k] ** 2) | (
-            (t_cost <= cost[k] + slack) & (t_gnorm < gnorm[k])
-        )
-        # Curvature along J from the change of the gradient: J_t ~ (1 - t h) J,
-        # so 1 / h is the step that zeroes the linear model.
-        rho = np.einsum("kij,kij->k", t_step, step[k]) / np.maximum(gnorm[k] ** 2, _TINY)
-        newton = t[k] / np.maximum(1.0 - rho, 0.25)
-        a = k[accept]
-        factor[a], log_det[a], step[a] = t_factor[accept], t_log_det[accept], t_step[accept]
-        cost[a], gnorm[a] = t_cost[accept], t_gnorm[accept]
-        t[a] = np.minimum(1.0, newton[accept])
-        r = k[~accept]
-        t[r] = np.clip(newton[~accept], 0.1 * t[r], 0.5 * t[r])
-        done = gnorm <= tol * np.maximum(1.0, np.sqrt(cost))
+    step, cost, _ = _frechet_terms(x, root_x, w, factor, log_det)
+    factor, _, _, cost, gnorm, done, n_iter, _ = _frechet_descent(
+        x, root_x, w, factor, log_det, step, cost, None, max_iter=max_iter, tol=tol
+    )
     mean = _congruence(factor, np.eye(m)).reshape(batch + (m, m))
     info = FrechetMeanInfo(
         done.reshape(batch), n_iter, gnorm.reshape(batch), np.sqrt(cost).reshape(batch)

@@ -19,7 +19,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from spd_envs._validation import positive_int, real_array
 
-__all__ = ["as_trajectory", "dtw_path", "monotone_pairing", "retime", "time_tolerant_error"]
+__all__ = [
+    "as_trajectory",
+    "dtw_path",
+    "monotone_pairing",
+    "retime",
+    "retime_many",
+    "time_tolerant_error",
+]
 
 
 def as_trajectory(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -77,12 +84,61 @@ def monotone_pairing(generated: ArrayLike, demonstration: ArrayLike) -> NDArray[
             f"pairing; found {n_gen} (hold a converged rollout at its last state)"
         )
     factor = n_gen // n + 1 if n_gen > n else n // n_gen + 1
+    return _greedy_pairing(demo, gen, factor)
+
+
+#: Rows of the distance matrix computed per block by :func:`_greedy_pairing`.
+_BLOCK = 32
+
+
+def _distances(y: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean distances ``|y_i - c_j|``, shape (len(y), len(c)).
+
+    Summed coordinate by coordinate in the order of ``np.linalg.norm`` over the
+    last axis, so every entry is bit-for-bit the norm of ``c[j] - y[i]``.
+    """
+    total = np.square(c[None, :, 0] - y[:, None, 0])
+    for k in range(1, y.shape[1]):
+        total += np.square(c[None, :, k] - y[:, None, k])
+    return np.sqrt(total, out=total)
+
+
+def _greedy_pairing(
+    demo: NDArray[np.float64], gen: NDArray[np.float64], factor: int
+) -> NDArray[np.intp]:
+    """The pairing of :func:`monotone_pairing`, vectorized by blocks of rows.
+
+    The rows ``start .. stop`` search within the columns from the match before
+    them to the window end of the last row, so one distance block serves
+    :data:`_BLOCK` rows. With the columns beyond row ``i``'s window end set to
+    inf, the first minimum of the row over ``[low, high_i)`` is the first
+    *record* at or after ``low``: a column no larger than every column right
+    of it (a column that is not a record has a smaller one after it, and the
+    records' values do not decrease from left to right). The next record of
+    every (row, column) comes from two reversed running minima, which leaves
+    only the chain :math:`p_i = \\mathrm{next}_i(p_{i-1})` to walk.
+    """
+    n, n_gen = len(demo), len(gen)
+    rows = np.arange(n)
+    high = np.minimum(factor * (rows + 1), n_gen - (n - rows - 1))
     pairs = np.zeros(n, dtype=np.intp)
-    for i in range(1, n):
-        low = pairs[i - 1]
-        high = min(factor * (i + 1), n_gen - (n - i - 1))
-        distances = np.linalg.norm(gen[low:high] - demo[i], axis=1)
-        pairs[i] = low + int(np.argmin(distances))
+    low = 0
+    for start in range(1, n, _BLOCK):
+        stop = min(start + _BLOCK, n)
+        first, last = low, int(high[stop - 1])
+        block = _distances(demo[start:stop], gen[first:last])
+        # only the last columns lie beyond some row's window end (high grows by <= factor)
+        tail = int(high[start]) - first
+        cols = np.arange(first + tail, last)
+        block[:, tail:][cols[None, :] >= high[start:stop, None]] = np.inf
+        right_min = np.minimum.accumulate(block[:, ::-1], axis=1)[:, ::-1]
+        record = np.ones(block.shape, dtype=bool)
+        np.less_equal(block[:, :-1], right_min[:, 1:], out=record[:, :-1])
+        marks = np.where(record, np.arange(first, last), last)
+        following = np.minimum.accumulate(marks[:, ::-1], axis=1)[:, ::-1]
+        for row in range(start, stop):
+            low = int(following[row - start, low - first])
+            pairs[row] = low
     return pairs
 
 
@@ -146,19 +202,47 @@ def dtw_path(a: ArrayLike, b: ArrayLike) -> NDArray[np.intp]:
         raise ValueError(
             f"a and b must have the same dimension; found {x.shape[1]} and {y.shape[1]}"
         )
-    p, q = len(x), len(y)
-    cost = np.linalg.norm(x[:, None] - y[None], axis=2)
-    total = np.full((p + 1, q + 1), np.inf)
-    total[0, 0] = 0.0
-    for k in range(p + q - 1):
-        i = np.arange(max(0, k - q + 1), min(p, k + 1))
-        j = k - i
-        best = np.minimum(np.minimum(total[i, j], total[i, j + 1]), total[i + 1, j])
-        total[i + 1, j + 1] = cost[i, j] + best
+    return _dtw_paths(_distances(x, y)[None])[0]
+
+
+def _dtw_paths(cost: NDArray[np.float64]) -> list[NDArray[np.intp]]:
+    """:func:`dtw_path` of a batch of cost matrices (C, P, Q), one sweep for all.
+
+    The tables are filled skewed, anti-diagonal ``s = i + j`` as row ``s``
+    (``S[s, i] = D[i - 1, s - i - 1]``, border inf, the batch last), so that
+    each anti-diagonal costs three contiguous slices and two minima for the
+    whole batch; unskewed, the step of every cell (the first minimum of
+    diagonal, up, left) is found for all cells at once and each back-trace
+    only follows it.
+    """
+    n, p, q = cost.shape
+    width = p + q - 1
+    # row i of each cost matrix shifted right by i: written with a row stride of width + 1
+    shifted = np.zeros((p, width + 1, n))
+    shifted[:, :q] = cost.transpose(1, 2, 0)
+    skewed_cost = shifted.reshape(-1, n)[: p * width].reshape(p, width, n).transpose(1, 0, 2)
+    table = np.full((p + q + 1, p + 1, n), np.inf)
+    table[0, 0] = 0.0
+    best = np.empty((p, n))
+    for s in range(2, p + q + 1):
+        lo, hi = max(1, s - q), min(p, s - 1)
+        out = best[: hi - lo + 1]
+        np.minimum(table[s - 2, lo - 1:hi], table[s - 1, lo - 1:hi], out=out)
+        np.minimum(out, table[s - 1, lo:hi + 1], out=out)
+        np.add(skewed_cost[s - 2, lo - 1:hi], out, out=table[s, lo:hi + 1])
+    i = np.arange(p + 1)[:, None]
+    total = table[i + np.arange(q + 1)[None, :], i]
+    diag, up, left = total[:-1, :-1], total[:-1, 1:], total[1:, :-1]
+    steps = np.where((diag <= up) & (diag <= left), 0, np.where(up <= left, 1, 2))
+    return [_trace_back(steps[..., k]) for k in range(n)]
+
+
+def _trace_back(steps: NDArray[np.intp]) -> NDArray[np.intp]:
+    p, q = steps.shape
     i, j = p, q
     path = [(p - 1, q - 1)]
     while (i, j) != (1, 1):
-        step = np.argmin((total[i - 1, j - 1], total[i - 1, j], total[i, j - 1]))
+        step = steps[i - 1, j - 1]
         i, j = (i - 1, j - 1) if step == 0 else (i - 1, j) if step == 1 else (i, j - 1)
         path.append((i - 1, j - 1))
     return np.array(path[::-1], dtype=np.intp)
@@ -184,20 +268,42 @@ def retime(
     """
     ref = as_trajectory(reference, "reference")
     cur = as_trajectory(curve, "curve")
-    u = real_array(phase, "phase")
-    n_align = positive_int(n_align, "n_align", minimum=2)
-    if ref.shape != cur.shape or u.shape != (len(ref),):
+    if ref.shape != cur.shape:
         raise ValueError(
             f"reference, curve and phase must have shapes (P, d), (P, d) and (P,); found "
+            f"{ref.shape}, {cur.shape} and {np.shape(phase)}"
+        )
+    return retime_many(ref, cur[None], phase, n_align=n_align)[0]
+
+
+def retime_many(
+    reference: ArrayLike, curves: ArrayLike, phase: ArrayLike, *, n_align: int = 200
+) -> NDArray[np.float64]:
+    """:func:`retime` of each of ``curves`` (shape (C, P, d)) to ``reference``, one sweep.
+
+    The same result as ``C`` calls of :func:`retime`; the dynamic time
+    warpings of the batch run together (:func:`dtw_path`).
+    """
+    ref = as_trajectory(reference, "reference")
+    cur = real_array(curves, "curves")
+    u = real_array(phase, "phase")
+    n_align = positive_int(n_align, "n_align", minimum=2)
+    if cur.ndim != 3 or cur.shape[1:] != ref.shape or u.shape != (len(ref),):
+        raise ValueError(
+            f"reference, curves and phase must have shapes (P, d), (C, P, d) and (P,); found "
             f"{ref.shape}, {cur.shape} and {u.shape}"
         )
     grid = np.linspace(u[0], u[-1], n_align)
-    path = dtw_path(_resample(ref, u, grid), _resample(cur, u, grid))
-    matched = np.zeros(n_align)
-    np.add.at(matched, path[:, 0], grid[path[:, 1]])
-    warp = np.maximum.accumulate(matched / np.bincount(path[:, 0], minlength=n_align))
-    warp[0], warp[-1] = u[0], u[-1]
-    return _resample(cur, u, np.interp(u, grid, warp))
+    a = _resample(ref, u, grid)
+    costs = np.stack([_distances(a, _resample(c, u, grid)) for c in cur])
+    out = np.empty_like(cur)
+    for k, path in enumerate(_dtw_paths(costs)):
+        matched = np.zeros(n_align)
+        np.add.at(matched, path[:, 0], grid[path[:, 1]])
+        warp = np.maximum.accumulate(matched / np.bincount(path[:, 0], minlength=n_align))
+        warp[0], warp[-1] = u[0], u[-1]
+        out[k] = _resample(cur[k], u, np.interp(u, grid, warp))
+    return out
 
 
 def _resample(y: NDArray[np.float64], src: NDArray, dst: NDArray) -> NDArray[np.float64]:

@@ -35,7 +35,7 @@ onto :math:`y_e(0)` against demonstration :math:`e`, :math:`k_e` the first
 factor for :math:`e` (the transfers onto starts near the query count most),
 :math:`\\bar\\rho` the mean distance of the demonstrations' starts from the
 goal and :math:`\\bar r` the mean of :math:`r`. The candidates are re-timed
-to the pace of the heaviest one (:func:`methods.alignment.retime`) so that
+to the pace of the heaviest one (:func:`methods.alignment.retime_many`) so that
 blending does not cut corners, and averaged,
 :math:`\\hat y(u) = \\sum w_{fd}\\, \\tilde c_{fd}(u)`. The output is
 :math:`X = G^{1/2} \\mathrm{expm}(mat(\\hat y)) G^{1/2}`, SPD by construction.
@@ -49,7 +49,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods.alignment import as_trajectory, retime, time_tolerant_error
+from methods.alignment import as_trajectory, retime_many, time_tolerant_error
 from methods.registry import register
 from methods.similarity_blend import similarity
 from methods.start_conditioned import (
@@ -337,10 +337,12 @@ class TransferBlend(StartConditionedMean):
             weights = np.array([w[f, d] for f, d in keep])
             candidates = [transfer(self.curves_[d], y0, self.phase_, kinds[f]) for f, d in keep]
             top = int(np.argmax(weights))
-            if self.retime:
-                candidates = [c if k == top else retime(candidates[top], c, self.phase_,
-                                                        n_align=self.n_align)
-                              for k, c in enumerate(candidates)]
+            others = [k for k in range(len(candidates)) if k != top]
+            if self.retime and others:
+                retimed = retime_many(candidates[top], np.stack([candidates[k] for k in others]),
+                                      self.phase_, n_align=self.n_align)
+                for k, c in zip(others, retimed):
+                    candidates[k] = c
             out = sum(wk * c for wk, c in zip(weights, candidates)) / weights.sum()
             out = out * min(1.0, float(np.linalg.norm(y0)) / (NEAR_GOAL * radius))
         self._cache = (key, out)

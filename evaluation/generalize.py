@@ -118,6 +118,7 @@ from methods._coordinate_dmp import linear_rollout
 from methods._dmp_numerics import goal_filter_fractions
 from spd_envs import manifold
 from spd_envs._validation import positive_int
+from spd_envs.geometry import kernels
 from spd_envs.mass_spring_damper import DEFAULT_MAX_STIFFNESS, DEFAULT_MIN_STIFFNESS
 from spd_envs.spaces import EIG_RTOL, SPDSpace
 
@@ -350,7 +351,7 @@ def _make_env(demo: Any, settings: Settings, seed: int) -> tuple[_EnergyLog, int
 def _profile_frame(method: str, condition: str, t: np.ndarray, X: np.ndarray) -> pd.DataFrame:
     columns: dict[str, Any] = {"method": method, "condition": condition,
                                "step": np.arange(t.size), "time": t}
-    vecs = manifold._vec(0.5 * (X + np.swapaxes(X, -1, -2)))
+    vecs = kernels.vec(0.5 * (X + np.swapaxes(X, -1, -2)))
     for k, name in enumerate(stiffness_columns(X.shape[-1])):
         columns[name] = vecs[:, k]
     columns["min_eigenvalue"] = min_eigenvalues(X)

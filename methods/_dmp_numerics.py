@@ -42,13 +42,14 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs import _spd2
-from spd_envs.manifold import (
-    _apply,
-    _congruence,
-    _mat,
-    _sqrt_invsqrt,
-    _vec,
+from spd_envs.geometry import spd2
+from spd_envs.geometry.kernels import (
+    apply,
+    congruence,
+    sqrt_invsqrt,
+    vec,
+    whitened_exp,
+    whitened_log,
 )
 
 __all__ = [
@@ -246,30 +247,30 @@ def ridge_weights(
 
 def to_frame(x: NDArray[np.float64], inv_root_base: NDArray[np.float64]) -> NDArray[np.float64]:
     """SPD matrices in the base frame: :math:`Y = X_1^{-1/2} X X_1^{-1/2}`."""
-    return _congruence(inv_root_base, x)
+    return congruence(inv_root_base, x)
 
 
 def from_frame(y: NDArray[np.float64], root_base: NDArray[np.float64]) -> NDArray[np.float64]:
     """Back from the base frame: :math:`X = X_1^{1/2} Y X_1^{1/2}`."""
-    return _congruence(root_base, y)
+    return congruence(root_base, y)
 
 
 def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
-    return _apply(y, lambda w: 1.0 / np.sqrt(w), name=name)
+    return apply(y, lambda w: 1.0 / np.sqrt(w), name=name)
 
 
 def _whitened_log2(y: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
     """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for batches of 2x2 SPD matrices.
 
-    The arithmetic of the 2x2 kernel :func:`spd_envs._spd2.whitened_log_pauli`, on arrays:
+    The arithmetic of the 2x2 kernel :func:`spd_envs.geometry.spd2.whitened_log_pauli`, on arrays:
     about a third of the numpy calls of an inverse square root, a congruence
     and a logarithm by :mod:`spd_envs.manifold`.
     """
-    yc, gc = _spd2.pauli(y), _spd2.pauli(g)
-    (h, lz, lx), _ = _spd2.whitened_log_pauli(
-        (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), _spd2.ArrayOps
+    yc, gc = spd2.pauli(y), spd2.pauli(g)
+    (h, lz, lx), _ = spd2.whitened_log_pauli(
+        (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), spd2.ArrayOps
     )
-    return _spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1))
+    return spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1))
 
 
 def _whitened_logs(
@@ -279,7 +280,7 @@ def _whitened_logs(
     if y.shape[-1] == 2:
         return [_whitened_log2(y, g) for g in targets]
     inv_root = _inv_sqrt(y, "X")
-    return [_apply(_congruence(inv_root, g), np.log, name="X") for g in targets]
+    return [apply(congruence(inv_root, g), np.log, name="X") for g in targets]
 
 
 def frame_velocities(y: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -323,7 +324,7 @@ def goal_terms(y: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.
     -------
     ndarray, shape (..., n)
     """
-    return _vec(_whitened_logs(y, [goal])[0])
+    return vec(_whitened_logs(y, [goal])[0])
 
 
 def forcing_targets(
@@ -372,8 +373,8 @@ def forcing_targets(
     s = (np.diff(t) / tau)[:, None]
     z = np.zeros((y.shape[0], y.shape[-1] * (y.shape[-1] + 1) // 2))
     velocity, goal_term = _whitened_logs(y[:-1], [y[1:], goal])
-    z[1:] = _vec(velocity) / s
-    g = _vec(goal_term)
+    z[1:] = vec(velocity) / s
+    g = vec(goal_term)
     return (z[1:] - z[:-1]) / s - alpha_z * (beta_z * g - z[:-1])
 
 
@@ -424,19 +425,17 @@ def integration_step(
     y_next : ndarray, shape (..., m, m)
     z_next : ndarray, shape (..., n)
     """
-    m = y.shape[-1]
-    root, inv_root = _sqrt_invsqrt(y, "X")
-    g = _vec(_apply(_congruence(inv_root, goal), np.log, name="goal"))
+    root, inv_root = sqrt_invsqrt(y, "X")
+    g = whitened_log(inv_root, goal, name="goal")
     z_next = z + s * (alpha_z * (beta_z * g - z) + forcing)
-    step = _apply(_mat(s * z_next, m), np.exp, positive=False)
-    return _congruence(root, step), z_next
+    return whitened_exp(root, s * z_next), z_next
 
 
 def _step_pauli(
     y: tuple, z: tuple, g: tuple, f: tuple, sl: float, az: float, azbz: float, ops: type
 ) -> tuple[tuple, tuple]:
     """One step of :func:`integration_step` in the coordinates of :func:`_rollout2`."""
-    (h, lz, lx), (r, cu, su, sq) = _spd2.whitened_log_pauli(y, g, ops)
+    (h, lz, lx), (r, cu, su, sq) = spd2.whitened_log_pauli(y, g, ops)
     z0, zz, zx = z
     f0, fz, fx = f
     # transformation system
@@ -444,7 +443,7 @@ def _step_pauli(
     zz = zz + sl * (azbz * lz - az * zz + fz)
     zx = zx + sl * (azbz * lx - az * zx + fx)
     w = (sl * z0, sl * zz, sl * zx)
-    y_next = _spd2.sqrt_congruence_exp_pauli(y[0], (r, cu, su, sq), w, ops)
+    y_next = spd2.sqrt_congruence_exp_pauli(y[0], (r, cu, su, sq), w, ops)
     return y_next, (z0, zz, zx)
 
 
@@ -484,7 +483,7 @@ def _rollout2(
     az, azbz = alpha_z, alpha_z * beta_z
     out = [y]
     for g, f, sl in zip(goals, forcing, s):
-        y, z = _step_pauli(y, z, g, f, sl, az, azbz, _spd2.ScalarOps)
+        y, z = _step_pauli(y, z, g, f, sl, az, azbz, spd2.ScalarOps)
         out.append(y)
     return out, z
 
@@ -525,7 +524,7 @@ def _rollout2_batched(
     for j in range(k):
         g = goals[j] if goal_per_step else goals[0]
         f = tuple(np.moveaxis(forcing[j], -1, 0))
-        y, z = _step_pauli(y, z, tuple(g.T), f, s[j], az, azbz, _spd2.ArrayOps)
+        y, z = _step_pauli(y, z, tuple(g.T), f, s[j], az, azbz, spd2.ArrayOps)
         out[j + 1] = y
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
 
@@ -564,20 +563,20 @@ def single_step(
         return ys[-1], z_next
     try:
         states, z_next = _rollout2(
-            tuple(_spd2.pauli(y).tolist()),
-            (tuple(_spd2.pauli(goal).tolist()),),
-            (tuple((forcing @ _spd2.MANDEL_TO_PAULI.T).tolist()),),
+            tuple(spd2.pauli(y).tolist()),
+            (tuple(spd2.pauli(goal).tolist()),),
+            (tuple((forcing @ spd2.MANDEL_TO_PAULI.T).tolist()),),
             (s,),
             alpha_z,
             beta_z,
-            tuple((z @ _spd2.MANDEL_TO_PAULI.T).tolist()),
+            tuple((z @ spd2.MANDEL_TO_PAULI.T).tolist()),
         )
     except (OverflowError, ValueError, ZeroDivisionError):
         raise _diverged() from None
-    y_next = _spd2.from_pauli(np.array(states[-1]))
+    y_next = spd2.from_pauli(np.array(states[-1]))
     if not np.all(np.isfinite(y_next)):
         raise _diverged()
-    return y_next, np.array(z_next) @ _spd2.PAULI_TO_MANDEL.T
+    return y_next, np.array(z_next) @ spd2.PAULI_TO_MANDEL.T
 
 
 class StepSizeWarning(UserWarning):
@@ -681,37 +680,37 @@ def rollout(
         flat_goals = np.broadcast_to(goals, goals.shape[:1] + batch + (2, 2))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y, z = _rollout2_batched(
-                _spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),
-                _spd2.pauli(flat_goals.reshape(goals.shape[0], size, 2, 2)),
-                forcing @ _spd2.MANDEL_TO_PAULI.T,
+                spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),
+                spd2.pauli(flat_goals.reshape(goals.shape[0], size, 2, 2)),
+                forcing @ spd2.MANDEL_TO_PAULI.T,
                 s,
                 alpha_z,
                 beta_z,
-                np.broadcast_to(z0, batch + (n,)).reshape(size, n) @ _spd2.MANDEL_TO_PAULI.T,
+                np.broadcast_to(z0, batch + (n,)).reshape(size, n) @ spd2.MANDEL_TO_PAULI.T,
             )
-        out = _spd2.from_pauli(y).reshape(batch + (k + 1, 2, 2))
+        out = spd2.from_pauli(y).reshape(batch + (k + 1, 2, 2))
         if not np.all(np.isfinite(out[..., -1, :, :])):
             raise _diverged()
-        return out, (z @ _spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))
+        return out, (z @ spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))
     if m == 2 and batch == ():
         per_step = goals if goals.shape[0] == k else np.broadcast_to(goals, (k, 2, 2))
-        goal_coords = _spd2.pauli(per_step)
+        goal_coords = spd2.pauli(per_step)
         try:
             states, z_end = _rollout2(
-                tuple(_spd2.pauli(y0).tolist()),
+                tuple(spd2.pauli(y0).tolist()),
                 goal_coords.tolist(),
-                (forcing @ _spd2.MANDEL_TO_PAULI.T).tolist(),
+                (forcing @ spd2.MANDEL_TO_PAULI.T).tolist(),
                 s.tolist(),
                 alpha_z,
                 beta_z,
-                tuple((np.broadcast_to(z0, (3,)) @ _spd2.MANDEL_TO_PAULI.T).tolist()),
+                tuple((np.broadcast_to(z0, (3,)) @ spd2.MANDEL_TO_PAULI.T).tolist()),
             )
         except (OverflowError, ValueError, ZeroDivisionError):
             raise _diverged() from None
-        out = _spd2.from_pauli(np.array(states))
+        out = spd2.from_pauli(np.array(states))
         if not np.all(np.isfinite(out[-1])):
             raise _diverged()
-        return out, np.array(z_end) @ _spd2.PAULI_TO_MANDEL.T
+        return out, np.array(z_end) @ spd2.PAULI_TO_MANDEL.T
     out = np.empty(batch + (k + 1, m, m))
     y = np.broadcast_to(y0, batch + (m, m))
     z = np.broadcast_to(z0, batch + (n,))

@@ -43,16 +43,19 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import logsumexp
 
 from spd_envs._validation import positive_float, positive_int
+from spd_envs.geometry.kernels import (
+    apply,
+    apply_many,
+    congruence,
+    inv_sqrt,
+    mat,
+    sqrt_invsqrt,
+    vec,
+    whitened_log,
+)
 from spd_envs.manifold import (
     ConvergenceError,
     ConvergenceWarning,
-    _apply,
-    _apply_many,
-    _congruence,
-    _inv_sqrt,
-    _mat,
-    _sqrt_invsqrt,
-    _vec,
     check_spd,
     congruence_matrix,
     frechet_mean,
@@ -174,9 +177,8 @@ def tangent_coordinates(
     -------
     ndarray, shape (K, N, 1 + m (m + 1) / 2)
     """
-    _, inv_root = _sqrt_invsqrt(means_X, "means_X")
-    whitened = _congruence(inv_root[:, None], X[None])
-    logs = _vec(_apply(whitened, np.log, name="X"))
+    _, inv_root = sqrt_invsqrt(means_X, "means_X")
+    logs = whitened_log(inv_root[:, None], X[None])
     dt = t[None, :] - means_t[:, None]
     return np.concatenate([dt[..., None], logs], axis=-1)
 
@@ -448,7 +450,7 @@ def init_responsibilities(
     elif init == "kmeans":
         from sklearn.cluster import KMeans
 
-        features = np.column_stack([t, _vec(_apply(X, np.log, name="X"))])
+        features = np.column_stack([t, vec(apply(X, np.log, name="X"))])
         scale = features.std(axis=0)
         features = features / np.where(scale > 0, scale, 1.0)
         labels = KMeans(n_clusters=n_states, n_init=1, random_state=random_state).fit_predict(
@@ -615,11 +617,11 @@ def _tangent_step(
     largest term (every time has a component with :math:`h_k \\geq 1/K`).
     """
     ti, ki = np.nonzero(h > _H_MIN)
-    P = _congruence(inv_roots[ki], Q[ti])
-    towards, sqrt_p = _apply_many(P, (_neg_xlogx, np.sqrt), positive=False)
-    slope = _congruence(sqrt_p, slopes[ki])
+    P = congruence(inv_roots[ki], Q[ti])
+    towards, sqrt_p = apply_many(P, (_neg_xlogx, np.sqrt), positive=False)
+    slope = congruence(sqrt_p, slopes[ki])
     inner = towards + c[ti, ki][:, None, None] * slope
-    terms = h[ti, ki][:, None, None] * _congruence(roots[ki], inner)
+    terms = h[ti, ki][:, None, None] * congruence(roots[ki], inner)
     starts = np.flatnonzero(np.r_[True, ti[1:] != ti[:-1]])
     return np.add.reduceat(terms, starts, axis=0)
 
@@ -695,8 +697,8 @@ def gmr(
     m = params.means_X.shape[-1]
     h = time_responsibilities(t, params)
     c = t[:, None] - params.means_t
-    slopes = _mat(params.covariances[:, 1:, 0] / params.covariances[:, :1, 0], m)
-    roots, inv_roots = _sqrt_invsqrt(params.means_X, "means_X")
+    slopes = mat(params.covariances[:, 1:, 0] / params.covariances[:, :1, 0], m)
+    roots, inv_roots = sqrt_invsqrt(params.means_X, "means_X")
     Q = params.means_X[np.argmax(h, axis=1)].copy()
     n_iter = np.zeros(t.size, dtype=np.intp)
     active = np.arange(t.size)
@@ -705,9 +707,9 @@ def gmr(
             break
         Qa = Q[active]
         delta = _tangent_step(Qa, h[active], c[active], roots, inv_roots, slopes)
-        root_q, inv_root_q = _apply_many(Qa, (np.sqrt, _inv_sqrt), positive=False)
-        step = _congruence(inv_root_q, delta)
-        Q[active] = _congruence(root_q, _apply_many(step, (np.exp,), positive=False)[0])
+        root_q, inv_root_q = apply_many(Qa, (np.sqrt, inv_sqrt), positive=False)
+        step = congruence(inv_root_q, delta)
+        Q[active] = congruence(root_q, apply_many(step, (np.exp,), positive=False)[0])
         n_iter[active] += 1
         active = active[np.sqrt(np.sum(step * step, axis=(-2, -1))) >= tol]
     if active.size:
@@ -735,15 +737,15 @@ def _conditional_cov(
 ) -> NDArray[np.float64]:
     """Conditional covariance in whitened coordinates at ``Q`` (see :func:`gmr`)."""
     cov = params.covariances
-    root_q, inv_root_q = _sqrt_invsqrt(Q, "estimate")
-    P = _congruence(inv_roots, Q[:, None])
-    sqrt_p, log_p = _apply_many(P, (np.sqrt, np.log), positive=False)
+    root_q, inv_root_q = sqrt_invsqrt(Q, "estimate")
+    P = congruence(inv_roots, Q[:, None])
+    sqrt_p, log_p = apply_many(P, (np.sqrt, np.log), positive=False)
     R = inv_root_q[:, None] @ roots @ sqrt_p
     L = congruence_matrix(R)
     m = Q.shape[-1]
     slope = cov[:, 1:, 0] / cov[:, :1, 0]
-    inner = -log_p + c[..., None, None] * _mat(slope, m)
-    u = _vec(_congruence(R, inner))
+    inner = -log_p + c[..., None, None] * mat(slope, m)
+    u = vec(congruence(R, inner))
     mean_u = np.einsum("tk,tki->ti", h, u)
     schur = cov[:, 1:, 1:] - np.einsum("ki,kj->kij", slope, cov[:, 0, 1:])
     within = np.einsum("tkij,kjl,tkml->tkim", L, schur, L)

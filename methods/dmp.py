@@ -40,14 +40,8 @@ from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, positive_float, real_array
 from spd_envs.demonstration import check_times
-from spd_envs.manifold import (
-    _geodesic_at,
-    _geodesic_factors,
-    _sqrt_invsqrt,
-    check_spd,
-    congruence_matrix,
-    frechet_mean,
-)
+from spd_envs.geometry.kernels import geodesic_at, geodesic_factors, sqrt_invsqrt
+from spd_envs.manifold import check_spd, congruence_matrix, frechet_mean
 
 __all__ = ["SPDDMP"]
 
@@ -221,7 +215,7 @@ class SPDDMP(Policy):
         else:
             base = frechet_mean(np.stack([x[0] for _, x in samples]))
             goal = frechet_mean(np.stack([x[-1] for _, x in samples]))
-        root, inv_root = _sqrt_invsqrt(base, "base")
+        root, inv_root = sqrt_invsqrt(base, "base")
         centers, widths = _basis(n_basis, alpha_x)
         features, targets = [], []
         for t, x in samples:
@@ -316,7 +310,7 @@ class SPDDMP(Policy):
         t = check_times(real_array(self.t_, "t_"), "t_")
         tau = positive_float(self.tau_, "tau_")
         if derived is None:
-            root, inv_root = _sqrt_invsqrt(base, "base_")
+            root, inv_root = sqrt_invsqrt(base, "base_")
             coords = None if self.whiten else congruence_matrix(root)
         else:
             root, inv_root, coords = derived
@@ -400,11 +394,11 @@ class SPDDMP(Policy):
             if k < s.size:
                 new = nx.to_frame(switch[1], md.inv_root)
                 g, new = np.broadcast_arrays(g, new)
-                factors = _geodesic_factors(g, new, "goal")
+                factors = geodesic_factors(g, new, "goal")
                 u = nx.goal_filter_fractions(alpha_g * s[k:-1])
                 goals = np.empty((s.size,) + batch + g.shape[-2:])
                 goals[: k + 1] = g
-                goals[k + 1 :] = _geodesic_at(factors, u.reshape((-1,) + (1,) * len(batch)))
+                goals[k + 1 :] = geodesic_at(factors, u.reshape((-1,) + (1,) * len(batch)))
         y0 = nx.to_frame(start_x, md.inv_root)
         try:
             y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
@@ -496,7 +490,7 @@ class SPDDMP(Policy):
             raise nx._diverged() from None
         if state["factors"] is not None:
             state["remaining"] *= 1.0 - alpha_g * s
-            state["g"] = _geodesic_at(state["factors"], 1.0 - state["remaining"])
+            state["g"] = geodesic_at(state["factors"], 1.0 - state["remaining"])
         state["k"] += 1
         return out
 
@@ -512,7 +506,7 @@ class SPDDMP(Policy):
         state = self._state("set_goal")
         md = state["model"]
         new = nx.to_frame(check_matrix(goal, "goal", md.m, batch=False), md.inv_root)
-        state["factors"] = _geodesic_factors(state["g"], new, "goal")
+        state["factors"] = geodesic_factors(state["g"], new, "goal")
         state["remaining"] = 1.0
 
     def set_state(self, X: ArrayLike) -> None:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from methods._coordinate_dmp import CoordinateDMP
 from methods.registry import register
-from spd_envs.manifold import _apply, _mat, _vec
+from spd_envs.geometry.kernels import apply, mat, vec
 
 __all__ = ["LogEuclideanDMP"]
 
@@ -40,11 +40,11 @@ class LogEuclideanDMP(CoordinateDMP):
 
     @staticmethod
     def _encode(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _vec(_apply(x, np.log, name="X"))
+        return vec(apply(x, np.log, name="X"))
 
     @staticmethod
     def _decode(y: NDArray[np.float64], m: int) -> NDArray[np.float64]:
-        return _apply(_mat(y, m), np.exp, positive=False)
+        return apply(mat(y, m), np.exp, positive=False)
 
 
 register("log-euclidean-dmp", LogEuclideanDMP, label="Log-Euclidean DMP")

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
 from methods.dmp import SPDDMP
-from spd_envs import _spd2
+from spd_envs.geometry import spd2
 from spd_envs.manifold import congruence_matrix
 from spd_envs.vector_env import MassSpringDamperVectorEnv
 
@@ -212,12 +212,12 @@ class DMPParameters:
         forcing term per member of the population."""
         k = forcing.shape[0]
         alpha_z, beta_z = self._gains
-        f = np.swapaxes(forcing @ _spd2.MANDEL_TO_PAULI.T, 0, 1)  # (T-1, K, 3)
-        y0 = np.broadcast_to(_spd2.pauli(self._y0), (k, 3))
-        goals = np.broadcast_to(_spd2.pauli(self._goal), (1, k, 3))
+        f = np.swapaxes(forcing @ spd2.MANDEL_TO_PAULI.T, 0, 1)  # (T-1, K, 3)
+        y0 = np.broadcast_to(spd2.pauli(self._y0), (k, 3))
+        goals = np.broadcast_to(spd2.pauli(self._goal), (1, k, 3))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y, _ = nx._rollout2_batched(y0, goals, f, self._s, alpha_z, beta_z, np.zeros((k, 3)))
-        states = _spd2.from_pauli(y)
+        states = spd2.from_pauli(y)
         if not np.all(np.isfinite(states)):
             raise ValueError(
                 "a perturbed DMP diverged (its profile is no longer finite SPD); "

@@ -34,15 +34,12 @@ from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, positive_float, positive_int
 from spd_envs.demonstration import check_times
-from spd_envs.manifold import (
-    _apply,
-    _congruence,
-    _mat,
-    _sqrt_invsqrt,
-    _vec,
-    check_spd,
-    frechet_mean,
+from spd_envs.geometry.kernels import (
+    sqrt_invsqrt,
+    whitened_exp,
+    whitened_log,
 )
+from spd_envs.manifold import check_spd, frechet_mean
 
 __all__ = ["SDSRM"]
 
@@ -285,13 +282,13 @@ class SDSRM(Policy):
         else:
             start = frechet_mean(np.stack([d.X[0] for d in items]))
             goal = frechet_mean(np.stack([d.X[-1] for d in items]))
-        root, inv_root = _sqrt_invsqrt(goal, "goal")
+        root, inv_root = sqrt_invsqrt(goal, "goal")
         durations = [d.t[-1] - d.t[0] for d in items]
         gain = _DEFAULT_DECAY / float(np.mean(durations)) if self.gain is None else float(self.gain)
         base, target = [], []
         for demo in items:
             idx = self._pair_indices(demo.n_samples)
-            y = _tangent(demo.X[idx], inv_root)
+            y = whitened_log(inv_root, demo.X[idx])
             decay = np.exp(-gain * (demo.t[idx] - demo.t[0]))
             base.append(decay[:, None] * y[0])
             target.append(y)
@@ -380,7 +377,7 @@ class SDSRM(Policy):
         )
         n = self.means_.shape[1] // 2
         self._offset = nx.conditional(np.zeros((1, n)), self._forward)[0][0]
-        self._roots = _sqrt_invsqrt(self.goal_, "goal_")
+        self._roots = sqrt_invsqrt(self.goal_, "goal_")
         self._online: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ the map
@@ -469,7 +466,7 @@ class SDSRM(Policy):
         """
         self._check_fitted()
         _, inv_root = self._goal_roots(goal, "goal")
-        y = _tangent(self._spd(X, "X")[None], inv_root)[0]
+        y = whitened_log(inv_root, self._spd(X, "X")[None])[0]
         s, r = self._base_state(y)
         _, jac = self.diffeomorphism(s, jacobian=True)
         return -self.gain_ * (jac @ s + self.remainder_decay * r)
@@ -484,7 +481,7 @@ class SDSRM(Policy):
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         if goal is None:
             return self._roots
-        return _sqrt_invsqrt(self._spd(goal, name), name)
+        return sqrt_invsqrt(self._spd(goal, name), name)
 
     def _flow(
         self, s0: NDArray[np.float64], r0: NDArray[np.float64], elapsed: NDArray[np.float64]
@@ -547,14 +544,14 @@ class SDSRM(Policy):
         switch: tuple[float, NDArray[np.float64]] | None,
     ) -> NDArray[np.float64]:
         k = grid.size if switch is None else int(np.searchsorted(grid, switch[0], side="left"))
-        s0, r0 = self._base_state(_tangent(x0[None], inv_root)[0])
-        first = _to_spd(self._flow(s0, r0, grid[:k] - grid[0]), root)
+        s0, r0 = self._base_state(whitened_log(inv_root, x0[None])[0])
+        first = whitened_exp(root, self._flow(s0, r0, grid[:k] - grid[0]))
         if k == grid.size:
             return first
-        xk = _to_spd(self._flow(s0, r0, grid[k : k + 1] - grid[0]), root)[0]
-        root, inv_root = _sqrt_invsqrt(switch[1], "goal_switch[1] (new_goal)")  # type: ignore[index]
-        sk, rk = self._base_state(_tangent(xk[None], inv_root)[0])
-        second = _to_spd(self._flow(sk, rk, grid[k:] - grid[k]), root)
+        xk = whitened_exp(root, self._flow(s0, r0, grid[k : k + 1] - grid[0]))[0]
+        root, inv_root = sqrt_invsqrt(switch[1], "goal_switch[1] (new_goal)")  # type: ignore[index]
+        sk, rk = self._base_state(whitened_log(inv_root, xk[None])[0])
+        second = whitened_exp(root, self._flow(sk, rk, grid[k:] - grid[k]))
         return np.concatenate([first, second])
 
     def _parse_switch(self, goal_switch: Any) -> tuple[float, NDArray[np.float64]]:
@@ -581,7 +578,7 @@ class SDSRM(Policy):
         dt = positive_float(dt, "dt")
         root, inv_root = self._goal_roots(goal, "goal")
         x0 = self.start_ if start is None else self._spd(start, "start")
-        s, r = self._base_state(_tangent(x0[None], inv_root)[0])
+        s, r = self._base_state(whitened_log(inv_root, x0[None])[0])
         self._online = {
             "factor": math.exp(-self.gain_ * dt),
             "remainder_factor": math.exp(-self.remainder_decay * self.gain_ * dt),
@@ -598,7 +595,7 @@ class SDSRM(Policy):
 
     def _current(self, state: dict[str, Any]) -> NDArray[np.float64]:
         y = self._phi(state["s"][None])[0] + state["r"]
-        return _to_spd(y[None], state["roots"][0])[0]
+        return whitened_exp(state["roots"][0], y[None])[0]
 
     def act(self, observation: ArrayLike | None = None) -> NDArray[np.float64]:
         """Return the matrix of the current control period and step on.
@@ -619,26 +616,15 @@ class SDSRM(Policy):
         so the rollout goes on from ``X`` to the goal.
         """
         state = self._state("set_state")
-        y = _tangent(self._spd(X, "X")[None], state["roots"][1])[0]
+        y = whitened_log(state["roots"][1], self._spd(X, "X")[None])[0]
         state["s"], state["r"] = self._base_state(y)
 
     def set_goal(self, goal: ArrayLike) -> None:
         """Move the attractor of the online rollout to ``goal`` (class Notes)."""
         state = self._state("set_goal")
         current = self._current(state)
-        state["roots"] = _sqrt_invsqrt(self._spd(goal, "goal"), "goal")
-        state["s"], state["r"] = self._base_state(_tangent(current[None], state["roots"][1])[0])
-
-
-def _tangent(X: NDArray[np.float64], inv_root: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Whitened Mandel coordinates at the goal, :math:`vec(\\mathrm{logm}(G^{-1/2} X G^{-1/2}))`."""
-    return _vec(_apply(_congruence(inv_root, X), np.log, name="X"))
-
-
-def _to_spd(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Inverse of :func:`_tangent`: :math:`G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2}`."""
-    m = root.shape[-1]
-    return _congruence(root, _apply(_mat(y, m), np.exp, positive=False))
+        state["roots"] = sqrt_invsqrt(self._spd(goal, "goal"), "goal")
+        state["s"], state["r"] = self._base_state(whitened_log(state["roots"][1], current[None])[0])
 
 
 def _label(params: dict[str, Any]) -> str:

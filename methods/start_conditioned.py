@@ -33,11 +33,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from methods.base import Policy, as_demonstrations
 from methods.registry import register
-from methods.sds_rm import _tangent, _to_spd
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
-from spd_envs.manifold import _sqrt_invsqrt, check_spd, frechet_mean
+from spd_envs.geometry.kernels import sqrt_invsqrt, whitened_exp, whitened_log
+from spd_envs.manifold import check_spd, frechet_mean
 
 __all__ = ["PhaseCurves", "StartConditionedMean", "check_curves", "check_n_phase",
            "phase_curves", "refuse_starts_at_goal"]
@@ -167,7 +167,7 @@ class StartConditionedMean(Policy):
 
     def _derive(self) -> None:
         self._m = self.goal_.shape[-1]
-        self._roots = _sqrt_invsqrt(self.goal_, "goal_")
+        self._roots = sqrt_invsqrt(self.goal_, "goal_")
         self._online: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ reproduction
@@ -225,10 +225,10 @@ class StartConditionedMean(Policy):
         x0 = self.start_ if start is None else self._spd(start, "start")
         root, inv_root = self._goal_roots(goal)
         u = np.minimum((grid - grid[0]) / self.duration_, 1.0)
-        return _to_spd(self._curve(_tangent(x0[None], inv_root)[0], u), root)
+        return whitened_exp(root, self._curve(whitened_log(inv_root, x0[None])[0], u))
 
     def _goal_roots(self, goal: ArrayLike | None) -> tuple[NDArray, NDArray]:
-        return self._roots if goal is None else _sqrt_invsqrt(self._spd(goal, "goal"), "goal")
+        return self._roots if goal is None else sqrt_invsqrt(self._spd(goal, "goal"), "goal")
 
     # ------------------------------------------------------------------ online
 
@@ -241,7 +241,7 @@ class StartConditionedMean(Policy):
         root, inv_root = self._goal_roots(goal)
         x0 = self.start_ if start is None else self._spd(start, "start")
         self._online = {"dt": dt, "k": 0, "root": root,
-                        "y0": _tangent(x0[None], inv_root)[0]}
+                        "y0": whitened_log(inv_root, x0[None])[0]}
 
     def act(self, observation: ArrayLike | None = None) -> NDArray[np.float64]:
         """The matrix of the current control period; ``observation`` is ignored."""
@@ -251,7 +251,7 @@ class StartConditionedMean(Policy):
             raise RuntimeError("call reset(dt=...) before act")
         u = np.array([min(state["k"] * state["dt"] / self.duration_, 1.0)])
         state["k"] += 1
-        return _to_spd(self._curve(state["y0"], u), state["root"])[0]
+        return whitened_exp(state["root"], self._curve(state["y0"], u))[0]
 
 
 class PhaseCurves(NamedTuple):
@@ -291,12 +291,12 @@ def phase_curves(
     items = as_demonstrations(demos, min_samples=2)
     goal = frechet_mean(np.stack([d.X[-1] for d in items]))
     start = frechet_mean(np.stack([d.X[0] for d in items]))
-    _, inv_root = _sqrt_invsqrt(goal, "goal")
+    _, inv_root = sqrt_invsqrt(goal, "goal")
     phase = np.linspace(0.0, 1.0, items[0].n_samples if n_phase is None else int(n_phase))
     curves = []
     for d in items:
         u = (d.t - d.t[0]) / (d.t[-1] - d.t[0])
-        y = _tangent(d.X, inv_root)
+        y = whitened_log(inv_root, d.X)
         curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
     return PhaseCurves(np.stack(curves), phase, goal, start,
                        float(np.mean([d.t[-1] - d.t[0] for d in items])), np.array(items[0].t))

@@ -133,34 +133,54 @@ def positive_int(
     return int(value)
 
 
-def real_array(value: Any, name: str, *, remedy: str | None = None) -> NDArray[np.float64]:
-    """``value`` as a finite float64 array, refusing bool, complex, str and objects.
+def real_array(
+    value: Any,
+    name: str,
+    *,
+    finite: bool = True,
+    copy: bool = True,
+    remedy: str | None = None,
+) -> NDArray[np.float64]:
+    """``value`` as a float64 array, refusing bool, complex, str and objects.
+
+    The one array check of the package: the SPD geometry calls it with
+    ``copy=False`` (inner loops) and ``finite=False`` where it reports a
+    non-finite entry itself (with the index of the matrix) or, as
+    :func:`spd_envs.manifold.is_spd`, answers ``False`` for it.
 
     Parameters
     ----------
     value : array_like
     name : str
+    finite : bool
+        Refuse NaN and inf.
+    copy : bool
+        Return a new array (never a view of ``value``); with False, a float64
+        ndarray is returned as it is.
     remedy : str, optional
 
     Returns
     -------
     ndarray of float64
-        A new array (never a view of ``value``).
     """
     tail = f"; {remedy}" if remedy else ""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be an array of real numbers; found a ragged or unconvertible "
-            f"{type(value).__name__}{tail}"
-        ) from None
-    if arr.dtype.kind not in "iuf":
-        kinds = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
-        found = kinds.get(arr.dtype.kind, f"dtype {arr.dtype}")
-        raise ValueError(f"{name} must be an array of real numbers; found {found}{tail}")
-    out = np.array(arr, dtype=np.float64)
-    if not np.all(np.isfinite(out)):
+    if type(value) is np.ndarray and value.dtype.kind in "iuf":
+        arr = value
+    else:
+        try:
+            arr = np.asarray(value)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{name} must be an array of real numbers; found a ragged or unconvertible "
+                f"{type(value).__name__}{tail}"
+            ) from None
+        if arr.dtype.kind not in "iuf":
+            kinds = {"b": "booleans", "c": "complex numbers (pass x.real if the imaginary "
+                     "part is zero)", "U": "strings", "S": "bytes"}
+            found = kinds.get(arr.dtype.kind, f"dtype {arr.dtype}")
+            raise ValueError(f"{name} must be an array of real numbers; found {found}{tail}")
+    out = np.array(arr, dtype=np.float64) if copy else arr.astype(np.float64, copy=False)
+    if finite and not np.all(np.isfinite(out)):
         bad = int(np.size(out) - np.count_nonzero(np.isfinite(out)))
         raise ValueError(
             f"{name} must be finite; found {bad} NaN or inf entr{'y' if bad == 1 else 'ies'}"

@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.manifold import _real_array, check_spd
+from spd_envs._validation import real_array
+from spd_envs.manifold import check_spd
 
 __all__ = ["Demonstration", "check_times"]
 
@@ -27,7 +28,7 @@ def check_times(t: ArrayLike, name: str = "t") -> NDArray[np.float64]:
         Naming ``name`` and the first offending sample.
     """
     try:
-        arr = _real_array(t, name)
+        arr = real_array(t, name, finite=False, copy=False)
     except ValueError as exc:
         if "must be real;" in str(exc):
             raise
@@ -51,7 +52,7 @@ def _optional_series(
 ) -> NDArray[np.float64] | None:
     if value is None:
         return None
-    arr = _real_array(value, name)
+    arr = real_array(value, name, finite=False, copy=False)
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[0] != n_samples:
@@ -95,7 +96,7 @@ class Demonstration:
 
     def __post_init__(self) -> None:
         t = check_times(self.t, "t")
-        X = _real_array(self.X, "X")
+        X = real_array(self.X, "X", finite=False, copy=False)
         if X.ndim != 3:
             raise ValueError(f"X must have shape (T, m, m); found shape {X.shape}")
         if X.shape[0] != t.size:

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.manifold import _apply, _congruence, _sqrt_invsqrt
+from spd_envs.geometry.kernels import apply, congruence, sqrt_invsqrt
 from spd_envs.mass_spring_damper import MassSpringDamperEnv
 
 __all__ = ["EnergyTank"]
@@ -148,8 +148,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self, previous: NDArray[np.float64], new: NDArray[np.float64], e: NDArray[np.float64]
     ) -> tuple[float, NDArray[np.float64]]:
         """Largest ``s`` whose geodesic point injects at most the tank level."""
-        root, inv_root = _sqrt_invsqrt(previous, "stiffness")
-        mu, vec = np.linalg.eigh(_congruence(inv_root, new))
+        root, inv_root = sqrt_invsqrt(previous, "stiffness")
+        mu, vec = np.linalg.eigh(congruence(inv_root, new))
         coef = (vec.T @ (root @ e)) ** 2
         base_energy = 0.5 * float(coef.sum())
         log_mu = np.log(mu)
@@ -165,11 +165,11 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
             else:
                 hi = mid
         space = self.env.unwrapped.action_space
-        whitened = _congruence(inv_root, new)
+        whitened = congruence(inv_root, new)
         # round-off of the matrix power must neither overdraw nor leave the bounds:
         # step back along the geodesic until it does neither
         for _ in range(20):
-            point = _congruence(root, _apply(whitened, lambda w, s=lo: w**s))
+            point = congruence(root, apply(whitened, lambda w, s=lo: w**s))
             point = 0.5 * (point + point.T)
             if 0.5 * float(e @ (point - previous) @ e) <= self.level and space.contains(point):
                 return lo, point

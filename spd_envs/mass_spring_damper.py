@@ -15,11 +15,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs._spd2 import function_scalar
 from spd_envs._validation import positive_float, real_array
 from spd_envs.demonstration import Demonstration
 from spd_envs.forces import ForceLike, make_force
-from spd_envs.manifold import _apply, _mandel_indices, _real_array, check_spd
+from spd_envs.geometry.kernels import apply, mandel_indices
+from spd_envs.geometry.spd2 import function_scalar
+from spd_envs.manifold import check_spd
 from spd_envs.spaces import SPDSpace
 
 __all__ = [
@@ -226,7 +227,7 @@ def msd_step(
     m = k.shape[0]
     vectors = []
     for name, value in (("displacement", displacement), ("velocity", velocity), ("force", force)):
-        arr = _real_array(value, name)
+        arr = real_array(value, name, finite=False, copy=False)
         if arr.shape != (m,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be a finite ({m},) array; found {value!r}")
         vectors.append(arr)
@@ -321,7 +322,7 @@ def _parse_damping(
         return None, None
     if np.isscalar(damping):
         return _non_negative(damping, "damping"), None
-    d = _real_array(damping, "damping")
+    d = real_array(damping, "damping", finite=False, copy=False)
     if d.shape != (m, m) or not np.all(np.isfinite(d)):
         raise ValueError(
             f"damping must be None (tied to the stiffness), a number >= 0 or a finite "
@@ -523,7 +524,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         if rest_position is None:
             self.rest_position = np.zeros(m)
         else:
-            self.rest_position = np.array(_real_array(rest_position, "rest_position"))
+            self.rest_position = real_array(rest_position, "rest_position", finite=False)
             if self.rest_position.shape != (m,) or not np.all(np.isfinite(self.rest_position)):
                 raise ValueError(
                     f"rest_position must be a finite ({m},) array; found {rest_position!r}"
@@ -537,7 +538,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 raise ValueError(
                     f"reference must have shape (T, {m}, {m}); found shape {ref.shape}"
                 )
-            self._reference_log = _apply(ref, np.log)
+            self._reference_log = apply(ref, np.log)
         if horizon is None:
             horizon = DEFAULT_HORIZON if reference is None else self._reference_log.shape[0]
         self.horizon = _check_horizon(horizon, m)
@@ -680,7 +681,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         """Log-Euclidean distance :math:`\\|\\log K - \\log K^{ref}_k\\|_F` of the action.
 
         From the action's eigendecomposition: the closed form of
-        :mod:`spd_envs._spd2` on floats for 2x2 (a step costs tens of
+        :mod:`spd_envs.geometry.spd2` on floats for 2x2 (a step costs tens of
         microseconds, numpy calls several each), ``V log(W) V^T`` otherwise.
         """
         if self.dim == 2:
@@ -729,7 +730,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._initial_eig = self.action_space.eig_lists(self.initial_stiffness)
         self._previous = self._initial_eig
         self._n_previous = m * (m + 1) // 2 if self._costs_on else 0
-        self._mandel = _mandel_indices(m)
+        self._mandel = mandel_indices(m)
 
     def _previous_mandel(self) -> list[float]:
         """Mandel vector of the stiffness held over the last step (``initial_stiffness``

@@ -18,9 +18,10 @@ from gymnasium import spaces
 from gymnasium.spaces import utils as space_utils
 from numpy.typing import NDArray
 
-from spd_envs._spd2 import eigh_scalar
-from spd_envs._validation import positive_float, positive_int
-from spd_envs.manifold import SYMMETRY_RTOL, _mandel_indices, _real_array
+from spd_envs._validation import positive_float, positive_int, real_array
+from spd_envs.geometry.kernels import mandel_indices
+from spd_envs.geometry.spd2 import eigh_scalar
+from spd_envs.manifold import SYMMETRY_RTOL
 
 __all__ = ["SPDSpace"]
 
@@ -149,7 +150,7 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
             "(wrap the environment in spd_envs.wrappers.ProjectAction to project "
             "actions onto the space, or use spd_envs.wrappers.TangentAction)"
         )
-        arr = _real_array(x, name)
+        arr = real_array(x, name, finite=False, copy=False)
         if arr.shape != (m, m):
             raise ValueError(
                 f"{name} must be a ({m}, {m}) stiffness matrix; found shape {arr.shape}"
@@ -183,7 +184,7 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
         """:meth:`eig` as plain lists: ascending eigenvalues, eigenvectors as rows.
 
         The environment's fast path: checks on plain floats, and the closed
-        form :func:`spd_envs._spd2.eigh_scalar` for ``m = 2``, and the
+        form :func:`spd_envs.geometry.spd2.eigh_scalar` for ``m = 2``, and the
         detailed errors of :meth:`eig` for any invalid input.
         """
         m = self.m
@@ -258,7 +259,7 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
             On a wrong shape or non-finite entries (nothing to project).
         """
         m = self.m
-        arr = _real_array(x, name)
+        arr = real_array(x, name, finite=False, copy=False)
         if arr.shape != (m, m):
             raise ValueError(f"{name} must have shape ({m}, {m}); found shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -296,14 +297,14 @@ def _flatdim_spd(space: SPDSpace) -> int:
 
 @space_utils.flatten.register(SPDSpace)
 def _flatten_spd(space: SPDSpace, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    row, col, weight = _mandel_indices(space.m)
-    return _real_array(x, "x")[row, col] * weight
+    row, col, weight = mandel_indices(space.m)
+    return real_array(x, "x", finite=False, copy=False)[row, col] * weight
 
 
 @space_utils.unflatten.register(SPDSpace)
 def _unflatten_spd(space: SPDSpace, x: NDArray[Any]) -> NDArray[np.float64]:
-    row, col, weight = _mandel_indices(space.m)
-    flat = _real_array(x, "x")
+    row, col, weight = mandel_indices(space.m)
+    flat = real_array(x, "x", finite=False, copy=False)
     if flat.shape != (space.n,):
         raise ValueError(
             f"x must be a Mandel vector of shape ({space.n},) for {space!r}; found {flat.shape}"
@@ -316,7 +317,7 @@ def _unflatten_spd(space: SPDSpace, x: NDArray[Any]) -> NDArray[np.float64]:
 
 @space_utils.flatten_space.register(SPDSpace)
 def _flatten_space_spd(space: SPDSpace) -> spaces.Box:
-    row, col, _ = _mandel_indices(space.m)
+    row, col, _ = mandel_indices(space.m)
     off = (space.max_eig - space.min_eig) / math.sqrt(2.0)
     low = np.where(row == col, space.min_eig, -off)
     high = np.where(row == col, space.max_eig, off)

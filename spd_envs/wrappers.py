@@ -20,8 +20,10 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs._spd2 import congruence_scalar, expm_scalar
-from spd_envs.manifold import _apply, _congruence, _mandel_indices, _real_array, check_spd
+from spd_envs._validation import real_array
+from spd_envs.geometry.kernels import apply, congruence, mandel_indices
+from spd_envs.geometry.spd2 import congruence_scalar, expm_scalar
+from spd_envs.manifold import check_spd
 from spd_envs.spaces import SPDSpace
 
 __all__ = ["TangentAction", "ProjectAction", "SpectralAction", "safe_tangent_scale"]
@@ -143,11 +145,11 @@ class TangentAction(
             )
         self.scale = float(scale)
         self._root, self._inv_root = (
-            _apply(self.base, np.sqrt),
-            _apply(self.base, lambda w: 1.0 / np.sqrt(w)),
+            apply(self.base, np.sqrt),
+            apply(self.base, lambda w: 1.0 / np.sqrt(w)),
         )
         self._root_rows = self._root.tolist()
-        self._row, self._col, self._weight = _mandel_indices(m)
+        self._row, self._col, self._weight = mandel_indices(m)
         self._m = m
         self.action_space = spaces.Box(-1.0, 1.0, (spd.n,), dtype=np.float64)
 
@@ -159,7 +161,7 @@ class TangentAction(
         ValueError
             If ``a`` has the wrong shape, is not finite or leaves ``[-1, 1]``.
         """
-        a = _real_array(action, "action")
+        a = real_array(action, "action", finite=False, copy=False)
         n = self.action_space.shape[0]
         if a.shape != (n,):
             raise ValueError(f"action must have shape ({n},); found shape {a.shape}")
@@ -182,10 +184,10 @@ class TangentAction(
         scaled = self.scale * a / self._weight
         w[self._row, self._col] = scaled
         w[self._col, self._row] = scaled
-        return _congruence(self._root, _apply(w, np.exp, positive=False))
+        return congruence(self._root, apply(w, np.exp, positive=False))
 
     def _action2(self, values: list[float]) -> NDArray[np.float64]:
-        """The 2x2 closed form of :meth:`action` on floats (:mod:`spd_envs._spd2`)."""
+        """The 2x2 closed form of :meth:`action` on floats (:mod:`spd_envs.geometry.spd2`)."""
         s = self.scale
         e11, e12, e22 = expm_scalar(s * values[0], s * values[2] / math.sqrt(2.0), s * values[1])
         (p, q), (_, t) = self._root_rows
@@ -200,7 +202,7 @@ class TangentAction(
         k = check_spd(action, "action")
         if k.shape != (self._m, self._m):
             raise ValueError(f"action must have shape ({self._m}, {self._m}); found {k.shape}")
-        log_w = _apply(_congruence(self._inv_root, k), np.log)
+        log_w = apply(congruence(self._inv_root, k), np.log)
         return log_w[self._row, self._col] * self._weight / self.scale
 
 
@@ -224,7 +226,8 @@ class ProjectAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: ArrayLike) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Step with the projected action; report the projection distance in ``info``."""
         projected = self._spd.project(action)
-        distance = float(np.linalg.norm(_real_array(action, "action") - projected))
+        action = real_array(action, "action", finite=False, copy=False)
+        distance = float(np.linalg.norm(action - projected))
         obs, reward, terminated, truncated, info = self.env.step(projected)
         info = dict(info)
         info["action_projection"] = distance
@@ -278,7 +281,7 @@ class SpectralAction(
         self._spd = spd
         self._centre = 0.5 * (math.log(spd.min_eig) + math.log(spd.max_eig))
         self._radius = 0.5 * (math.log(spd.max_eig) - math.log(spd.min_eig))
-        row, col, _ = _mandel_indices(m)
+        row, col, _ = mandel_indices(m)
         self._upper = (row[m:], col[m:])
         self.action_space = spaces.Box(-1.0, 1.0, (spd.n,), dtype=np.dtype(dtype).type)
 

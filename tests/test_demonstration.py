@@ -64,9 +64,9 @@ def test_check_times_names_the_argument(t, match):
 def test_complex_samples_and_times_are_refused():
     t = np.linspace(0.0, 1.0, 3)
     x = random_spd(2, 3, rng=0)
-    with pytest.raises(ValueError, match="X must be real"):
+    with pytest.raises(ValueError, match="X must be an array of real numbers"):
         Demonstration(t, x + 0j)
-    with pytest.raises(ValueError, match="t must be real"):
+    with pytest.raises(ValueError, match="t must be an array of real numbers"):
         Demonstration(t + 0j, x)
-    with pytest.raises(ValueError, match="positions must be real"):
+    with pytest.raises(ValueError, match="positions must be an array of real numbers"):
         Demonstration(t, x, positions=np.zeros((3, 2)) + 1j)

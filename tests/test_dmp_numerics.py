@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from methods import _dmp_numerics as nx
-from spd_envs import _spd2
 from spd_envs import manifold as mf
 from spd_envs.demos import rotating_stiffness
+from spd_envs.geometry import kernels, spd2
 
 SIZES = [2, 3, 6]
 
@@ -256,7 +256,7 @@ def test_goal_filter_fractions_follow_the_exp_map_recursion(m):
     for cl in c:
         current = mf.exp_map(current, cl * mf.log_map(current, g_new))
         expected.append(current)
-    got = mf._geodesic_at(mf._geodesic_factors(g, g_new), nx.goal_filter_fractions(c))
+    got = kernels.geodesic_at(kernels.geodesic_factors(g, g_new), nx.goal_filter_fractions(c))
     np.testing.assert_allclose(got, np.array(expected), rtol=1e-9, atol=1e-10)
 
 
@@ -363,8 +363,8 @@ def test_scalar_and_vectorized_kernels_agree_on_random_input(seed, m, cond, s):
 def test_batched_2x2_kernel_equals_the_scalar_kernel():
     """The array form of the 2x2 step gives each rollout of the scalar form."""
     rng = np.random.default_rng(12)
-    y0 = _spd2.pauli(mf.random_spd(2, 4, rng=rng, cond=3.0))
-    goals = _spd2.pauli(mf.random_spd(2, (30, 4), rng=rng, cond=3.0))
+    y0 = spd2.pauli(mf.random_spd(2, 4, rng=rng, cond=3.0))
+    goals = spd2.pauli(mf.random_spd(2, (30, 4), rng=rng, cond=3.0))
     forcing = rng.standard_normal((30, 3))
     z0 = rng.standard_normal((4, 3))
     s = np.full(30, 0.01)

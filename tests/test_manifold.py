@@ -794,7 +794,7 @@ COMPLEX_CALLS = [
 
 @pytest.mark.parametrize("call", COMPLEX_CALLS)
 def test_complex_input_is_refused_not_cut_to_its_real_part(call):
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         call(COMPLEX)
 
 

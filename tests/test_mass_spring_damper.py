@@ -363,11 +363,11 @@ def test_stiffness_property():
 def test_complex_actions_and_options_are_refused():
     env = MassSpringDamperEnv()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         env.step(np.array([[200.0, 1j], [-1j, 200.0]]))
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         env.step(200.0 * np.eye(2) + 0j)
     with pytest.raises(ValueError, match=r"options\['position'\] must be an array of real"):
         env.reset(options={"position": np.array([0.0, 1j])})
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         MassSpringDamperEnv(reference=np.stack([200.0 * np.eye(2) + 0j] * 400))

@@ -12,6 +12,7 @@ from sklearn.mixture import GaussianMixture
 
 from methods import _riemannian_gmm as g
 from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
+from spd_envs.geometry import kernels
 from spd_envs.manifold import (
     ConvergenceError,
     affine_invariant,
@@ -442,10 +443,11 @@ def test_three_by_three_profile():
 @pytest.mark.parametrize("m", [2, 3])
 def test_apply_many_matches_manifold_functions(m):
     x = random_spd(m, (4, 3), rng=np.random.default_rng(10), cond=50.0)
-    root, log = g._apply_many(x, (np.sqrt, np.log))
+    root, log = kernels.apply_many(x, (np.sqrt, np.log))
     np.testing.assert_allclose(root, sqrtm(x), rtol=1e-10)
     np.testing.assert_allclose(log, logm(x), atol=1e-12)
-    np.testing.assert_allclose(g._apply_many(np.eye(m)[None], (np.exp,))[0][0], np.e * np.eye(m))
+    (exp,) = kernels.apply_many(np.eye(m)[None], (np.exp,))
+    np.testing.assert_allclose(exp[0], np.e * np.eye(m))
 
 
 def test_empty_component_dropped_mid_em_with_safeguard():

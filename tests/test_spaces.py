@@ -202,9 +202,9 @@ def test_complex_matrices_are_not_in_the_space():
     z = np.array([[100.0, 1j], [-1j, 100.0]])
     assert not space.contains(z)
     assert not space.contains(100.0 * np.eye(2) + 0j)
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         space.check(z)
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         space.project(z)
 
 

@@ -199,5 +199,5 @@ def test_tangent_action_message_prints_the_value_with_all_its_digits():
     ],
 )
 def test_wrappers_refuse_complex_input(call):
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         call()

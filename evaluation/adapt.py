@@ -48,8 +48,8 @@ from evaluation.settings import Settings
 from methods.dmp import SPDDMP
 from methods.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
 from spd_envs import MassSpringDamperEnv
-from spd_envs.forces import ForceProfile, SmoothRandomForce
 from spd_envs.manifold import vec
+from spd_envs.mass_spring_damper.forces import ForceProfile, SmoothRandomForce
 from spd_envs.wrappers import SpectralAction
 
 __all__ = ["AdaptSettings", "DirectionalForce", "adapt", "force_aligned_stiffness", "LEARNERS"]

@@ -39,7 +39,7 @@ from methods import _dmp_numerics as nx
 from methods.dmp import SPDDMP
 from spd_envs.geometry import spd2
 from spd_envs.manifold import congruence_matrix
-from spd_envs.vector_env import MassSpringDamperVectorEnv
+from spd_envs.mass_spring_damper.vector_env import MassSpringDamperVectorEnv
 
 __all__ = [
     "DMPParameters",

@@ -1,4 +1,5 @@
-"""SPD geometry and a Gymnasium mass-spring-damper with SPD stiffness actions.
+"""SPD geometry (:mod:`spd_envs.geometry`, imported as :mod:`spd_envs.manifold`) and
+Gymnasium environments with SPD stiffness actions (:mod:`spd_envs.mass_spring_damper`).
 
 Importing the package registers ``spd_envs/MassSpringDamper-v0``::
 
@@ -10,13 +11,21 @@ Importing the package registers ``spd_envs/MassSpringDamper-v0``::
 or, without the import, ``gym.make("spd_envs:spd_envs/MassSpringDamper-v0")``.
 """
 
+import sys
+
 from gymnasium.envs.registration import register, registry
 
-from spd_envs import demos, forces, manifold, wrappers
+from spd_envs import manifold, wrappers
 from spd_envs._version import __version__
 from spd_envs.demonstration import Demonstration
-from spd_envs.mass_spring_damper import MassSpringDamperEnv
+from spd_envs.mass_spring_damper import MassSpringDamperEnv, demos, energy_tank, forces, vector_env
 from spd_envs.spaces import SPDSpace
+
+# The modules of the mass-spring-damper family under their old paths
+# (``from spd_envs.mass_spring_damper.forces import ...``): the same module objects, not copies.
+for _module in (demos, energy_tank, forces, vector_env):
+    sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module
+del _module
 
 __all__ = [
     "Demonstration",
@@ -35,5 +44,5 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="spd_envs.mass_spring_damper:MassSpringDamperEnv",
-        vector_entry_point="spd_envs.vector_env:MassSpringDamperVectorEnv",
+        vector_entry_point="spd_envs.mass_spring_damper:MassSpringDamperVectorEnv",
     )

@@ -81,7 +81,7 @@ def test_it_appears_in_spd_eval(installed, tmp_path, capsys):
 
 
 def test_save_and_load_find_it(installed, tmp_path):
-    from spd_envs.demos import rotating_stiffness
+    from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
     demo = rotating_stiffness(n_samples=50)
     policy = methods.make("geodesic", min_jerk=False).fit(demo)

@@ -19,7 +19,7 @@ from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFitte
 from methods._coordinate_dmp import CoordinateDMP, linear_rollout
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 from spd_envs.spaces import SPDSpace
 
 CLASSES = {

@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 
 from spd_envs import Demonstration, MassSpringDamperEnv
-from spd_envs.demos import minimum_jerk, rotating_stiffness, rotating_stiffness_profile
-from spd_envs.forces import ArrayForce, SinusoidForce
+from spd_envs.mass_spring_damper.demos import (
+    minimum_jerk,
+    rotating_stiffness,
+    rotating_stiffness_profile,
+)
+from spd_envs.mass_spring_damper.forces import ArrayForce, SinusoidForce
 
 
 def test_default_stiffness_profile_is_unchanged():

@@ -12,7 +12,7 @@ import methods
 from methods import SPDDMP, StepSizeWarning
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 
 @pytest.fixture(scope="module")

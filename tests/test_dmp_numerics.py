@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from methods import _dmp_numerics as nx
 from spd_envs import manifold as mf
-from spd_envs.demos import rotating_stiffness
 from spd_envs.geometry import kernels, spd2
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 SIZES = [2, 3, 6]
 

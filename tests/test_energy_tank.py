@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spd_envs import MassSpringDamperEnv, SPDSpace
-from spd_envs.energy_tank import EnergyTank
 from spd_envs.manifold import log_map
+from spd_envs.mass_spring_damper.energy_tank import EnergyTank
 
 HORIZON = 60
 

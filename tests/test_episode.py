@@ -6,7 +6,7 @@ from standins import NoSwitchPolicy, ReplayPolicy
 from evaluation.episode import make_env, run_episode, stiffness_columns
 from methods import GoalSwitchingNotSupported
 from spd_envs import Demonstration, manifold
-from spd_envs.demos import rotating_stiffness_profile
+from spd_envs.mass_spring_damper.demos import rotating_stiffness_profile
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spd_envs import MassSpringDamperEnv
-from spd_envs.forces import (
+from spd_envs.mass_spring_damper.forces import (
     ArrayForce,
     CallableForce,
     NoForce,

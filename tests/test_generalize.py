@@ -20,7 +20,7 @@ from evaluation.generalize import (
 from evaluation.settings import Settings
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
-from spd_envs.demos import minimum_jerk
+from spd_envs.mass_spring_damper.demos import minimum_jerk
 from spd_envs.spaces import SPDSpace
 
 

@@ -13,8 +13,8 @@ from evaluation.bench.methods import REFERENCE_ERRORS
 from methods import GoalSwitchingNotSupported, NotFittedError, RiemannianGMR
 from methods.base import METADATA_KEY
 from spd_envs import Demonstration
-from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
 from spd_envs.manifold import ConvergenceError, affine_invariant, is_spd, log_euclidean, random_spd
+from spd_envs.mass_spring_damper.demos import rotating_stiffness, rotating_stiffness_profile
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ from gymnasium.utils.env_checker import check_env
 
 import spd_envs
 from spd_envs import MassSpringDamperEnv
-from spd_envs.forces import ArrayForce
 from spd_envs.manifold import log_euclidean, sqrtm
 from spd_envs.mass_spring_damper import msd_step, zoh_modal_coefficients
+from spd_envs.mass_spring_damper.forces import ArrayForce
 
 ENV_ID = "spd_envs/MassSpringDamper-v0"
 

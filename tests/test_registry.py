@@ -11,7 +11,7 @@ import methods
 from evaluation import registry as experiments_registry
 from evaluation.registry import ExperimentResult, register_experiment, run_experiment
 from methods import registry
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ from scipy.stats import multivariate_normal
 from sklearn.mixture import GaussianMixture
 
 from methods import _riemannian_gmm as g
-from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
 from spd_envs.geometry import kernels
 from spd_envs.manifold import (
     ConvergenceError,
@@ -26,6 +25,7 @@ from spd_envs.manifold import (
     transport,
     vec,
 )
+from spd_envs.mass_spring_damper.demos import rotating_stiffness, rotating_stiffness_profile
 
 
 def _random_params(rng: np.random.Generator, k: int, m: int) -> g.GMMParams:

@@ -7,11 +7,11 @@ from gymnasium.utils.env_checker import check_env
 
 import spd_envs
 from spd_envs import MassSpringDamperEnv, SPDSpace
-from spd_envs.mass_spring_damper import zoh_modal_coefficients
-from spd_envs.vector_env import (
-    MassSpringDamperVectorEnv,
-    _ratio_coefficients,
+from spd_envs.mass_spring_damper import MassSpringDamperVectorEnv
+from spd_envs.mass_spring_damper.integrator import (
     batched_mode_coefficients,
+    ratio_coefficients,
+    zoh_modal_coefficients,
 )
 
 ENV_ID = spd_envs.ENV_ID
@@ -208,7 +208,7 @@ def test_ratio_coefficients_match_the_scalar_kernel(zeta):
     # the regime decided once from zeta, against the per-mode branches of the reference
     omega2 = np.array([[1.0, 100.0, 400.0], [1000.0, 10.0, 2500.0]])
     modes = np.full((2, 2, 3, 3), np.nan)
-    _ratio_coefficients(omega2, zeta, 0.01, modes)
+    ratio_coefficients(omega2, zeta, 0.01, modes)
     got = [modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1],
            modes[:, 0, 2], modes[:, 1, 2]]
     for j in range(2):

@@ -43,7 +43,8 @@ def test_kernels_are_the_public_functions_without_checks(m):
 
 def test_whitened_log_is_range_safe():
     base, point = 1e-300 * np.eye(2), 1e300 * np.eye(2)
-    np.testing.assert_allclose(mf.whitened_log(base, point), [600 * np.log(10.0)] * 2 + [0.0], atol=1e-9)
+    expected = [600 * np.log(10.0)] * 2 + [0.0]
+    np.testing.assert_allclose(mf.whitened_log(base, point), expected, atol=1e-9)
 
 
 @pytest.mark.parametrize("call, message", [

@@ -20,7 +20,7 @@ from evaluation.generalize import DEFAULT_METHODS
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import manifold
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 __all__ = ["bench_baselines"]
 

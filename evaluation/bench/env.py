@@ -16,7 +16,7 @@ import numpy as np
 
 from evaluation.timing import Timing, time_call
 from spd_envs import ENV_ID, MassSpringDamperEnv
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 from spd_envs.wrappers import TangentAction
 
 __all__ = ["benchmark_env", "main", "time_steps"]

@@ -29,7 +29,8 @@ from methods.dmp import SPDDMP
 from methods.gmr import RiemannianGMR
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
-from spd_envs.demos import rotating_stiffness
+from spd_envs.geometry import kernels
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 __all__ = ["REFERENCE_ERRORS", "benchmark_dmp", "benchmark_gmr", "main", "paper_literal_error"]
 
@@ -56,7 +57,7 @@ def paper_literal_error(demo: Demonstration, dmp: SPDDMP) -> float:
     tau = t[-1] - t[0]
     root, inv_root = mf.sqrtm(x[0]), mf.invsqrtm(x[0])
     y = nx.to_frame(x, inv_root)
-    velocity = mf._vec(nx.frame_velocities(y)) / np.diff(t)[:, None]
+    velocity = kernels.vec(nx.frame_velocities(y)) / np.diff(t)[:, None]
     z = tau * np.vstack([np.zeros((1, velocity.shape[1])), velocity])
     target = tau * np.gradient(z, t, axis=0) - alpha_z * (beta_z * nx.goal_terms(y, y[-1]) - z)
     centers, widths = nx.rbf_basis(n_basis, alpha_x)

@@ -76,7 +76,7 @@ from evaluation.settings import Settings, registered_methods
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import ENV_ID, MassSpringDamperEnv, manifold
-from spd_envs.demos import rotating_stiffness
+from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 __all__ = [
     "AT_LEAST_UNITS", "MAX_SLOPE", "TARGETS", "BenchConfig", "figure_scaling", "loglog_slope",

@@ -253,13 +253,8 @@ def whitened_exp(base: ArrayLike, coords: ArrayLike) -> NDArray[np.float64]:
             f"coords must have shape (..., {n}) for {m}x{m} base matrices "
             f"(n = m (m + 1) / 2); found shape {coords.shape}"
         )
-    try:
-        np.broadcast_shapes(base.shape[:-2], coords.shape[:-1])
-    except ValueError:
-        raise ValueError(
-            f"base and coords must have broadcastable batch shapes; found "
-            f"{base.shape[:-2]} and {coords.shape[:-1]}"
-        ) from None
+    tangent = kernels.mat(coords, m)
+    check_same_m(base, tangent, "base", "coords")
     root = apply(base, np.sqrt, name="base")
-    inner = apply(kernels.mat(coords, m), checked_exp("whitened_exp"), positive=False)
+    inner = apply(tangent, checked_exp("whitened_exp"), positive=False)
     return finite_result(congruence(root, inner), "whitened_exp")

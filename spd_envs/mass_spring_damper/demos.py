@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spd_envs._validation import positive_float, positive_int
 from spd_envs.demonstration import Demonstration
-from spd_envs.forces import ForceLike
+from spd_envs.mass_spring_damper.forces import ForceLike
 
 __all__ = ["rotating_stiffness", "rotating_stiffness_profile", "minimum_jerk", "DEFAULT_FORCE"]
 
@@ -136,7 +136,7 @@ def rotating_stiffness(
     Demonstration
         With ``positions``, ``velocities`` and ``forces`` of shape ``(T, m)``.
     """
-    from spd_envs.mass_spring_damper import (
+    from spd_envs.mass_spring_damper.env import (
         DEFAULT_MAX_STIFFNESS,
         DEFAULT_MIN_STIFFNESS,
         MassSpringDamperEnv,

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs.geometry.kernels import apply, congruence, sqrt_invsqrt
-from spd_envs.mass_spring_damper import MassSpringDamperEnv
+from spd_envs.mass_spring_damper.env import MassSpringDamperEnv
 
 __all__ = ["EnergyTank"]
 

@@ -17,15 +17,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from spd_envs._validation import positive_float, real_array
 from spd_envs.demonstration import Demonstration
-from spd_envs.forces import ForceLike, make_force
 from spd_envs.geometry.kernels import apply, mandel_indices
 from spd_envs.geometry.spd2 import function_scalar
 from spd_envs.manifold import check_spd
+from spd_envs.mass_spring_damper.forces import ForceLike, make_force
+from spd_envs.mass_spring_damper.integrator import expm_step, modal_step
 from spd_envs.spaces import SPDSpace
 
 __all__ = [
     "MassSpringDamperEnv",
-    "zoh_modal_coefficients",
     "msd_step",
     "DEFAULT_DT",
     "DEFAULT_HORIZON",
@@ -74,110 +74,8 @@ def _check_horizon(horizon: Any, m: int) -> int:
 
 
 # ---------------------------------------------------------------------------
-# Exact zero-order-hold integration
+# One validated step (the integration itself: integrator.py)
 # ---------------------------------------------------------------------------
-
-
-def _mode_coefficients(
-    omega2: float, a: float, h: float
-) -> tuple[float, float, float, float, float, float]:
-    """Scalar kernel of :func:`zoh_modal_coefficients` (plain floats: a step of
-    the 2-DoF environment costs tens of microseconds, numpy on 2-vectors does not)."""
-    q = a * a - omega2
-    if q > 0.0:
-        root_q = math.sqrt(q)
-        x = root_q * h
-        # e^{(sqrt q - a) h} with sqrt q - a = -omega^2 / (sqrt q + a): no cancellation.
-        slow = math.exp(-h * omega2 / (root_q + a))
-        ec = 0.5 * slow * (1.0 + math.exp(-2.0 * x))
-        esh = slow * (-math.expm1(-2.0 * x) / (2.0 * x)) if x > 0.0 else slow
-    else:
-        x = math.sqrt(-q) * h
-        decay_h = math.exp(-a * h)
-        ec = decay_h * math.cos(x)
-        esh = decay_h * (math.sin(x) / x if x > 0.0 else 1.0)
-    s = h * esh
-    phi11 = ec + a * s
-    return phi11, s, -omega2 * s, ec - a * s, (1.0 - phi11) / omega2, s
-
-
-def zoh_modal_coefficients(
-    omega2: ArrayLike, decay: ArrayLike, dt: float
-) -> tuple[NDArray[np.float64], ...]:
-    """Exact one-step transition of damped oscillators under a constant input.
-
-    Each mode obeys :math:`\\ddot e + 2 a \\dot e + \\omega^2 e = u` with
-    :math:`u` held over the step :math:`h`. With :math:`q = a^2 - \\omega^2`,
-    :math:`C = \\cosh(\\sqrt q h)` and :math:`S = \\sinh(\\sqrt q h) / \\sqrt q`
-    (entire functions of ``q``: :math:`\\cos` and :math:`\\sin` when the mode
-    is under-damped, ``C = 1``, ``S = h`` when critically damped),
-
-    .. math::
-        \\begin{bmatrix} e(h) \\\\ \\dot e(h) \\end{bmatrix} = e^{-a h}
-        \\begin{bmatrix} C + a S & S \\\\ -\\omega^2 S & C - a S \\end{bmatrix}
-        \\begin{bmatrix} e(0) \\\\ \\dot e(0) \\end{bmatrix} +
-        \\begin{bmatrix} (1 - \\Phi_{11}) / \\omega^2 \\\\ e^{-a h} S \\end{bmatrix} u.
-
-    The three regimes are one formula: the under-damped branch evaluates
-    :math:`\\sin(x) / x` (exact at ``q = 0``, the critical case), the
-    over-damped branch factors :math:`e^{(\\sqrt q - a) h}` with
-    :math:`\\sqrt q - a = -\\omega^2 / (\\sqrt q + a)` (no cancellation for
-    strongly over-damped modes, no overflow) and computes
-    :math:`(1 - e^{-2x}) / 2x` with ``expm1``, so eigenvalues at or near
-    critical damping lose no accuracy. The input gain
-    :math:`(1 - \\Phi_{11}) / \\omega^2` has an absolute error of a few ulps of
-    the static deflection :math:`u / \\omega^2`.
-
-    Parameters
-    ----------
-    omega2 : array_like, shape (m,)
-        Squared natural frequencies :math:`\\lambda_i / M`, > 0.
-    decay : array_like, shape (m,)
-        Decay rates :math:`a_i = d_i / (2 M)`, >= 0 (:math:`\\zeta_i \\omega_i`).
-    dt : float
-        Step :math:`h` in s.
-
-    Returns
-    -------
-    phi11, phi12, phi21, phi22, gain_e, gain_v : ndarray, shape (m,)
-        Transition entries and the gains of the held input ``u`` (force / mass).
-    """
-    omega2 = np.atleast_1d(np.asarray(omega2, dtype=np.float64))
-    decay = np.broadcast_to(np.asarray(decay, dtype=np.float64), omega2.shape)
-    if not np.all(np.isfinite(omega2)) or np.any(omega2 <= 0):
-        raise ValueError(f"omega2 must be finite and > 0; found {omega2!r}")
-    if not np.all(np.isfinite(decay)) or np.any(decay < 0):
-        raise ValueError(f"decay must be finite and >= 0; found {decay!r}")
-    h = _positive(dt, "dt")
-    rows = [_mode_coefficients(float(w2), float(a), h) for w2, a in zip(omega2, decay)]
-    return tuple(np.array(col) for col in zip(*rows))
-
-
-def _expm_step(
-    stiffness: NDArray[np.float64],
-    damping: NDArray[np.float64],
-    mass: float,
-    dt: float,
-    e: NDArray[np.float64],
-    v: NDArray[np.float64],
-    f: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Exact ZOH step of a general linear system by one augmented matrix exponential.
-
-    :math:`\\exp\\big(h [[A, B], [0, 0]]\\big) = [[\\Phi, \\Gamma], [0, I]]` with
-    :math:`A = [[0, I], [-K/M, -D/M]]`, :math:`B = [[0], [I/M]]` (Van Loan 1978).
-    """
-    from scipy.linalg import expm
-
-    m = e.size
-    z = np.zeros((3 * m, 3 * m))
-    z[:m, m : 2 * m] = np.eye(m)
-    z[m : 2 * m, :m] = -stiffness / mass
-    z[m : 2 * m, m : 2 * m] = -damping / mass
-    z[m : 2 * m, 2 * m :] = np.eye(m) / mass
-    big = expm(dt * z)
-    state = big[: 2 * m, : 2 * m] @ np.concatenate([e, v]) + big[: 2 * m, 2 * m :] @ f
-    return state[:m], state[m:]
 
 
 def msd_step(
@@ -198,8 +96,9 @@ def msd_step(
     the stiffness, :math:`D = 2 \\zeta (M^{1/2} K M^{1/2})^{1/2} = 2 \\zeta
     \\sqrt{M} K^{1/2}` (critical for :math:`\\zeta = 1`), so the modes decouple
     in the eigenbasis of ``K`` and each follows
-    :func:`zoh_modal_coefficients`; a scalar damping :math:`D = d I` decouples
-    the same way; a full damping matrix uses one matrix exponential.
+    :func:`~spd_envs.mass_spring_damper.integrator.zoh_modal_coefficients`; a
+    scalar damping :math:`D = d I` decouples the same way; a full damping matrix
+    uses one matrix exponential.
 
     Parameters
     ----------
@@ -237,45 +136,12 @@ def msd_step(
     zeta = _non_negative(damping_ratio, "damping_ratio")
     e, v, f = vectors
     if d_matrix is not None:
-        return _expm_step(0.5 * (k + k.T), d_matrix, mass, dt, e, v, f)
+        return expm_step(0.5 * (k + k.T), d_matrix, mass, dt, e, v, f)
     w, vec = np.linalg.eigh(0.5 * (k + k.T))
-    e_new, v_new = _modal_step(
+    e_new, v_new = modal_step(
         w.tolist(), vec.T.tolist(), e.tolist(), v.tolist(), f.tolist(), mass, dt, zeta, d_scalar
     )
     return np.array(e_new), np.array(v_new)
-
-
-def _modal_step(
-    w: list[float],
-    vecs: list[list[float]],
-    e: list[float],
-    v: list[float],
-    f: list[float],
-    mass: float,
-    dt: float,
-    zeta: float,
-    d_scalar: float | None,
-) -> tuple[list[float], list[float]]:
-    """ZOH step in the eigenbasis ``vecs`` (eigenvectors as rows) of the stiffness."""
-    m = len(e)
-    e_new = [0.0] * m
-    v_new = [0.0] * m
-    for lam, u in zip(w, vecs):
-        omega2 = lam / mass
-        a = zeta * math.sqrt(omega2) if d_scalar is None else 0.5 * d_scalar / mass
-        p11, p12, p21, p22, ge, gv = _mode_coefficients(omega2, a, dt)
-        em = vm = um = 0.0
-        for i in range(m):
-            em += u[i] * e[i]
-            vm += u[i] * v[i]
-            um += u[i] * f[i]
-        um /= mass
-        en = p11 * em + p12 * vm + ge * um
-        vn = p21 * em + p22 * vm + gv * um
-        for i in range(m):
-            e_new[i] += u[i] * en
-            v_new[i] += u[i] * vn
-    return e_new, v_new
 
 
 def _quad(w: list[float], vecs: list[list[float]], e: list[float]) -> float:
@@ -572,7 +438,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._forces = np.zeros((self.horizon + 1, m))
         self._force_rows = self._forces.tolist()
         self._step = 0
-        # Plain-float state and eigendecomposition: see _mode_coefficients.
+        # Plain-float state and eigendecomposition: see integrator.mode_coefficients.
         self._position = list(self._rest)
         self._velocity = [0.0] * m
         self._eig: tuple[list[float], list[list[float]]] | None = None
@@ -637,12 +503,12 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         energy = 0.0 if self._eig is None else 0.5 * (_quad(w, vecs, e) - _quad(*self._eig, e))
         f = self._force_rows[k]
         if self._damping_matrix is None:
-            e_new, v_new = _modal_step(
+            e_new, v_new = modal_step(
                 w, vecs, e, self._velocity, f, self.mass, self.dt,
                 self.damping_ratio, self._damping_scalar,
             )
         else:
-            e_arr, v_arr = _expm_step(
+            e_arr, v_arr = expm_step(
                 _from_lists(w, vecs), self._damping_matrix, self.mass, self.dt,
                 np.array(e), np.array(self._velocity), np.array(f),
             )

@@ -11,7 +11,6 @@ environments in :meth:`~MassSpringDamperVectorEnv.step`.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -20,10 +19,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.mass_spring_damper import MassSpringDamperEnv, _expm_step
+from spd_envs.mass_spring_damper.env import MassSpringDamperEnv
+from spd_envs.mass_spring_damper.integrator import (
+    batched_mode_coefficients,
+    expm_step,
+    ratio_coefficients,
+)
 from spd_envs.spaces import EIG_RTOL, SYMMETRY_RTOL
 
-__all__ = ["MassSpringDamperVectorEnv", "batched_eigh", "batched_mode_coefficients"]
+__all__ = ["MassSpringDamperVectorEnv", "batched_eigh"]
 
 
 def batched_eigh(k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -57,140 +61,6 @@ def batched_eigh(k: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[n
     v[:, 0, 0], v[:, 1, 0] = -s, c
     v[:, 0, 1], v[:, 1, 1] = c, s
     return w, v
-
-
-def batched_mode_coefficients(
-    omega2: NDArray[np.float64],
-    a: NDArray[np.float64],
-    h: float,
-    out: tuple[NDArray[np.float64], ...] | None = None,
-) -> tuple[NDArray[np.float64], ...]:
-    """:func:`~spd_envs.mass_spring_damper.zoh_modal_coefficients` on arrays of modes.
-
-    The same formulas, both branches evaluated where they apply (under-damped
-    :math:`q = a^2 - \\omega^2 \\le 0`: :math:`e^{-ah}\\cos x`,
-    :math:`e^{-ah} \\sin(x)/x`; over-damped: the factored slow exponential and
-    ``expm1``), without division by zero on the branch not taken.
-
-    Parameters
-    ----------
-    omega2, a : ndarray
-        Squared natural frequencies and decay rates of the modes, same shape.
-    h : float
-        Step.
-    out : tuple of six ndarray, optional
-        Where to write the six coefficients (each of ``omega2``'s shape).
-
-    Returns
-    -------
-    phi11, phi12, phi21, phi22, gain_e, gain_v : ndarray
-    """
-    q = a * a - omega2
-    # |q| of a few ulps (critical damping, a = sqrt(omega2)): both branches agree
-    # to round-off there, and the under-damped one needs no square root of q
-    over = q > 1e-12 * omega2
-    n_over = np.count_nonzero(over)
-    if n_over == q.size:
-        ec, esh = _overdamped(omega2, a, q, h)
-    elif n_over == 0:
-        ec, esh = _underdamped(a, q, h)
-    else:
-        ec = np.empty_like(q)
-        esh = np.empty_like(q)
-        ec[over], esh[over] = _overdamped(omega2[over], a[over], q[over], h)
-        under = ~over
-        ec[under], esh[under] = _underdamped(a[under], q[under], h)
-    if out is None:
-        out = tuple(np.empty_like(q) for _ in range(6))
-    phi11, s, phi21, phi22, gain_e, gain_v = out
-    np.multiply(h, esh, out=s)
-    # the same roundings as ec + a s, -omega2 s, ec - a s, (1 - phi11) / omega2
-    np.multiply(a, s, out=phi11)
-    np.subtract(ec, phi11, out=phi22)
-    np.add(ec, phi11, out=phi11)
-    np.multiply(omega2, s, out=phi21)
-    np.negative(phi21, out=phi21)
-    np.subtract(1.0, phi11, out=gain_e)
-    np.divide(gain_e, omega2, out=gain_e)
-    gain_v[...] = s
-    return out
-
-
-def _overdamped(
-    omega2: NDArray[np.float64], a: NDArray[np.float64], q: NDArray[np.float64], h: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``e^{-ah} C`` and ``e^{-ah} S / h`` of over-damped modes (q > 0)."""
-    root_q = np.sqrt(q)
-    x = root_q * h
-    slow = np.exp(-h * omega2 / (root_q + a))
-    t = np.expm1(-2.0 * x)
-    positive = x > 0.0
-    if positive.all():
-        ratio = -t / (2.0 * x)
-    else:
-        ratio = np.where(positive, -t / (2.0 * np.where(positive, x, 1.0)), 1.0)
-    return 0.5 * slow * (2.0 + t), slow * ratio
-
-
-def _underdamped(
-    a: NDArray[np.float64], q: NDArray[np.float64], h: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``e^{-ah} C`` and ``e^{-ah} S / h`` of under- or critically damped modes (q <= 0)."""
-    x = np.sqrt(np.maximum(-q, 0.0)) * h
-    decay = np.exp(-a * h)
-    positive = x > 0.0
-    if positive.all():
-        return decay * np.cos(x), decay * (np.sin(x) / x)
-    if not positive.any():
-        # critically damped modes (the tied damping): cos 0 = sin(x)/x = 1
-        return decay, decay
-    ratio = np.where(positive, np.sin(x) / np.where(positive, x, 1.0), 1.0)
-    return decay * np.cos(x), decay * ratio
-
-
-def _ratio_coefficients(
-    omega2: NDArray[np.float64], zeta: float, h: float, modes: NDArray[np.float64]
-) -> None:
-    """:func:`batched_mode_coefficients` of modes damped at the ratio ``zeta``, into ``modes``.
-
-    With :math:`a = \\zeta \\omega`, :math:`q = a^2 - \\omega^2 = (\\zeta^2 - 1)
-    \\omega^2` has the sign of :math:`\\zeta - 1` for every mode, so the regime is
-    decided once: :math:`x = \\omega h \\sqrt{1 - \\zeta^2}` (under-damped),
-    :math:`q = 0` exactly at :math:`\\zeta = 1` (:math:`C = 1`, :math:`S = h`), and
-    :math:`\\sqrt q = \\omega \\sqrt{\\zeta^2 - 1}`,
-    :math:`e^{(\\sqrt q - a) h} = e^{-\\omega h / (\\sqrt{\\zeta^2 - 1} + \\zeta)}`
-    (over-damped). ``modes[j, o, i]`` (shape ``(2, 2, 3, N)``) receives the
-    coefficient of input ``i`` (deflection, velocity, force / mass) in output ``o``
-    (deflection, velocity) of mode ``j``: ``[[p11, p12, gain_e], [p21, p22, gain_v]]``.
-    """
-    omega = np.sqrt(omega2)
-    a = omega if zeta == 1.0 else zeta * omega
-    p11, p12, gain_e = modes[:, 0, 0], modes[:, 0, 1], modes[:, 0, 2]
-    p21, p22, gain_v = modes[:, 1, 0], modes[:, 1, 1], modes[:, 1, 2]
-    if zeta == 1.0:
-        ec = esh = np.exp(a * -h)
-    elif zeta < 1.0:
-        decay = np.exp(a * -h)
-        x = omega * (h * math.sqrt(1.0 - zeta * zeta))
-        ec = decay * np.cos(x)
-        esh = decay * (np.sin(x) / x)
-    else:
-        root = math.sqrt(zeta * zeta - 1.0)
-        x = omega * (h * root)
-        slow = np.exp(omega * (-h / (root + zeta)))
-        t = np.expm1(-2.0 * x)
-        ec = 0.5 * slow * (2.0 + t)
-        esh = slow * (-t / (2.0 * x))
-    # the roundings of batched_mode_coefficients: ec ± a s, -omega2 s, (1 - phi11) / omega2
-    np.multiply(h, esh, out=p12)
-    np.multiply(a, p12, out=p11)
-    np.subtract(ec, p11, out=p22)
-    np.add(ec, p11, out=p11)
-    np.multiply(omega2, p12, out=p21)
-    np.negative(p21, out=p21)
-    np.subtract(1.0, p11, out=gain_e)
-    np.divide(gain_e, omega2, out=gain_e)
-    np.copyto(gain_v, p12)
 
 
 def _log_from_eig(w: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -562,7 +432,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         modes = np.empty((2, 2, 3, n))
         omega2 = w / proto.mass
         if proto._damping_scalar is None:
-            _ratio_coefficients(omega2, proto.damping_ratio, proto.dt, modes)
+            ratio_coefficients(omega2, proto.damping_ratio, proto.dt, modes)
         else:
             decay = np.full_like(omega2, 0.5 * proto._damping_scalar / proto.mass)
             out = (modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1])
@@ -758,7 +628,7 @@ class MassSpringDamperVectorEnv(VectorEnv):
         mass, dt = proto.mass, proto.dt
         if modes is None:
             out = [
-                _expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
+                expm_step(ki, proto._damping_matrix, mass, dt, ei, vi, fi)
                 for ki, ei, vi, fi in zip(k, e, vel, f)
             ]
             shape = e.shape

@@ -9,9 +9,10 @@ otherwise (a file only one folder has counts as a difference).
 The measurement columns, and only those, are left out (each one left out is
 named in the report):
 
-- ``<what>_s`` and ``<what>_s_<median|min|max|q1|q3|iqr>``: seconds measured
-  by :func:`evaluation.timing.time_call` or ``time.perf_counter`` (``train_s``,
-  ``reproduce_s``, ``learning_s_median`` ...); not ``paper_<what>_s`` (the
+- ``<what>_s`` and ``<what>_s_<median|mean|std|min|max|q1|q3|iqr>``: seconds
+  measured by :func:`evaluation.timing.time_call` or ``time.perf_counter``, and
+  their statistics (``train_s``, ``reproduce_s``, ``learning_s_median``,
+  ``train_4_demos_s_median``, ``train_s_std`` ...); not ``paper_<what>_s`` (the
   paper's Table I, a constant) nor the counts ``<what>_s_<repeat|warmup|number>``;
 - ``wall_time``: seconds per search in the ``adapt`` experiment;
 - ``<what>_speedup_vs_paper`` and ``<what>_vs_spd_dmp`` (not ``paper_...``):
@@ -34,7 +35,7 @@ import pandas as pd
 
 MEASUREMENT = re.compile(
     r"^(?!paper_)("
-    r"\w+_s|\w+_s_(median|min|max|q1|q3|iqr)"
+    r"\w+_s|\w+_s_(median|mean|std|min|max|q1|q3|iqr)"
     r"|wall_time"
     r"|\w+_speedup_vs_paper|\w+_vs_spd_dmp"
     r")$"

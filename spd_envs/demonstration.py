@@ -30,7 +30,7 @@ def check_times(t: ArrayLike, name: str = "t") -> NDArray[np.float64]:
     try:
         arr = real_array(t, name, finite=False, copy=False)
     except ValueError as exc:
-        if "must be real;" in str(exc):
+        if "complex" in str(exc):
             raise
         raise ValueError(f"{name} must be a 1-d array of times; found {t!r}") from None
     if arr.ndim != 1 or arr.size == 0:

@@ -6,4 +6,7 @@ Needs the ``robot`` extra (``pip install "spd-dmp[robot]"``, MuJoCo 3.3).
   published kinematic and inertial parameters (Apache-2.0), torque motors.
 - :mod:`spd_envs.robot.kinematics`: tip pose, Jacobians, mass matrix, bias
   forces, Cartesian inertia, damped pseudo-inverses.
+- :mod:`spd_envs.robot.manipulability`: manipulability ellipsoids of serial arms,
+  their Jacobian and their tracking (pure numpy, no MuJoCo needed).
+- :mod:`spd_envs.robot.planar`: a planar revolute arm in closed form.
 """

@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs import manifold
+from spd_envs.geometry import kernels
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
 
 __all__ = [
@@ -271,7 +272,7 @@ def _manipulability_jacobian(
     dj = np.moveaxis(djt, -1, -3)  # (..., n, r, n): dj[..., j] = dJ/dq_j
     half = dj @ np.swapaxes(right, -1, -2)[..., None, :, :]
     dm = half + np.swapaxes(half, -1, -2)
-    return np.swapaxes(manifold._vec(dm), -1, -2)
+    return np.swapaxes(kernels.vec(dm), -1, -2)
 
 
 #: ``a @ _SKEW`` is the row-major flattening of the cross-product matrix of ``a``.
@@ -306,7 +307,7 @@ def _translation_manipulability_jacobian(
     suffix = np.cumsum(outer_vv[::-1], axis=0)[::-1]
     prefix = np.cumsum(outer_wv, axis=0) - outer_wv
     half = _skew(w) @ suffix - _skew(v) @ prefix
-    return manifold._vec(half + np.swapaxes(half, -1, -2)).T
+    return kernels.vec(half + np.swapaxes(half, -1, -2)).T
 
 
 # --------------------------------------------------------------------------- inverses
@@ -349,7 +350,7 @@ def tracking_error(
         return manifold.vec(manifold.log_map(base=current, point=desired))
     cur = manifold.check_spd(current, "current")
     des = manifold.check_spd(desired, "desired")
-    return manifold._vec(des - cur)
+    return kernels.vec(des - cur)
 
 
 # --------------------------------------------------------------------------- control
@@ -521,9 +522,9 @@ class ManipulabilityController:
             jt = jacobian[self._rows, :]
             M = _manipulability(jt, ww)
             if self.error == "geometric":
-                e = manifold._vec(_log_map(M, desired))
+                e = kernels.vec(_log_map(M, desired))
             else:
-                e = manifold._vec(desired - M)
+                e = kernels.vec(desired - M)
             if self._rows == TASKS["translation"]:
                 parts["Jm"] = _translation_manipulability_jacobian(jacobian, ww)
             else:

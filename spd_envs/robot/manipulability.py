@@ -54,8 +54,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs import manifold
-from spd_envs.geometry import kernels
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
+from spd_envs.geometry import kernels
 
 __all__ = [
     "ERRORS",

@@ -59,8 +59,8 @@ def test_private_mandel_matches_manifold(m):
     rng = np.random.default_rng(1)
     s = rng.standard_normal((4, 5, m, m))
     s = s + np.swapaxes(s, -1, -2)
-    np.testing.assert_allclose(g._vec(s), vec(s), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(g._mat(vec(s), m), mat(vec(s)), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kernels.vec(s), vec(s), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kernels.mat(vec(s), m), mat(vec(s)), rtol=0, atol=1e-14)
 
 
 @pytest.mark.parametrize("m", [2, 3])

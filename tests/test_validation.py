@@ -169,3 +169,15 @@ def test_distinct_choices_keeps_order_refuses_repeats_unknowns_and_strings():
                          ([], "distinct"), ("ab", "not the string")):
         with pytest.raises(ValueError, match=message):
             distinct_choices(bad, ("a", "b"), "x")
+
+
+def test_real_array_without_copy_or_finiteness_check_is_the_geometry_contract():
+    src = np.array([1.0, np.nan, np.inf])
+    assert real_array(src, "x", finite=False, copy=False) is src  # float64: returned as is
+    ints = np.arange(3)
+    out = real_array(ints, "x", finite=False, copy=False)
+    assert out.dtype == np.float64 and not np.shares_memory(out, ints)
+    with pytest.raises(ValueError, match="x must be an array of real numbers; found booleans"):
+        real_array(np.array([True]), "x", finite=False, copy=False)
+    with pytest.raises(ValueError, match=r"found complex numbers \(pass x.real"):
+        real_array([1j], "x", finite=False, copy=False)

@@ -11,9 +11,9 @@ from gymnasium.utils.env_checker import check_env
 
 import spd_envs
 from spd_envs import MassSpringDamperEnv
-from spd_envs.forces import ArrayForce
 from spd_envs.manifold import log_euclidean, sqrtm
 from spd_envs.mass_spring_damper import msd_step, zoh_modal_coefficients
+from spd_envs.mass_spring_damper.forces import ArrayForce
 
 ENV_ID = "spd_envs/MassSpringDamper-v0"
 
@@ -363,19 +363,19 @@ def test_stiffness_property():
 def test_complex_actions_and_options_are_refused():
     env = MassSpringDamperEnv()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         env.step(np.array([[200.0, 1j], [-1j, 200.0]]))
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         env.step(200.0 * np.eye(2) + 0j)
     with pytest.raises(ValueError, match=r"options\['position'\] must be an array of real"):
         env.reset(options={"position": np.array([0.0, 1j])})
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         MassSpringDamperEnv(reference=np.stack([200.0 * np.eye(2) + 0j] * 400))
 
 
 @pytest.mark.parametrize("action, match", [
     (np.diag([1e308, 1e308]), "must have eigenvalues in"),
-    (np.array([["100", "0"], ["0", "100"]]), "not strings"),
+    (np.array([["100", "0"], ["0", "100"]]), "found strings"),
 ])
 def test_step_refuses_overflowing_and_string_actions(action, match):
     # before: diag(1e308, 1e308) was contained and gave NaN observations and rewards

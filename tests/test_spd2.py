@@ -1,4 +1,4 @@
-"""Tests of spd_envs._spd2, the 2x2 kernels: exact references and agreement with numpy."""
+"""Tests of spd_envs.geometry.spd2, the 2x2 kernels: exact references and agreement with numpy."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ import scipy.linalg
 from hypothesis import given
 from hypothesis import strategies as st
 
-from spd_envs import _spd2
 from spd_envs import manifold as mf
+from spd_envs.geometry import (
+    spd2 as _spd2,  # hypothesis derandomizes by source: the old name keeps the examples
+)
 
 seeds = st.integers(0, 2**31 - 1)
 EPS = Fraction(float(np.finfo(float).eps))

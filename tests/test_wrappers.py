@@ -199,14 +199,14 @@ def test_tangent_action_message_prints_the_value_with_all_its_digits():
     ],
 )
 def test_wrappers_refuse_complex_input(call):
-    with pytest.raises(ValueError, match="must be real"):
+    with pytest.raises(ValueError, match="must be an array of real numbers"):
         call()
 
 
 @pytest.mark.parametrize("action, match", [
-    (np.array([0.5, 0.0, 0.0j]), "must be real"),
-    (np.array([0.5, 0.0, 0.1 + 1.0j]), "must be real"),
-    (np.array(["0.5", "0", "0"]), "not strings"),
+    (np.array([0.5, 0.0, 0.0j]), "found complex"),
+    (np.array([0.5, 0.0, 0.1 + 1.0j]), "found complex"),
+    (np.array(["0.5", "0", "0"]), "found strings"),
 ])
 def test_spectral_action_refuses_complex_and_string_actions(action, match):
     # before: the imaginary part was cut behind numpy's ComplexWarning, strings parsed

@@ -530,6 +530,8 @@ def options(args: Any) -> dict[str, Any]:
     iterations = getattr(args, "iterations", 100)
     if iterations is None or iterations < 1:
         raise ValueError(f"--iterations must be >= 1; found {iterations}")
+    if learners and len(set(learners)) != len(learners):
+        raise ValueError(f"--learners must be distinct; found {learners}")
     if learners and "cma" in learners and not _cma_available():
         raise MissingExtraError("the cma learner needs the cma package: "
                                 "pip install 'spd-dmp[cma]'")

@@ -260,6 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "before --methods (spd-eval compare --methods spd-dmp gmr-4)")
             try:
                 method_registry.parse_spec(spec)
+                _check_method_params(spec)
             except ValueError as exc:
                 parser.error(f"--methods: {exc}")
         if args.methods is not None and len(set(args.methods)) != len(args.methods):
@@ -285,6 +286,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     return _run(args, experiments, output, stdout, stderr)
+
+
+def _check_method_params(spec: str) -> None:
+    """Build ``spec`` and check its hyper-parameters before any work (``gmr-0``).
+
+    The built-in methods check them in ``_check_params`` (called by ``fit``);
+    a method without one is checked when it is fitted.
+    """
+    policy = method_registry.make(spec)
+    check = getattr(policy, "_check_params", None)
+    if callable(check):
+        try:
+            check()
+        except ValueError as exc:
+            raise ValueError(f"{spec!r}: {exc}") from None
 
 
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
@@ -357,7 +373,8 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 total_s=time.perf_counter() - started,
             )
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (report.Terminated)
-        stderr.write(f"spd-eval: {exc or 'interrupted'}; no output written\n")
+        # a plain Ctrl-C is a KeyboardInterrupt with no message
+        stderr.write(f"spd-eval: {str(exc) or 'interrupted'}; no output written\n")
         return getattr(exc, "exit_code", 130)
     except Exception as exc:  # noqa: BLE001 - report any failure as exit 1, output removed
         traceback.print_exc(file=stderr)

@@ -418,6 +418,12 @@ def check_output_folder(out: str | os.PathLike) -> Path:
         raise OutputFolderError(
             f"output folder {str(path)!r} is an existing file or link; choose another --out"
         )
+    if path.exists() and os.path.ismount(path):
+        raise OutputFolderError(
+            f"output folder {str(path)!r} is a mount point: a run publishes its output by "
+            "renaming the finished folder into place, which a mount point cannot be; choose "
+            f"a folder inside it (--out {str(path / 'results')!r})"
+        )
     if path.exists() and any(path.iterdir()):
         _tool_files(path)
     try:

@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation import plots_rlasa
+from evaluation.datasets import lasa
 from evaluation.datasets import rlasa as data
 from evaluation.experiments import check_methods, make_policy
 from evaluation.parallel import Trial, run_trials
@@ -533,7 +534,10 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
     ------
     ValueError
         On an unknown or repeated shape or protocol.
+    ImportError
+        Without the ``lasa`` extra.
     """
+    lasa.check_installed()  # before any work: the shapes are drawn from the LASA dataset
     shapes = getattr(args, "shapes", None)
     protocols = getattr(args, "protocol", None)
     if shapes is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -20,9 +21,13 @@ from spd_envs._validation import boolean, one_of, positive_float, positive_int, 
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
 
-__all__ = ["RiemannianGMR"]
+__all__ = ["GMRRegularizationWarning", "RiemannianGMR"]
 
 _INITS = ("time", "kmeans")
+
+
+class GMRRegularizationWarning(UserWarning):
+    """``reg`` is not negligible against the time span of a state (see ``RiemannianGMR``)."""
 
 
 class RiemannianGMR(Policy):
@@ -54,7 +59,14 @@ class RiemannianGMR(Policy):
     reg : float, default 1e-4
         Added to the diagonal of each tangent covariance (s² on the time
         entry, squared affine-invariant units on the SPD entries); needed for
-        a single noiseless demonstration, whose samples lie on a curve.
+        a single noiseless demonstration, whose samples lie on a curve. It is
+        not scaled with the data: on the time entry it is in s², so the fit
+        depends on the time unit once ``reg`` nears the squared time span of
+        a state (with the paper's demonstration the mean Log-Euclidean error
+        is 0.04 for durations of 0.4 to 40 s, 0.41 at 0.04 s). ``fit`` warns
+        (:class:`GMRRegularizationWarning`) when ``reg`` exceeds a tenth of
+        :math:`(T / K)^2`, :math:`T` the demonstrations' time span and
+        :math:`K` = ``n_states``; lower ``reg`` or give times in seconds.
     init : {"time", "kmeans"}, default "time"
         Equal time bins, or scikit-learn k-means on standardized
         Log-Euclidean features seeded by ``random_state``.
@@ -189,6 +201,14 @@ class RiemannianGMR(Policy):
             raise ValueError(
                 f"n_states must be <= the number of samples ({t.size} in all demos); "
                 f"found {self.n_states} (use fewer states or more samples)"
+            )
+        width = (t.max() - t.min()) / self.n_states
+        if self.reg > 0.1 * width**2:
+            warnings.warn(
+                f"reg = {self.reg:g} (s² on the time entry) exceeds a tenth of the squared "
+                f"time span of a state, ({width:.3g} s)² / 10: the fit then depends on the "
+                "time unit and smooths the profile; lower reg or give the times in seconds",
+                GMRRegularizationWarning, stacklevel=2,
             )
         result = fit_gmm(
             t,

@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from methods import _dmp_numerics as nx
 from methods.dmp import SPDDMP
+from spd_envs._validation import positive_float, positive_int, real_array
 from spd_envs.geometry import spd2
 from spd_envs.manifold import congruence_matrix
 from spd_envs.mass_spring_damper.vector_env import MassSpringDamperVectorEnv
@@ -267,21 +268,33 @@ class SearchResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+#: Largest memory, in bytes, that a search may allocate for its candidates and returns.
+SEARCH_MEMORY_LIMIT = 4 * 2**30
+
+
 def _check_search(theta0: ArrayLike, sigma: float, population: int, iterations: int) -> Any:
-    theta0 = np.asarray(theta0, dtype=np.float64)
-    if theta0.ndim != 1 or not np.all(np.isfinite(theta0)):
+    theta0 = real_array(theta0, "theta0")
+    if theta0.ndim != 1:
         raise ValueError(f"theta0 must be a finite vector; found shape {theta0.shape}")
-    if not (np.isscalar(sigma) and np.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"sigma must be a finite number > 0; found {sigma!r}")
-    for name, value, low in (("population", population, 2), ("iterations", iterations, 1)):
-        if isinstance(value, bool) or int(value) != value or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}; found {value!r}")
+    positive_float(sigma, "sigma")
+    population = positive_int(population, "population", minimum=2)
+    iterations = positive_int(iterations, "iterations")
+    # the candidates of one iteration, the returns of every iteration
+    need = 8 * ((population + 1) * theta0.size * 3 + iterations * (population + 2))
+    if need > SEARCH_MEMORY_LIMIT:
+        raise ValueError(
+            f"population = {population} and iterations = {iterations} with {theta0.size} "
+            f"parameters would need {need / 2**30:.3g} GiB for the candidates and the "
+            f"returns, more than the {SEARCH_MEMORY_LIMIT / 2**30:g} GiB limit "
+            "(methods.policy_search.SEARCH_MEMORY_LIMIT); use a smaller population"
+        )
     return theta0
 
 
 def _evaluate(evaluate: Evaluate, thetas: NDArray[np.float64]) -> NDArray[np.float64]:
-    returns = np.asarray(evaluate(thetas), dtype=np.float64)
-    if returns.shape != (len(thetas),) or not np.all(np.isfinite(returns)):
+    returns = real_array(evaluate(thetas), "the returns of evaluate",
+                         remedy="evaluate must return finite returns, one per candidate")
+    if returns.shape != (len(thetas),):
         raise ValueError(
             f"evaluate must return {len(thetas)} finite returns; found shape {returns.shape}"
         )
@@ -331,6 +344,9 @@ def pibb(
         ``callback(iteration, theta, mean_return)`` after each iteration.
     """
     theta = _check_search(theta0, sigma, population, iterations).copy()
+    h = positive_float(h, "h", allow_zero=True)
+    decay = positive_float(decay, "decay", maximum=1.0)
+    min_sigma = positive_float(min_sigma, "min_sigma", allow_zero=True)
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     curve, pop_returns, sigmas = [], [], []

@@ -327,6 +327,7 @@ def phase_curves(
     from 0 to 1 (the first demonstration's number of samples for None).
     """
     items = as_demonstrations(demos, min_samples=2)
+    _check_phase_memory(n_phase, items)
     goal = frechet_mean(np.stack([d.X[-1] for d in items]))
     start = frechet_mean(np.stack([d.X[0] for d in items]))
     _, inv_root = sqrt_invsqrt(goal, "goal")
@@ -338,6 +339,31 @@ def phase_curves(
         curves.append(np.stack([np.interp(phase, u, y[:, i]) for i in range(y.shape[1])], 1))
     return PhaseCurves(np.stack(curves), phase, goal, start,
                        float(np.mean([d.t[-1] - d.t[0] for d in items])), np.array(items[0].t))
+
+
+#: Largest memory, in bytes, of the curves a model on the phase grid stores and fits with.
+PHASE_MEMORY_LIMIT = 4 * 2**30
+
+
+def _check_phase_memory(n_phase: int | None, items: Sequence[Demonstration]) -> None:
+    """Refuse an ``n_phase`` whose curves would need more than :data:`PHASE_MEMORY_LIMIT`.
+
+    The fit holds the ``D`` curves, their deviations and the per-phase
+    regression, about :math:`8 P (3 D n + n^2)` bytes for ``n`` coordinates.
+    """
+    if n_phase is None:
+        return
+    m = items[0].dim
+    n = m * (m + 1) // 2
+    need = 8 * int(n_phase) * (3 * len(items) * n + n * n)
+    if need > PHASE_MEMORY_LIMIT:
+        fits = PHASE_MEMORY_LIMIT // (8 * (3 * len(items) * n + n * n))
+        raise ValueError(
+            f"n_phase = {n_phase} would need {need / 2**30:.3g} GiB for the curves on the "
+            f"phase grid, more than the {PHASE_MEMORY_LIMIT / 2**30:g} GiB limit "
+            f"(methods.start_conditioned.PHASE_MEMORY_LIMIT); use n_phase <= {fits} (the "
+            "default, None, is the first demonstration's number of samples)"
+        )
 
 
 def check_curves(curves: Any, p: int, n: int, name: str = "curves_") -> NDArray[np.float64]:

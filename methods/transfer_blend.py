@@ -74,6 +74,8 @@ __all__ = ["MAPS", "NEAR_GOAL", "TransferBlend", "transfer"]
 #: The transfer maps, in the order of ``transfer_errors_``.
 MAPS: tuple[str, ...] = ("min-norm", "shift", "similarity")
 
+#: Largest ``n_align``: the warping's cost matrix of ``n_align**2`` floats is then 2 GiB.
+MAX_ALIGN = 2**14
 #: Candidates lighter than this fraction of the heaviest are left out of the blend.
 _NEGLIGIBLE = 1e-6
 #: Starts nearer the goal than this fraction of the demonstrations' mean start
@@ -252,7 +254,9 @@ class TransferBlend(StartConditionedMean):
             )
         distinct_choices(self.maps, MAPS, "maps")
         boolean(self.retime, "retime")
-        positive_int(self.n_align, "n_align", minimum=2)
+        positive_int(self.n_align, "n_align", minimum=2, maximum=MAX_ALIGN,
+                     remedy="dynamic time warping holds n_align**2 costs, 2 GiB at the "
+                     "largest")
         check_n_phase(self.n_phase)
 
     def fit(self, demos: Demonstration | Sequence[Demonstration]) -> TransferBlend:

@@ -299,3 +299,58 @@ def test_chosen_methods_are_run_and_recorded(tmp_path, standins, capsys):
     record = json.loads((out / "run.json").read_text())
     assert record["methods"] == ["spd-dmp", "gmr-3"]
     assert set(record["method_params"]) == {"spd-dmp", "gmr-3"}
+
+
+def test_ctrl_c_says_interrupted(tmp_path, monkeypatch, capsys, standins):
+    # before: "spd-eval: ; no output written" (a bare KeyboardInterrupt has no message)
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    stopped = dataclasses.replace(registry.experiment("compare"), func=interrupt)
+    monkeypatch.setitem(registry._EXPERIMENTS, "compare", stopped)
+    assert cli.main(["--quick", "--no-plots", "--out", str(tmp_path / "results")]) == 130
+    assert "spd-eval: interrupted; no output written" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["compare", "--methods", "gmr-0"], "'gmr-0': n_states must be an integer >= 1"),
+    (["compare", "--methods", "sds-rm-0"], "'sds-rm-0': n_components must be"),
+    (["adapt", "--learners", "pibb", "pibb"], "--learners must be distinct"),
+])
+def test_usage_errors_found_by_the_methods_and_options_exit_2_before_any_work(
+        tmp_path, monkeypatch, capsys, argv, message):
+    # before: exit 1 with a traceback after the run had started
+    def never(*args, **kwargs):
+        raise AssertionError("the experiment ran")
+
+    for name in ("compare", "adapt"):
+        monkeypatch.setitem(registry._EXPERIMENTS, name,
+                            dataclasses.replace(registry.experiment(name), func=never))
+    assert cli.main([*argv, "--quick", "--out", str(tmp_path / "results")]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rlasa_without_the_lasa_extra_exits_2_before_any_work(tmp_path, monkeypatch, capsys):
+    from evaluation.datasets import lasa
+
+    def missing():
+        raise ImportError("the LASA handwriting dataset needs the optional extra 'lasa'")
+
+    monkeypatch.setattr(lasa, "_dataset_module", missing)
+    assert cli.main(["rlasa", "--quick", "--out", str(tmp_path / "results")]) == 2
+    assert "optional extra 'lasa'" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_mount_point_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    # before: the whole job ran, then os.replace failed with [Errno 16] and the results
+    # stayed in a hidden .NAME.partial-* folder
+    mount = tmp_path / "mnt"
+    mount.mkdir()
+    real = report.os.path.ismount
+    monkeypatch.setattr(report.os.path, "ismount", lambda p: Path(p) == mount or real(p))
+    assert cli.main(["--quick", "--out", str(mount)]) == 2
+    assert "is a mount point" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [mount]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import methods
 from evaluation.bench.methods import REFERENCE_ERRORS
 from methods import GoalSwitchingNotSupported, NotFittedError, RiemannianGMR
 from methods.base import METADATA_KEY
+from methods.gmr import GMRRegularizationWarning
 from spd_envs import Demonstration
 from spd_envs.manifold import ConvergenceError, affine_invariant, is_spd, log_euclidean, random_spd
 from spd_envs.mass_spring_damper.demos import rotating_stiffness, rotating_stiffness_profile
@@ -307,3 +309,15 @@ def test_an_edited_model_is_validated_before_it_is_saved(fitted, tmp_path):
     with pytest.raises(ValueError, match="priors_ must be positive and sum to 1"):
         edited.save(tmp_path / "bad.npz")
     assert not (tmp_path / "bad.npz").exists()
+
+
+def test_a_reg_not_negligible_against_the_time_span_of_a_state_warns():
+    # the fit depends on the time unit there: mean LE 0.41 at 0.04 s against 0.04 at 4 s
+    demo = rotating_stiffness(n_samples=50)
+    fast = Demonstration(t=demo.t / 100, X=demo.X)
+    with pytest.warns(GMRRegularizationWarning, match="time unit"):
+        RiemannianGMR(n_states=4).fit(fast)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GMRRegularizationWarning)
+        RiemannianGMR(n_states=4).fit(demo)
+        RiemannianGMR(n_states=4, reg=1e-8).fit(fast)

@@ -111,3 +111,33 @@ def test_bad_input(params):
         pibb(lambda t: np.full(len(t), np.nan), np.zeros(2), iterations=1)
     with pytest.raises(ValueError, match="fitted SPDDMP"):
         DMPParameters(object())
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"h": np.nan}, "h must be"),
+    ({"h": -1.0}, "h must be"),
+    ({"decay": np.nan}, "decay must be"),
+    ({"decay": 1.5}, "decay must be"),
+    ({"min_sigma": np.nan}, "min_sigma must be"),
+    ({"population": 1e20}, "population must be an integer"),
+    ({"population": 10**9, "iterations": 10}, "GiB"),
+])
+def test_pibb_refuses_bad_parameters_naming_them(kwargs, match):
+    # before: NaN h, decay or min_sigma gave a NaN theta silently
+    with pytest.raises(ValueError, match=match):
+        pibb(_quadratic(np.zeros(2)), np.zeros(2), iterations=kwargs.pop("iterations", 2),
+             **kwargs)
+
+
+def test_nan_returns_are_named_as_nan():
+    # before: "found shape (11,)" for returns of the right shape holding NaN
+    with pytest.raises(ValueError, match="must be finite; found 11 NaN or inf entries"):
+        pibb(lambda t: np.full(len(t), np.nan), np.zeros(2), iterations=1)
+
+
+def test_cma_population_is_refused_before_any_work():
+    pytest.importorskip("cma")
+    with pytest.raises(ValueError, match="population must be an integer"):
+        cma_search(_quadratic(np.zeros(2)), np.zeros(2), population=1e20, iterations=1)
+    with pytest.raises(ValueError, match="GiB"):
+        cma_search(_quadratic(np.zeros(2)), np.zeros(2), population=10**9, iterations=1)

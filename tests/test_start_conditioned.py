@@ -143,3 +143,8 @@ def test_a_start_the_model_cannot_extrapolate_to_is_an_error_not_nan():
     with pytest.raises(ValueError, match="not a finite SPD matrix"):
         for _ in range(U.size):
             model.act()
+
+
+def test_an_n_phase_that_would_not_fit_in_memory_is_refused_up_front():
+    with pytest.raises(ValueError, match=r"n_phase = 1000000000 would need .* GiB"):
+        StartConditionedMean(n_phase=10**9).fit([_skill(s) for s in _starts(3, 8)])

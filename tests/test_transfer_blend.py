@@ -447,3 +447,8 @@ def test_bad_files_are_refused_at_load(fitted, tmp_path, change, match):
     path = _corrupted(fitted, tmp_path, **change(fitted))
     with pytest.raises(ValueError, match=match):
         methods.load(path)
+
+
+def test_an_n_align_that_would_not_fit_in_memory_is_refused_up_front():
+    with pytest.raises(ValueError, match="n_align must be an integer >= 2 and <= 16384"):
+        TransferBlend(n_align=10**6).fit(_demo(BASE))

@@ -51,6 +51,7 @@ from spd_envs._validation import positive_float, positive_int
 
 __all__ = [
     "INSTALL_HINT",
+    "check_installed",
     "KINDS",
     "N_DEMOS",
     "LasaShape",
@@ -85,6 +86,11 @@ class NearSingularWarning(UserWarning):
 # ---------------------------------------------------------------------------
 # Reading the dataset
 # ---------------------------------------------------------------------------
+
+
+def check_installed() -> None:
+    """Raise the ImportError naming the ``lasa`` extra unless the dataset is installed."""
+    _dataset_module()
 
 
 def _dataset_module():

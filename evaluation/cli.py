@@ -61,6 +61,7 @@ from evaluation.plots import write_figures
 from evaluation.report import (
     MANIFEST,
     OutputFolder,
+    OutputFolderError,
     format_table,
     write_manifest,
     write_tables,
@@ -372,6 +373,9 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 durations_s=durations,
                 total_s=time.perf_counter() - started,
             )
+    except OutputFolderError as exc:  # the run finished, its output could not be published
+        stderr.write(f"spd-eval: {exc}\n")
+        return 1
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (report.Terminated)
         # a plain Ctrl-C is a KeyboardInterrupt with no message
         stderr.write(f"spd-eval: {str(exc) or 'interrupted'}; no output written\n")

@@ -573,10 +573,23 @@ class OutputFolder:
                     f"{str(kept)!r}"
                 ) from None
         old = None
-        if self.out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=self.out.parent))
-            os.replace(self.out, old / "previous")
-        os.replace(self.path, self.out)
+        try:
+            if self.out.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=self.out.parent))
+                os.replace(self.out, old / "previous")
+            os.replace(self.path, self.out)
+        except OSError as exc:
+            # the output is kept where the user sees it, and the earlier one put back
+            if old is not None and (old / "previous").exists() and not self.out.exists():
+                os.replace(old / "previous", self.out)
+            if old is not None and not any(old.iterdir()):
+                os.rmdir(old)
+            kept = self.out.parent / f"{self.out.name}.unpublished-{_stamp()}"
+            os.replace(self.path, kept)
+            raise OutputFolderError(
+                f"output folder {str(self.out)!r} could not be replaced "
+                f"({exc.strerror or exc}); this run's output is in {str(kept)!r}"
+            ) from None
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(self.out, 0o777 & ~mask)

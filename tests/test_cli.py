@@ -354,3 +354,26 @@ def test_a_mount_point_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
     assert cli.main(["--quick", "--out", str(mount)]) == 2
     assert "is a mount point" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == [mount]
+
+
+def test_a_folder_that_cannot_be_replaced_keeps_the_output_visible(tmp_path, monkeypatch,
+                                                                  capsys, standins):
+    # before: a raw OSError [Errno 16], "no output written", the results in a hidden
+    # .NAME.partial-* folder
+    out = tmp_path / "results"
+    real = report.os.replace
+
+    def busy(src, dst):
+        if Path(dst) == out:
+            raise OSError(16, "Device or resource busy")
+        real(src, dst)
+
+    monkeypatch.setattr(report.os, "replace", busy)
+    assert cli.main(["compare", "--methods", "spd-dmp", "--quick", "--no-plots",
+                     "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "could not be replaced (Device or resource busy)" in err and "Traceback" not in err
+    (kept,) = [p for p in tmp_path.iterdir() if p.name.startswith("results.unpublished-")]
+    assert (kept / report.MANIFEST).is_file()
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [kept.name]

@@ -423,3 +423,23 @@ def test_step_size_warning_points_at_the_callers_line(fitted):
         with pytest.warns(methods.StepSizeWarning, match="dt / tau = 0.027 exceeds") as caught:
             call()
         assert [w.filename for w in caught] == [__file__]
+
+
+@pytest.mark.parametrize("name", ["spd-dmp", "log-euclidean-dmp", "cholesky-dmp"])
+def test_a_step_too_coarse_for_the_gains_is_an_error_or_spd(name, demo):
+    # before: SPD-DMP (smallest eigenvalue -7e12) and the Log-Euclidean DMP (0) returned
+    # non-SPD matrices behind only a StepSizeWarning
+    dmp = _make(name).fit(demo)
+    with pytest.warns(methods.StepSizeWarning):
+        try:
+            out = dmp.reproduce([0.0, 0.5, 1.0, 1.5])
+        except ValueError as exc:
+            assert "overflowed" in str(exc)
+        else:
+            assert np.all(mf.is_spd(out))
+
+
+def test_a_one_sample_grid(fitted):
+    # before: the coordinate DMPs failed with "cannot reshape array of size 0"
+    assert fitted.reproduce([0.5]).shape == (1, 2, 2)
+    assert fitted.reproduce([0.5], goal=np.stack([fitted.goal_] * 3)).shape == (3, 1, 2, 2)

@@ -6,7 +6,8 @@
   Apache License 2.0, https://github.com/google-deepmind/mujoco_menagerie):
   link frames (Franka's modified Denavit-Hartenberg table), identified inertials
   (16.69 kg in all), joint ranges, joint damping 1 N m s/rad and armature
-  0.1 kg m^2, the implicit integrator. Written for spd-dmp without the meshes
+  0.1 kg m^2, the implicit integrator (here with a 1 ms step: the arm's
+  1 kHz torque control rate). Written for spd-dmp without the meshes
   (which carry no dynamics: every body has an explicit inertial, so the mass
   matrix and bias forces are those of the published model) and with torque
   motors in place of Menagerie's position servos, limited to the arm's torque
@@ -22,7 +23,7 @@
 <mujoco model="panda_meshfree">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="0.002" integrator="implicit"/>
+  <option timestep="0.001" integrator="implicit"/>
 
   <default>
     <default class="panda">

@@ -1,6 +1,8 @@
 """SPD geometry and a Gymnasium mass-spring-damper with SPD stiffness actions.
 
-Importing the package registers ``spd_envs/MassSpringDamper-v0``::
+Importing the package registers ``spd_envs/MassSpringDamper-v0`` (and, with the
+``robot`` extra, the Panda contact tasks ``spd_envs/PandaSurfaceSlide-v0`` and
+``spd_envs/PandaPegInHole-v0``)::
 
     import gymnasium as gym
     import spd_envs
@@ -37,3 +39,12 @@ if ENV_ID not in registry:
         entry_point="spd_envs.mass_spring_damper:MassSpringDamperEnv",
         vector_entry_point="spd_envs.vector_env:MassSpringDamperVectorEnv",
     )
+
+# The Panda contact tasks (need the robot extra; imported only when made).
+ROBOT_ENV_IDS = {
+    "spd_envs/PandaSurfaceSlide-v0": "spd_envs.robot.surface_slide:PandaSurfaceSlideEnv",
+    "spd_envs/PandaPegInHole-v0": "spd_envs.robot.peg_in_hole:PandaPegInHoleEnv",
+}
+for _id, _entry in ROBOT_ENV_IDS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry)

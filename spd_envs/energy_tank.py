@@ -62,8 +62,12 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Parameters
     ----------
     env : gymnasium.Env
-        A :class:`~spd_envs.MassSpringDamperEnv` (possibly wrapped by
-        wrappers that keep its action a stiffness matrix).
+        A :class:`~spd_envs.MassSpringDamperEnv`, or a Panda task of
+        :mod:`spd_envs.robot` (possibly wrapped by wrappers that keep its action
+        a stiffness matrix). On the arm, :math:`e = x - x_d` is the deflection
+        of the Cartesian spring and the refill :math:`D_k` is the energy the
+        controller's Cartesian damper dissipated over the step,
+        :math:`\\sum \\dot{\\tilde x}^T D(q) \\dot{\\tilde x}\\, \\delta t` over its control steps.
     capacity : float
         Tank capacity in J, > 0.
     initial_level : float, optional
@@ -83,9 +87,13 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self, capacity=capacity, initial_level=initial_level, tolerance=tolerance
         )
         gym.Wrapper.__init__(self, env)
-        if not isinstance(env.unwrapped, MassSpringDamperEnv):
+        if not isinstance(env.unwrapped, MassSpringDamperEnv) and not hasattr(
+            env.unwrapped, "spring_displacement"
+        ):
             raise ValueError(
-                f"env must wrap a MassSpringDamperEnv; found {type(env.unwrapped).__name__}"
+                "env must wrap a MassSpringDamperEnv or an environment with a Cartesian "
+                "spring (spring_displacement and info['damper_dissipation'], as the Panda "
+                f"tasks of spd_envs.robot); found {type(env.unwrapped).__name__}"
             )
         if not np.isscalar(capacity) or not np.isfinite(capacity) or capacity <= 0:
             raise ValueError(f"capacity must be a finite number > 0 (J); found {capacity!r}")
@@ -113,6 +121,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: ArrayLike) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Pay the stiffness change from the tank (scaled back if needed), then refill it."""
         base: MassSpringDamperEnv = self.env.unwrapped
+        if not isinstance(base, MassSpringDamperEnv):
+            return self._step_spring(base, action)
         new = base.action_space.check(action)
         previous = base.stiffness
         e = base.position - base.rest_position
@@ -133,6 +143,31 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
         dissipated = energy_before - energy_after + float(f @ (e_next - e))
         refill = max(dissipated, 0.0)
         # injected <= level, so the level stays >= 0 in floating point too
+        self.level = min(self.capacity, self.level - injected + refill)
+        info = dict(info)
+        info.update(
+            tank_level=self.level,
+            tank_scale=scale,
+            tank_requested=requested,
+            tank_injected=injected,
+            tank_refill=refill,
+        )
+        return obs, reward, terminated, truncated, info
+
+    def _step_spring(self, base: Any, action: ArrayLike) -> tuple[Any, float, bool, bool, dict]:
+        """The tank on an arm's Cartesian spring: the switch costs
+        :math:`\\tfrac12 e^T (K' - K) e` with :math:`e = x - x_d`; the controller's
+        Cartesian damper refills it by what it dissipated over the step."""
+        new = base.action_space.check(action)
+        previous = base.stiffness
+        e = base.spring_displacement
+        requested = 0.0 if previous is None else 0.5 * float(e @ (new - previous) @ e)
+        scale, applied, injected = 1.0, new, requested
+        if requested > self.level:
+            scale, applied = self._scale_back(previous, new, e)
+            injected = 0.5 * float(e @ (applied - previous) @ e)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        refill = max(float(info["damper_dissipation"]), 0.0)
         self.level = min(self.capacity, self.level - injected + refill)
         info = dict(info)
         info.update(

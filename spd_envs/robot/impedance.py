@@ -158,11 +158,16 @@ class CartesianImpedance:
     nullspace_damping : float, optional
         :math:`d_n`.
     update_every : int
-        Control steps between recomputations of :math:`\\Lambda(q)`, :math:`D(q)`
-        and :math:`N^T(q)` (1: every step; they change with the configuration
-        only, slowly at the tip speeds of the tasks); :math:`J`, the pose
-        errors, the velocity and the bias forces are read at every step, and a
-        new stiffness recomputes the damping at once.
+        Control steps between recomputations of the configuration-dependent
+        matrices :math:`J(q)`, :math:`\\Lambda(q)`, :math:`D(q)` and
+        :math:`N^T(q)` (1: every step, the exact law; they change slowly at the
+        tip speeds of the tasks). The pose errors, :math:`q`, :math:`\\dot q`
+        and the bias forces are read at every step, and a new stiffness
+        recomputes the damping at once. Between updates the law is applied in
+        joint space, :math:`\\tau = W z + r + c + g` with
+        :math:`z = [e_p; e_o; \\dot x_d; \\dot q; q]` and :math:`W`, :math:`r`
+        collecting :math:`J^T K_6`, :math:`J^T D`, :math:`J^T D J` and the
+        nullspace terms.
     q_null : array_like (7,), optional
         Posture :math:`q_n`; the model's ``home`` keyframe by default (``qpos0``
         if it has none).
@@ -209,7 +214,6 @@ class CartesianImpedance:
         self._k6[3:, 3:] = self.rotational_stiffness
         self._k6[:3, :3] = np.eye(3)
         self._eye = np.eye(nv)
-        self._null_t = np.eye(nv)
         self._tau0 = np.zeros(nv)
         self._posture = bool(self.nullspace_stiffness or self.nullspace_damping)
         self.update_every = _positive_int(update_every, "update_every")
@@ -221,14 +225,17 @@ class CartesianImpedance:
         self._q_cur = np.empty(4)
         self._q_err = np.empty(4)
         self._orientation: Any = None
-        self._error = np.zeros(6)
-        self._error_p, self._error_o = self._error[:3], self._error[3:]
+        self._z = np.zeros(6 + 3 + nv + N_JOINTS)
+        self._error = self._z[:6]
+        self._error_p, self._error_o = self._z[:3], self._z[3:6]
+        self._z_velocity = self._z[6:9]
+        self._z_qvel = self._z[9 : 9 + nv]
+        self._z_qpos = self._z[9 + nv :]
+        self._gains = np.zeros((nv, self._z.size))
+        self._offset = np.zeros(nv)
         self._velocity_error = np.zeros(6)
         self._velocity_error_p = self._velocity_error[:3]
-        self._wrench = np.zeros(6)
-        self._scratch6 = np.zeros(6)
         self._tau = np.zeros(nv)
-        self._scratch_n = np.zeros(nv)
         self.inertia = np.eye(6)
         self.damping = np.zeros((6, 6))
 
@@ -260,8 +267,8 @@ class CartesianImpedance:
 
     @property
     def wrench(self) -> NDArray[np.float64]:
-        """:math:`F` of the last :meth:`torque` (N, N m; overwritten by the next call)."""
-        return self._wrench
+        """:math:`F = K_6 e + D (\\dot x_d - \\dot x)` of the last :meth:`torque` (N, N m)."""
+        return self._k6 @ self._error + self.damping @ self._velocity_error
 
     @property
     def stiffness(self) -> NDArray[np.float64]:
@@ -288,8 +295,19 @@ class CartesianImpedance:
         root = (u * np.sqrt(np.maximum(w, 0.0))) @ u.T
         damping = (2.0 * self.damping_ratio) * (low_inv.T @ root @ low_inv)
         self.damping[:] = 0.5 * (damping + damping.T)
+        # the law in joint space, tau = W z + r + bias with z = [e; xdot_d; qdot; q]
+        nv, gains = self.model.nv, self._gains
+        jt_d = jac.T @ self.damping
+        gains[:, :6] = jac.T @ self._k6
+        gains[:, 6:9] = jt_d[:, :3]
+        gains[:, 9 : 9 + nv] = -(jt_d @ jac)
+        gains[:, 9 + nv :] = 0.0
+        self._offset[:] = 0.0
         if self._posture:
-            self._null_t[:] = self._eye - jac.T @ (self.inertia @ minv_jt)
+            null_t = (self._eye - jac.T @ (self.inertia @ minv_jt))[:, :N_JOINTS]
+            gains[:, 9 : 9 + N_JOINTS] -= self.nullspace_damping * null_t
+            gains[:, 9 + nv :] = -self.nullspace_stiffness * null_t
+            self._offset[:] = self.nullspace_stiffness * (null_t @ self.q_null)
 
     def torque(
         self,
@@ -315,12 +333,9 @@ class CartesianImpedance:
         # overhead would cost more than the physics step they drive.
         if not self._stiffness_set:
             raise RuntimeError("call set_stiffness(K) before torque()")
-        model = self.model
-        jac, error, vel_error, wrench, tau = (
-            self._jac, self._error, self._velocity_error, self._wrench, self._tau
-        )
-        mujoco.mj_jacSite(model, data, self._jac_p, self._jac_r, self.site)
+        model, z, tau = self.model, self._z, self._tau
         if self._count % self.update_every == 0:
+            mujoco.mj_jacSite(model, data, self._jac_p, self._jac_r, self.site)
             self._update_model(data)
         self._count += 1
 
@@ -334,23 +349,18 @@ class CartesianImpedance:
         if self._q_err[0] < 0.0:
             mujoco.mju_scl(self._q_err, self._q_err, -1.0)
         mujoco.mju_quat2Vel(self._error_o, self._q_err, 1.0)
-
-        qvel = data.qvel
-        mujoco.mju_mulMatVec(vel_error, jac, qvel)
-        mujoco.mju_scl(vel_error, vel_error, -1.0)
-        if velocity is not None:
-            mujoco.mju_addTo3(self._velocity_error_p, velocity)
-        mujoco.mju_mulMatVec(wrench, self._k6, error)
-        mujoco.mju_mulMatVec(self._scratch6, self.damping, vel_error)
-        mujoco.mju_addTo(wrench, self._scratch6)
-        mujoco.mju_mulMatTVec(tau, jac, wrench)
+        if velocity is None:
+            self._z_velocity[:] = 0.0
+        else:
+            self._z_velocity[:] = velocity
+        self._z_qvel[:] = data.qvel
+        self._z_qpos[:] = data.qpos[:N_JOINTS]
+        mujoco.mju_mulMatVec(tau, self._gains, z)
+        mujoco.mju_addTo(tau, self._offset)
         mujoco.mju_addTo(tau, data.qfrc_bias)
-        if self._posture:
-            tau0 = self._tau0
-            tau0[:N_JOINTS] = (
-                self.nullspace_stiffness * (self.q_null - data.qpos[:N_JOINTS])
-                - self.nullspace_damping * qvel[:N_JOINTS]
-            )
-            mujoco.mju_mulMatVec(self._scratch_n, self._null_t, tau0)
-            mujoco.mju_addTo(tau, self._scratch_n)
+        # the tip velocity error, for the damper's dissipated power
+        vel_error = self._velocity_error
+        mujoco.mju_mulMatVec(vel_error, self._jac, self._z_qvel)
+        mujoco.mju_scl(vel_error, vel_error, -1.0)
+        mujoco.mju_addTo3(self._velocity_error_p, self._z_velocity)
         return tau[:N_JOINTS].copy()

@@ -1,0 +1,526 @@
+"""What the Panda contact environments share: the scene, the 1 kHz control loop
+under a stiffness action held over each policy step, the filtered contact wrench,
+faults, the energy of stiffness switches, rendering and the path figure."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import ArrayLike, NDArray
+
+from spd_envs.robot.impedance import CartesianImpedance
+from spd_envs.robot.kinematics import (
+    N_JOINTS,
+    TIP_SITE,
+    default_model_path,
+    load_model,
+    mujoco,
+    site_id,
+)
+from spd_envs.spaces import SPDSpace
+
+#: Stiffness eigenvalue bounds of the action (N/m).
+DEFAULT_MIN_STIFFNESS = 50.0
+DEFAULT_MAX_STIFFNESS = 3000.0
+#: Policy period (s): 25 Hz, 40 control steps of 1 ms.
+DEFAULT_POLICY_DT = 0.04
+#: Window of the force filter (s), a force/torque sensor's averaging.
+FILTER_WINDOW = 0.025
+#: Control steps between updates of Lambda(q), D(q) and N(q) in the controller.
+MODEL_UPDATE_EVERY = 10
+_UNBOUNDED = float(np.finfo(np.float32).max)
+
+
+def min_jerk(tau: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Minimum-jerk profile :math:`s = 10\\tau^3 - 15\\tau^4 + 6\\tau^5` and :math:`ds/d\\tau`."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return (
+        tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2),
+        30.0 * tau**2 * (1.0 - tau) ** 2,
+    )
+
+
+def rotation_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """The rotation about :math:`a \\times b` that takes unit vector ``a`` to ``b``."""
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(a @ b)
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        axis, s, c = perp / np.linalg.norm(perp), 1.0, -1.0
+        angle = math.pi
+    else:
+        axis = axis / s
+        angle = math.atan2(s, c)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+def _range(value: Any, name: str, unit: str) -> tuple[float, float]:
+    """A ``(low, high)`` pair of finite numbers, or one number for a fixed value."""
+    if np.isscalar(value) and not isinstance(value, (bool, str)):
+        value = (value, value)
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a number or a (low, high) pair ({unit}); found {value!r}"
+        ) from None
+    if not (math.isfinite(low) and math.isfinite(high)) or low > high:
+        raise ValueError(f"{name} must be finite with low <= high ({unit}); found {value!r}")
+    return low, high
+
+
+class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
+    """Base of the Panda contact tasks (see the subclasses' env cards).
+
+    A subclass adds its objects to the scene (:meth:`_add_task`), draws the
+    episode's conditions and reference path (:meth:`_new_episode`) and
+    computes its metrics (:meth:`_control_metrics`, :meth:`_episode_metrics`).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    #: Seconds per episode (subclasses).
+    duration = 3.0
+
+    def __init__(
+        self,
+        *,
+        model_xml: str | os.PathLike[str] | None = None,
+        tip_site: str = TIP_SITE,
+        min_stiffness: float = DEFAULT_MIN_STIFFNESS,
+        max_stiffness: float = DEFAULT_MAX_STIFFNESS,
+        policy_dt: float = DEFAULT_POLICY_DT,
+        rotational_stiffness: float = 50.0,
+        damping_ratio: float = 1.0,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 360,
+    ) -> None:
+        self.model_path = str(default_model_path() if model_xml is None else model_xml)
+        arm = load_model(model_xml)
+        tip = site_id(arm, tip_site, path=self.model_path)
+        spec = mujoco.MjSpec.from_file(self.model_path)
+        body_name = mujoco.mj_id2name(arm, mujoco.mjtObj.mjOBJ_BODY, int(arm.site_bodyid[tip]))
+        self._tip_body = spec.body(body_name)
+        self._tip_pos = arm.site_pos[tip].copy()
+        self._tip_quat = arm.site_quat[tip].copy()
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, self._tip_quat)
+        self._tip_rot = rot.reshape(3, 3)
+        self._add_scene(spec)
+        self._add_task(spec)
+        try:
+            self.model = spec.compile()
+        except ValueError as exc:
+            raise ValueError(
+                f"model_xml {self.model_path!r}: the task's scene could not be compiled: {exc}"
+            ) from None
+        self.data = mujoco.MjData(self.model)
+        self.site = site_id(self.model, tip_site, path=self.model_path)
+        self.tip_site = tip_site
+        self.dt = float(self.model.opt.timestep)
+        if not math.isfinite(policy_dt) or policy_dt < self.dt:
+            raise ValueError(
+                f"policy_dt must be a number >= the model's timestep {self.dt:g} s; "
+                f"found {policy_dt!r}"
+            )
+        self.control_steps = int(round(policy_dt / self.dt))
+        self.policy_dt = self.control_steps * self.dt
+        self.horizon = int(round(self.duration / self.policy_dt))
+        self.n_control = self.horizon * self.control_steps
+        self._filter_n = max(1, int(round(FILTER_WINDOW / self.dt)))
+
+        self.action_space = SPDSpace(3, min_stiffness, max_stiffness)
+        self.min_stiffness = self.action_space.min_eig
+        self.max_stiffness = self.action_space.max_eig
+        self.controller = CartesianImpedance(
+            self.model,
+            self.site,
+            rotational_stiffness=rotational_stiffness,
+            damping_ratio=damping_ratio,
+            update_every=MODEL_UPDATE_EVERY,
+        )
+        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        self.q_home = np.array(
+            (self.model.key_qpos[key] if key >= 0 else self.model.qpos0)[:N_JOINTS]
+        )
+        tool = {
+            g for g in range(self.model.ngeom)
+            if mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) in self._tool_geoms
+        }
+        self._tool = tool
+        self._wrench = np.zeros(6)
+        self._scratch = (np.zeros(6), np.zeros(3), np.zeros(3), np.zeros(3))
+        n_obs = 2 * N_JOINTS + 9 + 6 + 1
+        high = np.full(n_obs, _UNBOUNDED)
+        low = -high
+        low[-1], high[-1] = 0.0, 1.0
+        self.observation_space = spaces.Box(low=low, high=high, dtype=np.float64)
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}; "
+                f"found {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.policy_dt))}
+        self._width, self._height = int(width), int(height)
+        self._renderer: Any = None
+        self._step = 0
+        self._episode_ready = False
+        self._clear_episode()
+
+    # -- scene ---------------------------------------------------------------
+
+    #: Names of the geoms the task's contact force is measured on (subclasses).
+    _tool_geoms: tuple[str, ...] = ()
+
+    def _add_scene(self, spec: mujoco.MjSpec) -> None:
+        spec.worldbody.add_light(pos=[0.0, 0.0, 2.5], dir=[0.0, 0.0, -1.0], diffuse=[0.8] * 3)
+        spec.worldbody.add_geom(
+            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.05],
+            rgba=[0.85, 0.85, 0.82, 1.0], contype=0, conaffinity=0,
+        )
+        # the task's objects ride a mocap body, placed per episode
+        self._task_body = spec.worldbody.add_body(name="task", mocap=True)
+
+    def _tool_frame(self, offset: ArrayLike) -> list[float]:
+        """Position in the tip body's frame of a point ``offset`` in the tip site's frame."""
+        return (self._tip_pos + self._tip_rot @ np.asarray(offset, float)).tolist()
+
+    def _add_task(self, spec: mujoco.MjSpec) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # -- Gymnasium API --------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Draw the episode's conditions, place the arm at rest at the start."""
+        super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be None or a dict; found {type(options).__name__}")
+        options = {} if options is None else dict(options)
+        unknown = set(options) - set(self._option_keys)
+        if unknown:
+            raise ValueError(
+                f"options accepts {sorted(self._option_keys)}; found unknown keys {sorted(unknown)}"
+            )
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        start, orientation = self._new_episode(options)
+        d.mocap_pos[0] = self.task_position
+        d.mocap_quat[0] = self.task_quaternion
+        self.orientation = orientation
+        q0 = self._inverse_kinematics(start, orientation)
+        d.qpos[:N_JOINTS] = q0
+        mujoco.mj_forward(m, d)
+        self.controller.q_null = q0.copy()
+        self._clear_episode()
+        self._episode_ready = True
+        self._x_prev_d = self.reference_position[0]
+        return self._get_obs(), {"time": 0.0, **self.conditions}
+
+    _option_keys: tuple[str, ...] = ()
+
+    def _clear_episode(self) -> None:
+        self._step = 0
+        self._k = 0
+        self._stiffness = None
+        self._buffer = np.zeros((self._filter_n, 6))
+        self._buffer_sum = np.zeros(6)
+        self._filtered = np.zeros(6)
+        self.fault: str | None = None
+        self._energy_injected = 0.0
+        self._energy_positive = 0.0
+        self._saturated = 0
+        self._path: list[NDArray[np.float64]] = []
+        self._stiffness_path: list[NDArray[np.float64]] = []
+        self._force_path: list[float] = []
+        self._reset_metrics()
+
+    def _inverse_kinematics(
+        self, position: NDArray[np.float64], orientation: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Joint angles placing the tip at ``position`` with ``orientation``.
+
+        Damped least squares from the home pose (damping 1e-2, 200 iterations
+        at most), the nullspace pulled towards home while the error exceeds 1 mm;
+        refuses a pose it cannot reach.
+        """
+        m = self.model
+        d = mujoco.MjData(m)
+        q = self.q_home.copy()
+        jac = np.empty((6, m.nv))
+        q_err = np.empty(4)
+        q_des = np.empty(4)
+        q_cur = np.empty(4)
+        mujoco.mju_mat2Quat(q_des, np.ascontiguousarray(orientation).reshape(9))
+        lo = m.jnt_range[:N_JOINTS, 0]
+        hi = m.jnt_range[:N_JOINTS, 1]
+        for _ in range(200):
+            d.qpos[:N_JOINTS] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err = np.empty(6)
+            err[:3] = position - d.site_xpos[self.site]
+            mujoco.mju_mat2Quat(q_cur, d.site_xmat[self.site])
+            mujoco.mju_negQuat(q_cur, q_cur)
+            mujoco.mju_mulQuat(q_err, q_des, q_cur)
+            if q_err[0] < 0:
+                q_err *= -1
+            mujoco.mju_quat2Vel(err[3:], q_err, 1.0)
+            if np.linalg.norm(err) < 1e-9:
+                break
+            mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.site)
+            j = jac[:, :N_JOINTS]
+            pinv = j.T @ np.linalg.inv(j @ j.T + 1e-4 * np.eye(6))
+            step = pinv @ err
+            if np.linalg.norm(err) > 1e-3:
+                # the damped inverse's projector leaks: pull to home only while far
+                step += (np.eye(N_JOINTS) - pinv @ j) @ (0.1 * (self.q_home - q))
+            q = np.clip(q + step, lo, hi)
+        if np.linalg.norm(err) > 1e-5:
+            raise ValueError(
+                f"the task's start pose {position.round(4).tolist()} is out of the arm's "
+                f"reach (inverse kinematics left an error of {np.linalg.norm(err):.3g})"
+            )
+        return q
+
+    def step(
+        self, action: ArrayLike
+    ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """Hold the stiffness ``action`` for one policy period of 1 ms control steps."""
+        if not self._episode_ready:
+            raise RuntimeError("call reset() before step()")
+        if self._step >= self.horizon or self.fault is not None:
+            raise RuntimeError(
+                "the episode has ended (time limit or fault); call reset()"
+            )
+        stiffness, _, _ = self.action_space.eig(action)
+        m, d, ctrl = self.model, self.data, self.controller
+        e = d.site_xpos[self.site] - self.reference_position[self._k]
+        energy = 0.0
+        if self._stiffness is not None:
+            energy = 0.5 * float(e @ (stiffness - self._stiffness) @ e)
+        self._energy_injected += energy
+        self._energy_positive += max(energy, 0.0)
+        self._stiffness = stiffness
+        ctrl.set_stiffness(stiffness)
+        ref_x, ref_v = self.reference_position, self.reference_velocity
+        orientation = self.orientation
+        dissipated = 0.0
+        reward = 0.0
+        buffer, total = self._buffer, self._buffer_sum
+        warnings = d.warning
+        bad = (
+            int(mujoco.mjtWarning.mjWARN_BADQACC),
+            int(mujoco.mjtWarning.mjWARN_BADQVEL),
+            int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        )
+        before = [warnings[i].number for i in bad]
+        wrench = self._wrench
+        limit = self._torque_limit
+        vel_error = ctrl._velocity_error
+        dt = self.dt
+        n_filter = self._filter_n
+        for _ in range(self.control_steps):
+            k = self._k
+            mujoco.mj_step1(m, d)
+            if any(warnings[i].number != n for i, n in zip(bad, before)):
+                break  # MuJoCo found a bad state and reset the data
+            try:
+                tau = ctrl.torque(d, ref_x[k], orientation, ref_v[k])
+            except np.linalg.LinAlgError:
+                self.fault = "controller failed: singular Cartesian inertia (singular pose)"
+                break
+            if (np.abs(tau) > limit).any():
+                self._saturated += 1
+            d.ctrl[:N_JOINTS] = tau
+            dissipated += mujoco.mju_mulVecMatVec(vel_error, ctrl.damping, vel_error) * dt
+            mujoco.mj_step2(m, d)
+            self._tool_wrench(wrench)
+            slot = k % n_filter
+            mujoco.mju_addTo(total, wrench)
+            mujoco.mju_subFrom(total, buffer[slot])
+            buffer[slot] = wrench
+            mujoco.mju_scl(self._filtered, total, 1.0 / min(k + 1, n_filter))
+            self._k = k + 1
+            reward += self._control_metrics(k)
+        # MuJoCo resets the state after a bad qpos/qvel/qacc (and warns)
+        if self.fault is None and (
+            any(warnings[i].number != n for i, n in zip(bad, before))
+            or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        ):
+            self.fault = "simulation unstable (MuJoCo reset the state: bad qpos/qvel/qacc)"
+        self._step += 1
+        terminated = self.fault is not None
+        truncated = not terminated and self._step >= self.horizon
+        self._path.append(d.site_xpos[self.site].copy())
+        self._stiffness_path.append(stiffness)
+        obs = self._last_obs if terminated else self._get_obs()
+        info = {
+            "time": self._k * self.dt,
+            "energy_injected": energy,
+            "damper_dissipation": dissipated,
+            "torque_saturated_steps": self._saturated,
+            "fault": self.fault,
+            **self._step_info(),
+        }
+        if terminated or truncated:
+            info.update(self.episode_metrics())
+        self._last_obs = obs
+        return obs, reward / self.control_steps, terminated, truncated, info
+
+    @property
+    def _torque_limit(self) -> NDArray[np.float64]:
+        ctrl = self.model.actuator_ctrlrange[:N_JOINTS]
+        return np.where(
+            self.model.actuator_ctrllimited[:N_JOINTS].astype(bool),
+            np.minimum(-ctrl[:, 0], ctrl[:, 1]),
+            np.inf,
+        )
+
+    def _tool_wrench(self, out: NDArray[np.float64]) -> None:
+        """Force (N) the world exerts on the tool and its torque about the tip (N m)."""
+        out[:] = 0.0
+        d = self.data
+        ncon = d.ncon
+        if ncon == 0:
+            return
+        tip = d.site_xpos[self.site]
+        local, force, arm, torque = self._scratch
+        tool = self._tool
+        geoms = d.contact.geom
+        frames = d.contact.frame
+        points = d.contact.pos
+        for i in range(ncon):
+            g1, g2 = geoms[i]
+            if g2 in tool:
+                sign = 1.0
+            elif g1 in tool:
+                sign = -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(self.model, d, i, local)
+            # the contact frame's rows are its axes; the force acts on geom2
+            mujoco.mju_mulMatTVec3(force, frames[i], local[:3])
+            mujoco.mju_scl3(force, force, sign)
+            mujoco.mju_addTo3(out[:3], force)
+            mujoco.mju_sub3(arm, points[i], tip)
+            mujoco.mju_cross(torque, arm, force)
+            mujoco.mju_addTo3(out[3:], torque)
+
+    def _get_obs(self) -> NDArray[np.float64]:
+        d = self.data
+        k = min(self._k, self.n_control - 1)
+        x = d.site_xpos[self.site]
+        vel = np.empty(6)
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.site, vel, 0)
+        obs = np.concatenate([
+            d.qpos[:N_JOINTS],
+            d.qvel[:N_JOINTS],
+            x,
+            vel[3:],
+            self.reference_position[k] - x,
+            self._filtered,
+            [self._step / self.horizon],
+        ])
+        self._last_obs = obs
+        return obs.copy()
+
+    # -- state ------------------------------------------------------------------
+
+    @property
+    def stiffness(self) -> NDArray[np.float64] | None:
+        """Stiffness held over the last step (None before the first step)."""
+        return None if self._stiffness is None else self._stiffness.copy()
+
+    @property
+    def spring_displacement(self) -> NDArray[np.float64]:
+        """:math:`x - x_d` now (m): the deflection of the Cartesian spring."""
+        k = min(self._k, self.n_control - 1)
+        return self.data.site_xpos[self.site] - self.reference_position[k]
+
+    @property
+    def filtered_wrench(self) -> NDArray[np.float64]:
+        """The contact wrench on the tool averaged over the last 25 ms (N, N m)."""
+        return self._filtered.copy()
+
+    # -- rendering --------------------------------------------------------------
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The scene through MuJoCo's renderer (needs an OpenGL backend: ``MUJOCO_GL=egl``
+        or ``osmesa``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            try:
+                self._renderer = mujoco.Renderer(self.model, self._height, self._width)
+            except Exception as exc:  # noqa: BLE001 - MuJoCo raises several types without GL
+                raise gym.error.DependencyNotInstalled(
+                    "rendering needs an OpenGL backend for MuJoCo: set MUJOCO_GL=egl (with "
+                    "libEGL) or MUJOCO_GL=osmesa (with libOSMesa); the path figure "
+                    f"(path_figure()) needs only matplotlib ({type(exc).__name__}: {exc})"
+                ) from exc
+        camera = mujoco.MjvCamera()
+        camera.lookat[:] = self.reference_position[0]
+        camera.distance, camera.azimuth, camera.elevation = 1.0, 135.0, -20.0
+        self._renderer.update_scene(self.data, camera)
+        return self._renderer.render().copy()
+
+    def path_figure(self, ax: Any = None, every: int = 5, scale: float | None = None) -> Any:
+        """Matplotlib figure of the tip path and the stiffness ellipsoids along it.
+
+        The path so far (black), the reference (dashed), and every ``every``-th
+        policy step's stiffness ellipsoid :math:`\\{K u : \\|u\\| = 1\\}`
+        projected on the task's plane (the two axes of :meth:`_plot_axes`),
+        ``max_stiffness`` drawn as ``scale`` m (2 cm by default).
+        """
+        import matplotlib.pyplot as plt
+        from matplotlib.patches import Polygon
+
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(4.5, 4))
+        else:
+            fig = ax.figure
+        u, v, labels = self._plot_axes()
+        basis = np.stack([u, v])
+        ref = self.reference_position[: max(self._k, 1)] @ basis.T
+        ax.plot(ref[:, 0], ref[:, 1], "--", color="0.5", lw=1, label="reference")
+        if self._path:
+            path = np.array(self._path) @ basis.T
+            ax.plot(path[:, 0], path[:, 1], color="k", lw=1.2, label="tip")
+            angle = np.linspace(0, 2 * np.pi, 65)
+            circle = np.stack([np.cos(angle), np.sin(angle)])
+            size = (0.02 if scale is None else scale) / self.max_stiffness
+            for i in range(0, len(self._path), every):
+                k2 = basis @ self._stiffness_path[i] @ self._stiffness_path[i] @ basis.T
+                w, vec = np.linalg.eigh(k2)
+                axes = size * (vec * np.sqrt(np.maximum(w, 0))) @ circle
+                ax.add_patch(Polygon((path[i][:, None] + axes).T, closed=True,
+                                     fc=(0.2, 0.6, 0.3, 0.25), ec="tab:green", lw=0.6))
+        self._plot_task(ax, basis)
+        ax.set_aspect("equal")
+        ax.set_xlabel(labels[0])
+        ax.set_ylabel(labels[1])
+        ax.legend(fontsize=7, loc="best")
+        return fig
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

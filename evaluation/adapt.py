@@ -6,7 +6,7 @@ axis. The new situation pushes much harder along one direction
 (:class:`DirectionalForce`: 30 N RMS along x, 5 N along y by default), so the
 imitated profile, which turns its stiff axis away from x, tracks poorly.
 Starting from the imitated SPD-DMP, policy search on its forcing term
-(:mod:`methods.policy_search`) adapts it; it is compared with
+(:mod:`methods.dmp.policy_search`) adapts it; it is compared with
 
 - ``imitated``: the imitated DMP itself;
 - ``constant``: the best constant stiffness, searched on a grid (eigenvalues
@@ -46,7 +46,7 @@ from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import Settings
 from methods.dmp import SPDDMP
-from methods.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
+from methods.dmp.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
 from spd_envs import MassSpringDamperEnv
 from spd_envs.manifold import vec
 from spd_envs.mass_spring_damper.forces import ForceProfile, SmoothRandomForce

@@ -114,8 +114,8 @@ from evaluation.plots import register_figures
 from evaluation.registry import ExperimentResult, register_experiment
 from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, Settings
 from methods import registry
-from methods._coordinate_dmp import linear_rollout
-from methods._dmp_numerics import goal_filter_fractions
+from methods.dmp.coordinate import linear_rollout
+from methods.dmp.numerics import goal_filter_fractions
 from spd_envs import manifold
 from spd_envs._validation import positive_int
 from spd_envs.geometry import kernels

@@ -30,8 +30,8 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from evaluation.datasets.rlasa import SHAPES
-from methods.alignment import as_trajectory as _as_vectors
-from methods.alignment import monotone_pairing
+from methods.blends.alignment import as_trajectory as _as_vectors
+from methods.blends.alignment import monotone_pairing
 from spd_envs import manifold
 from spd_envs._validation import positive_int
 

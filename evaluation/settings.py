@@ -30,16 +30,24 @@ from typing import Any
 
 from methods import registry
 
-__all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "Settings",
-           "registered_methods"]
+__all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "SHARED_DMP_GAINS",
+           "Settings", "registered_methods"]
 
 #: Seeds of the default run; each trial derives its own stream from them.
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
 #: Seeds of ``--quick``.
 QUICK_SEEDS: tuple[int, ...] = (0,)
 
-#: The four DMPs, in table order: SPD-DMP, then the baselines the paper argues against.
+#: The four DMPs, in table order: SPD-DMP, then the baselines the paper argues against;
+#: the default set of the experiments that compare DMPs (each experiment names its
+#: own default methods when it registers).
 DMP_METHODS: tuple[str, ...] = ("spd-dmp", "euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp")
+
+#: The methods that take the entries of ``Settings.dmp_params`` they accept (the
+#: gains, basis functions and regularization SPD-DMP uses), so that every DMP runs
+#: with the same tuning; not tied to :data:`DMP_METHODS`.
+SHARED_DMP_GAINS: frozenset[str] = frozenset({"euclidean-dmp", "cholesky-dmp",
+                                              "log-euclidean-dmp"})
 
 #: The paper's Table I (MATLAB on an i9-8950HK), seconds: model -> (learning, reproduction).
 PAPER_TABLE_I: dict[str, tuple[float, float]] = {
@@ -67,7 +75,7 @@ class Settings:
         from the demonstration).
     dmp_params : dict
         Hyper-parameters of :class:`methods.SPDDMP` (its defaults when empty);
-        those the other DMPs of :data:`DMP_METHODS` take (the gains, the
+        those the methods of :data:`SHARED_DMP_GAINS` take (the gains, the
         basis, the regularization) go to them too.
     gmr_states : tuple of int
         Numbers of states of the Riemannian GMM/GMR compared by ``compare``
@@ -124,12 +132,12 @@ class Settings:
         """Hyper-parameters of the registered method ``name`` (a name, not a spec).
 
         ``dmp_params`` for SPD-DMP and ``gmr_params`` for GMR (over
-        ``method_params[name]``); for the other DMPs of :data:`DMP_METHODS`
+        ``method_params[name]``); for the methods of :data:`SHARED_DMP_GAINS`
         the entries of ``dmp_params`` they take, under ``method_params[name]``.
         """
         builtin = {"spd-dmp": self.dmp_params, "gmr": self.gmr_params}.get(name, {})
         shared = {}
-        if name in DMP_METHODS and name != "spd-dmp":
+        if name in SHARED_DMP_GAINS:
             shared = {k: v for k, v in self.dmp_params.items() if registry.accepts(name, k)}
         return {**shared, **self.method_params.get(name, {}), **builtin}
 

@@ -1,12 +1,17 @@
 """Methods that learn SPD-valued skills, behind one :class:`Policy` interface.
 
-Every method is registered in :mod:`methods.registry` under a name
-(:func:`available` lists them) and built with :func:`make`; the built-in ones
-are registered here, others by their own module or through the entry-point
-group ``spd_dmp.methods``.
+The infrastructure is :mod:`methods.base` (the :class:`Policy` interface, saving
+and loading) and :mod:`methods.registry` (names, labels, factories); the methods
+come in families, each a subpackage: :mod:`methods.dmp` (SPD-DMP and the
+coordinate DMPs), :mod:`methods.gmr`, :mod:`methods.sds_rm` and
+:mod:`methods.blends`. Every method module registers its method at import
+(``register(name, factory, ...)`` at its end); this package imports each one,
+in the order :func:`available` lists them. Other packages add methods through
+the entry-point group ``spd_dmp.methods``.
 """
 
-from methods._dmp_numerics import StepSizeWarning
+import sys
+
 from methods.base import (
     GoalSwitchingNotSupported,
     NotFittedError,
@@ -14,27 +19,34 @@ from methods.base import (
     as_demonstrations,
     load,
 )
-from methods.dmp import SPDDMP
-from methods.gmr import RiemannianGMR
 from methods.registry import available, label, make, parse_spec, register
 
+# The built-in methods, imported (so registered) in the order available() lists them.
+# isort: off
+from methods.dmp.spd_dmp import SPDDMP
+from methods.gmr.policy import RiemannianGMR
+from methods.dmp.cholesky import CholeskyDMP
+from methods.dmp.euclidean import EuclideanDMP
+from methods.dmp.log_euclidean import LogEuclideanDMP
+from methods.sds_rm.policy import SDSRM
+from methods.blends.start_conditioned import StartConditionedMean
+from methods.blends.similarity import SimilarityBlend
+from methods.blends.transfer import TransferBlend
+from methods.dmp import cholesky, euclidean, log_euclidean, policy_search
+from methods.dmp.numerics import StepSizeWarning
+from methods.blends import alignment, similarity, start_conditioned, transfer
+# isort: on
 
-def _gmr_label(params: dict) -> str:
-    states = params.get("n_states")
-    return "GMM/GMR" if states is None else f"GMM/GMR, {states} state{'s' * (states != 1)}"
-
-
-register("spd-dmp", SPDDMP, label="SPD-DMP")
-register("gmr", RiemannianGMR, label=_gmr_label, spec_param="n_states")
-
-# The baselines and SDS-RM register themselves at import, after the built-ins.
-from methods.cholesky_dmp import CholeskyDMP  # noqa: E402
-from methods.euclidean_dmp import EuclideanDMP  # noqa: E402
-from methods.log_euclidean_dmp import LogEuclideanDMP  # noqa: E402
-from methods.sds_rm import SDSRM  # noqa: E402
-from methods.similarity_blend import SimilarityBlend  # noqa: E402
-from methods.start_conditioned import StartConditionedMean  # noqa: E402
-from methods.transfer_blend import TransferBlend  # noqa: E402
+# The modules of the methods under their paths before the families
+# (``from methods.transfer_blend import transfer``): the same module objects.
+for _old, _module in (
+    ("cholesky_dmp", cholesky), ("euclidean_dmp", euclidean),
+    ("log_euclidean_dmp", log_euclidean), ("policy_search", policy_search),
+    ("start_conditioned", start_conditioned), ("similarity_blend", similarity),
+    ("transfer_blend", transfer), ("alignment", alignment),
+):
+    sys.modules[f"{__name__}.{_old}"] = _module
+del _old, _module
 
 __all__ = [
     "CholeskyDMP",

@@ -1,11 +1,11 @@
-"""Tests of methods.alignment: DTW against a naive reference, re-timing, the time-tolerant error."""
+"""Tests of methods.blends.alignment: DTW against a naive reference, re-timing, the error."""
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from methods.alignment import dtw_path, retime, time_tolerant_error
+from methods.blends.alignment import dtw_path, retime, time_tolerant_error
 
 U = np.linspace(0.0, 1.0, 300)
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 import methods
 from methods import SPDDMP, CholeskyDMP, EuclideanDMP, LogEuclideanDMP, NotFittedError, registry
-from methods._coordinate_dmp import CoordinateDMP, linear_rollout
+from methods.dmp.coordinate import CoordinateDMP, linear_rollout
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
 from spd_envs.mass_spring_damper.demos import rotating_stiffness

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from methods import _dmp_numerics as nx
+from methods.dmp import numerics as nx
 from spd_envs import manifold as mf
 from spd_envs.geometry import kernels, spd2
 from spd_envs.mass_spring_damper.demos import rotating_stiffness

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from methods.dmp import SPDDMP
-from methods.policy_search import (
+from methods.dmp.policy_search import (
     DMPParameters,
     cma_search,
     evaluate_profiles,

@@ -1,4 +1,4 @@
-"""Tests of the Riemannian GMM/GMR numerics (methods._riemannian_gmm)."""
+"""Tests of the Riemannian GMM/GMR numerics (methods.gmr.riemannian_gmm)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 from sklearn.mixture import GaussianMixture
 
-from methods import _riemannian_gmm as g
+from methods.gmr import riemannian_gmm as g
 from spd_envs.geometry import kernels
 from spd_envs.manifold import (
     ConvergenceError,

@@ -8,9 +8,9 @@ import pytest
 from scipy.stats import multivariate_normal
 
 import methods
-from methods import _sds_numerics as nx
 from methods.base import METADATA_KEY, NotFittedError
 from methods.sds_rm import SDSRM
+from methods.sds_rm import numerics as nx
 from spd_envs import Demonstration
 from spd_envs.manifold import (
     exp_map,

@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import methods
-from methods.similarity_blend import SimilarityBlend, similarity
+from methods.blends.similarity import SimilarityBlend, similarity
 from spd_envs import Demonstration
 from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
 

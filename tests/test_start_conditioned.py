@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import methods
-from methods.start_conditioned import StartConditionedMean
+from methods.blends.start_conditioned import StartConditionedMean
 from spd_envs import Demonstration
 from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import methods
 from evaluation.rlasa_protocols import monotone_pairing
-from methods.transfer_blend import MAPS, TransferBlend, transfer
+from methods.blends.transfer import MAPS, TransferBlend, transfer
 from spd_envs import Demonstration
 from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
 

@@ -23,10 +23,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from evaluation.timing import time_call
-from methods import _dmp_numerics as nx
-from methods._riemannian_gmm import e_step, gmr, m_step, tangent_coordinates
 from methods.dmp import SPDDMP
+from methods.dmp import numerics as nx
 from methods.gmr import RiemannianGMR
+from methods.gmr.riemannian_gmm import e_step, gmr, m_step, tangent_coordinates
 from spd_envs import Demonstration
 from spd_envs import manifold as mf
 from spd_envs.geometry import kernels

@@ -34,14 +34,14 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods.registry import register
-from methods.start_conditioned import (
+from methods.blends.start_conditioned import (
     StartConditionedMean,
     check_curves,
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
 )
+from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 

@@ -21,7 +21,7 @@ Each (map, demonstration) pair is a candidate :math:`c_{fd}(u)`. Its weight
 combines how near the demonstration started to the query with how well it
 transferred onto the *other* demonstrations' starts (a leave-one-out test on
 the training data, with the time-tolerant error of
-:func:`methods.alignment.time_tolerant_error`):
+:func:`methods.blends.alignment.time_tolerant_error`):
 
 .. math::
 
@@ -35,7 +35,7 @@ onto :math:`y_e(0)` against demonstration :math:`e`, :math:`k_e` the first
 factor for :math:`e` (the transfers onto starts near the query count most),
 :math:`\\bar\\rho` the mean distance of the demonstrations' starts from the
 goal and :math:`\\bar r` the mean of :math:`r`. The candidates are re-timed
-to the pace of the heaviest one (:func:`methods.alignment.retime`) so that
+to the pace of the heaviest one (:func:`methods.blends.alignment.retime`) so that
 blending does not cut corners, and averaged,
 :math:`\\hat y(u) = \\sum w_{fd}\\, \\tilde c_{fd}(u)`. The output is
 :math:`X = G^{1/2} \\mathrm{expm}(mat(\\hat y)) G^{1/2}`, SPD by construction.
@@ -49,16 +49,16 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods.alignment import as_trajectory, retime, time_tolerant_error
-from methods.registry import register
-from methods.similarity_blend import similarity
-from methods.start_conditioned import (
+from methods.blends.alignment import as_trajectory, retime, time_tolerant_error
+from methods.blends.similarity import similarity
+from methods.blends.start_conditioned import (
     StartConditionedMean,
     check_curves,
     check_n_phase,
     phase_curves,
     refuse_starts_at_goal,
 )
+from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import (
     boolean,

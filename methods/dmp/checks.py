@@ -1,6 +1,6 @@
 """Checks shared by every DMP of the package: SPD-DMP and the coordinate DMPs.
 
-:class:`methods.SPDDMP` and :class:`methods._coordinate_dmp.CoordinateDMP`
+:class:`methods.SPDDMP` and :class:`methods.dmp.coordinate.CoordinateDMP`
 take the same gains, the same goal, start, ``tau`` and ``goal_switch``
 arguments and integrate with the same semi-implicit Euler step, so they
 validate them, and warn about an unstable step, with the functions here.
@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods import _dmp_numerics as nx
+from methods.dmp import numerics as nx
 from spd_envs._validation import positive_float, positive_int
 from spd_envs.demonstration import check_times
 from spd_envs.manifold import check_spd
@@ -83,7 +83,7 @@ def run_tau(tau: float | None, default: float) -> float:
 
 
 def warn_if_unstable(step: float, alpha_z: float, beta_z: float) -> None:
-    """Warn when ``step = dt / tau`` exceeds :func:`~methods._dmp_numerics.max_stable_step`.
+    """Warn when ``step = dt / tau`` exceeds :func:`~methods.dmp.numerics.max_stable_step`.
 
     The warning names the first caller outside this package (the user's
     line), however many of the package's methods lie between.

@@ -3,7 +3,7 @@
 With :math:`X = L L^T` and :math:`L` lower triangular with a positive
 diagonal, the coordinates are the entries :math:`(L_{ij})_{i \\ge j}`; each
 runs its own DMP with :class:`methods.SPDDMP`'s gains, basis and goal
-filter (:mod:`methods._coordinate_dmp`), and the output is
+filter (:mod:`methods.dmp.coordinate`), and the output is
 :math:`L(t) L(t)^T`. That is positive semi-definite for any :math:`L(t)`,
 and positive definite as long as no diagonal entry of :math:`L(t)` passes
 through zero (between two SPD end points with positive diagonals it does
@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods._coordinate_dmp import CoordinateDMP
+from methods.dmp.coordinate import CoordinateDMP
 from methods.registry import register
 
 __all__ = ["CholeskyDMP"]

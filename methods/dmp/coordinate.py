@@ -14,11 +14,11 @@ with :math:`g = \\phi(X_g)` and :math:`\\mathcal{F}(x) = \\sum_i w_i \\Psi_i(x)
 / \\sum_i \\Psi_i(x)\\, x`. Everything except :math:`\\phi` is
 :class:`methods.SPDDMP`'s: the same defaults for the gains, the same exact
 phase, radial basis functions and ridge regression
-(:mod:`methods._dmp_numerics`), the same forward-difference targets and
+(:mod:`methods.dmp.numerics`), the same forward-difference targets and
 semi-implicit Euler step (the scaled velocity first, the coordinates moved
 with the new one), and the same goal filter, whose fraction of the way to
 the new goal after each step is
-:func:`~methods._dmp_numerics.goal_filter_fractions`; it moves the goal along
+:func:`~methods.dmp.numerics.goal_filter_fractions`; it moves the goal along
 the straight line between the coordinates of the old and new goals (the
 geodesic of the flat metric that :math:`\\phi` induces). A comparison with
 SPD-DMP therefore isolates the representation.
@@ -47,10 +47,10 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods import _dmp_numerics as nx
-from methods._dmp_common import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.base import Policy, as_demonstrations
-from methods.dmp import SPDDMP
+from methods.dmp import numerics as nx
+from methods.dmp.checks import check_matrix, dmp_gains, online_arguments, rollout_arguments
+from methods.dmp.spd_dmp import SPDDMP
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
@@ -155,7 +155,7 @@ class CoordinateDMP(Policy):
         Gain of the transformation system (time constant
         :math:`2 \\tau / \\alpha_z` of the critically damped attractor). The
         Euler step is stable for :math:`\\delta t / \\tau \\le 1.657 / \\alpha_z`
-        (:func:`~methods._dmp_numerics.max_stable_step`, exact for this
+        (:func:`~methods.dmp.numerics.max_stable_step`, exact for this
         linear system).
     beta_z : float, optional
         Second gain; ``alpha_z / 4`` (critical damping) when None.

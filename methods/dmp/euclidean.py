@@ -3,7 +3,7 @@
 The baseline the geometry-aware DMP argues against: the coordinates are the
 upper-triangle entries :math:`y = (X_{ij})_{i \\le j}`, each driven by its
 own DMP with :class:`methods.SPDDMP`'s gains, basis and goal filter
-(:mod:`methods._coordinate_dmp`), and the output is the symmetric matrix with
+(:mod:`methods.dmp.coordinate`), and the output is the symmetric matrix with
 those entries. Nothing keeps it positive definite: a convex combination of
 SPD matrices is SPD, but the forcing term and the attractor's overshoot are
 not convex combinations, so a profile towards a goal far from the
@@ -21,7 +21,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods._coordinate_dmp import SPD_DMP_DEFAULTS, CoordinateDMP
+from methods.dmp.coordinate import SPD_DMP_DEFAULTS, CoordinateDMP
 from methods.registry import register
 from spd_envs._validation import boolean, positive_float
 from spd_envs.manifold import project_spd

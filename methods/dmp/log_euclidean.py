@@ -3,7 +3,7 @@
 The coordinates are :math:`y = vec(\\mathrm{logm} X)` (Mandel: the diagonal
 first, then :math:`\\sqrt 2` times the superdiagonals, see
 docs/conventions.md); each runs its own DMP with :class:`methods.SPDDMP`'s
-gains, basis and goal filter (:mod:`methods._coordinate_dmp`), and the output
+gains, basis and goal filter (:mod:`methods.dmp.coordinate`), and the output
 is :math:`\\mathrm{expm}(mat(y))`, SPD by construction. This is the DMP of the
 Log-Euclidean metric (Arsigny et al. 2006), whose geodesics are straight
 lines in :math:`\\mathrm{logm}`: cheap (one eigendecomposition per sample on
@@ -17,7 +17,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from methods._coordinate_dmp import CoordinateDMP
+from methods.dmp.coordinate import CoordinateDMP
 from methods.registry import register
 from spd_envs.geometry.kernels import apply, mat, vec
 

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods import _dmp_numerics as nx
-from methods.dmp import SPDDMP
+from methods.dmp import numerics as nx
+from methods.dmp.spd_dmp import SPDDMP
 from spd_envs.geometry import spd2
 from spd_envs.manifold import congruence_matrix
 from spd_envs.mass_spring_damper.vector_env import MassSpringDamperVectorEnv
@@ -208,7 +208,7 @@ class DMPParameters:
         return out[0] if single else out
 
     def _rollout2(self, forcing: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The batched 2x2 closed-form rollout of :mod:`methods._dmp_numerics`, one
+        """The batched 2x2 closed-form rollout of :mod:`methods.dmp.numerics`, one
         forcing term per member of the population."""
         k = forcing.shape[0]
         alpha_z, beta_z = self._gains

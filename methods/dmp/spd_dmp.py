@@ -20,7 +20,7 @@ eqs. (3), (12)-(15) and (17) of the paper, with the scaled velocity :math:`z` as
 (docs/conventions.md, "State velocity") and
 :math:`\\mathcal{F}(x) = \\sum_i W_i \\Psi_i(x) / \\sum_i \\Psi_i(x)\\, x`
 (eq. (14), unscaled: "Forcing term scaling"). The numerics are free functions in
-:mod:`methods._dmp_numerics`.
+:mod:`methods.dmp.numerics`.
 """
 
 from __future__ import annotations
@@ -34,9 +34,10 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods import _dmp_numerics as nx
-from methods._dmp_common import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.base import Policy, as_demonstrations
+from methods.dmp import numerics as nx
+from methods.dmp.checks import check_matrix, dmp_gains, online_arguments, rollout_arguments
+from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, positive_float, real_array
 from spd_envs.demonstration import check_times
@@ -68,7 +69,7 @@ class SPDDMP(Policy):
         fast enough to settle on a goal switched at mid-movement before the
         end (docs/conventions.md, "Gains"). The Euler integration is stable for
         :math:`\\delta t / \\tau \\le 1.657 / \\alpha_z`
-        (:func:`~methods._dmp_numerics.max_stable_step`), i.e. at least 40
+        (:func:`~methods.dmp.numerics.max_stable_step`), i.e. at least 40
         samples per :math:`\\tau` with the default; a coarser grid gives a
         :class:`~methods.StepSizeWarning`.
     beta_z : float, optional
@@ -552,7 +553,7 @@ def _check_fit_memory(n_basis: int, rows: int) -> None:
 
 
 def _basis(n_basis: int, alpha_x: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`~methods._dmp_numerics.rbf_basis`, refusing an ``alpha_x`` it cannot represent."""
+    """:func:`~methods.dmp.numerics.rbf_basis`, refusing an ``alpha_x`` it cannot represent."""
     with np.errstate(over="ignore", divide="ignore", under="ignore"):
         centers, widths = nx.rbf_basis(n_basis, alpha_x)
     if not (np.all(centers > 0) and np.all(np.isfinite(widths)) and np.all(np.diff(centers))):
@@ -612,3 +613,6 @@ class _Model:
         if gains != self.gains or bool(policy.whiten) != self.whiten:
             return False
         return all(_same(copy, getattr(policy, name)) for name, copy in zip(_STATE, self.source))
+
+
+register("spd-dmp", SPDDMP, label="SPD-DMP")

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from methods._riemannian_gmm import (
+from methods.base import Policy, as_demonstrations
+from methods.gmr.riemannian_gmm import (
     GMMParams,
     fit_gmm,
     gmr,
 )
-from methods.base import Policy, as_demonstrations
+from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, one_of, positive_float, positive_int, real_array
 from spd_envs.demonstration import check_times
@@ -35,8 +36,8 @@ class RiemannianGMR(Policy):
     matrix the output), each with a mean on the manifold and a covariance in
     the tangent space at that mean; the profile is the GMR conditional mean of
     :math:`X` given :math:`t`, computed iteratively on the manifold. The
-    numerics and their equations are in :mod:`methods._riemannian_gmm`
-    (:func:`~methods._riemannian_gmm.fit_gmm`, :func:`~methods._riemannian_gmm.gmr`).
+    numerics and their equations are in :mod:`methods.gmr.riemannian_gmm`
+    (:func:`~methods.gmr.riemannian_gmm.fit_gmm`, :func:`~methods.gmr.riemannian_gmm.gmr`).
 
     Tangent coordinates are whitened Mandel coordinates,
     :math:`\\mathrm{vec}(M^{-1/2} V M^{-1/2})` at a mean :math:`M`, orthonormal
@@ -215,7 +216,7 @@ class RiemannianGMR(Policy):
 
     @property
     def params_(self) -> GMMParams:
-        """The fitted parameters as one :class:`~methods._riemannian_gmm.GMMParams`.
+        """The fitted parameters as one :class:`~methods.gmr.riemannian_gmm.GMMParams`.
 
         Built from the fitted attributes as they are now (assigned or edited
         in place), validated whenever they changed since the last call.
@@ -304,7 +305,7 @@ class RiemannianGMR(Policy):
             coordinates in the tangent space at each mean (``vec`` of
             :math:`\\hat X^{-1/2} V \\hat X^{-1/2}`); convert to plain Mandel
             coordinates with ``L = congruence_matrix(sqrtm(mean))``,
-            ``L @ cov @ L.T`` (:mod:`methods._riemannian_gmm`).
+            ``L @ cov @ L.T`` (:mod:`methods.gmr.riemannian_gmm`).
 
         Returns
         -------
@@ -414,3 +415,11 @@ def _same(copy: object, value: object) -> bool:
         return bool(np.array_equal(copy, value))
     except (TypeError, ValueError):
         return False
+
+
+def _label(params: dict[str, Any]) -> str:
+    states = params.get("n_states")
+    return "GMM/GMR" if states is None else f"GMM/GMR, {states} state{'s' * (states != 1)}"
+
+
+register("gmr", RiemannianGMR, label=_label, spec_param="n_states")

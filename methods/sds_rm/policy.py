@@ -14,7 +14,7 @@ sample, demonstration sample) taken at the same time. The learned system is
     X = G^{1/2} \\mathrm{expm}(mat(y)) G^{1/2} = \\mathrm{Exp}_G(G^{1/2} mat(y) G^{1/2}),
 
 whose flow is :math:`y(t) = \\phi(e^{-k t} s_0)`: it reaches :math:`\\phi(0) = 0`,
-the goal, from every start. The numerics are in :mod:`methods._sds_numerics`.
+the goal, from every start. The numerics are in :mod:`methods.sds_rm.numerics`.
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
-from methods import _sds_numerics as nx
-from methods._dmp_common import check_matrix, parse_switch
 from methods.base import Policy, as_demonstrations
+from methods.dmp.checks import check_matrix, parse_switch
 from methods.registry import register
+from methods.sds_rm import numerics as nx
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, positive_float, positive_int
 from spd_envs.demonstration import check_times

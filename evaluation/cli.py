@@ -49,12 +49,8 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-import evaluation.adapt  # noqa: F401 - registers adapt
-import evaluation.generalize  # noqa: F401 - registers generalize
-import evaluation.lasa_experiment  # noqa: F401 - registers lasa
-import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa
-from evaluation import experiments as exp
-from evaluation import parallel, registry
+import evaluation.experiments  # noqa: F401 - registers the built-in experiments
+from evaluation import harness, parallel, registry
 from evaluation.bench import study as bench_study
 from evaluation.parallel import MissingExtraError
 from evaluation.plots import write_figures
@@ -170,8 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods", nargs="*", metavar="SPEC",
         help="methods every chosen experiment compares, as registered names or name-<int> "
         "specs (gmr-4 = gmr with 4 states); default: each experiment's own set "
-        "(spd-dmp; compare: gmr-1 gmr-4 gmr-7 gmr-10 spd-dmp; lasa: spd-dmp gmr-4 gmr-7 "
-        "gmr-10). Without SPEC: list the registered methods and exit",
+        f"({default_methods_text()}). Without SPEC: list the registered methods and exit",
     )
     for name, entry in known.items():
         if entry.add_arguments is not None:
@@ -212,6 +207,17 @@ def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[
     if not names or "all" in names:
         chosen = [n for n, e in known.items() if e.in_all] + chosen
     return [n for n in known if n in chosen]
+
+
+def default_methods_text(settings: Settings | None = None) -> str:
+    """Each registered experiment's default methods, as the ``--methods`` help shows them."""
+    settings = settings or Settings.default()
+    parts = []
+    for name, entry in registry.experiments().items():
+        specs = entry.methods_for(settings)
+        if specs is not None:
+            parts.append(f"{name}: {' '.join(specs)}")
+    return "; ".join(parts)
 
 
 def methods_text() -> str:
@@ -287,6 +293,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _run(args, experiments, output, stdout, stderr)
 
 
+def _default_methods(experiments: Sequence[str], settings: Settings) -> list[str]:
+    """The default methods of the experiments run, each once, in order."""
+    specs: dict[str, None] = {}
+    for name in experiments:
+        for spec in registry.experiment(name).methods_for(settings) or ():
+            specs.setdefault(spec)
+    return list(specs)
+
+
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
          stderr: TextIO) -> int:
     settings = Settings.quick() if args.quick else Settings.default()
@@ -335,12 +350,12 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                     "spawn_key=(crc32(trial name),)); the demonstration of a seed: trial "
                     "name 'demonstration'"
                 ),
-                demonstration_seeds={s: exp.demonstration_seed(s) for s in seeds},
-                demonstration=exp.demonstration(settings, seeds[0]).meta,
+                demonstration_seeds={s: harness.demonstration_seed(s) for s in seeds},
+                demonstration=harness.demonstration(settings, seeds[0]).meta,
                 methods=args.methods or "each experiment's default",
                 method_params={
-                    m: exp.make_policy(m, settings).get_params()
-                    for m in (args.methods or exp.method_names(settings))
+                    m: harness.make_policy(m, settings).get_params()
+                    for m in (args.methods or _default_methods(experiments, settings))
                 },
                 quick=args.quick,
                 settings=settings.as_dict(),

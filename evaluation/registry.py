@@ -1,9 +1,15 @@
 """The registry of experiments and what each one returns.
 
-``spd-eval NAME`` runs any experiment registered here; a module defining an
-experiment registers it at import with :func:`register_experiment`::
+``spd-eval NAME`` runs any experiment registered here. A built-in experiment is
+a folder ``evaluation/experiments/<name>/`` whose ``__init__.py`` registers it
+with :func:`register_experiment`, and :mod:`evaluation.experiments` imports
+every folder; another package adds one through the entry-point group
+``spd_dmp.experiments`` (:data:`ENTRY_POINT_GROUP`), a module that registers
+its experiment when imported::
 
     register_experiment("my-study", my_study, help="what it measures",
+                        figures=[("my_figure", draw_my_figure, False)],
+                        default_methods=("spd-dmp", "gmr-4"),
                         add_arguments=add_my_options, options=my_options)
 
 ``func(settings=None, *, methods=None, seeds=..., n_jobs=1, backend="loky",
@@ -18,14 +24,20 @@ code 2).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import importlib.metadata
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from types import ModuleType
+from typing import Any, Union
 
 import pandas as pd
 
 __all__ = [
+    "ENTRY_POINT_GROUP",
     "Experiment",
+    "Figure",
+    "PluginWarning",
     "ExperimentResult",
     "experiment",
     "experiments",
@@ -58,6 +70,21 @@ class ExperimentResult:
     notes: dict[str, str] = field(default_factory=dict)
 
 
+#: The entry-point group through which other packages add experiments to ``spd-eval``.
+ENTRY_POINT_GROUP = "spd_dmp.experiments"
+
+#: A figure of an experiment: ``(file stem, fn, takes_every)``; ``fn(tables)`` or,
+#: when ``takes_every``, ``fn(tables, every)`` returns a matplotlib Figure.
+Figure = tuple[str, Callable[..., Any], bool]
+
+#: Default methods: method specs, or a function of the settings returning them.
+DefaultMethods = Union[Sequence[str], Callable[[Any], Sequence[str]]]
+
+
+class PluginWarning(UserWarning):
+    """An experiment of the entry-point group could not be registered."""
+
+
 @dataclass(frozen=True)
 class Experiment:
     """One registered experiment (see :func:`register_experiment`)."""
@@ -68,9 +95,20 @@ class Experiment:
     in_all: bool = False
     add_arguments: Callable[[Any], None] | None = None
     options: Callable[[argparse.Namespace], dict[str, Any]] | None = None
+    figures: tuple[Figure, ...] = ()
+    default_methods: DefaultMethods | None = None
+
+    def methods_for(self, settings: Any) -> list[str] | None:
+        """The method specs the experiment runs by default under ``settings``
+        (None when it registered none)."""
+        if self.default_methods is None:
+            return None
+        specs = self.default_methods
+        return list(specs(settings) if callable(specs) else specs)
 
 
 _EXPERIMENTS: dict[str, Experiment] = {}
+_plugins_loaded = False
 
 
 def register_experiment(
@@ -78,9 +116,11 @@ def register_experiment(
     func: Callable[..., ExperimentResult],
     *,
     help: str,
-    in_all: bool = False,
+    figures: Sequence[Figure] = (),
+    default_methods: DefaultMethods | None = None,
     add_arguments: Callable[[Any], None] | None = None,
     options: Callable[[argparse.Namespace], dict[str, Any]] | None = None,
+    in_all: bool = False,
     overwrite: bool = False,
 ) -> None:
     """Register an experiment under its command-line name.
@@ -93,20 +133,29 @@ def register_experiment(
         Runs the experiment and returns an :class:`ExperimentResult`.
     help : str
         One line for ``spd-eval --help``.
-    in_all : bool
-        Whether ``spd-eval`` / ``spd-eval all`` runs it (quick experiments only).
+    figures : sequence of (str, callable, bool)
+        The figures ``spd-eval`` draws from the experiment's tables (:data:`Figure`),
+        each saved as ``<stem>.png``.
+    default_methods : sequence of str or callable, optional
+        The method specs ``func`` runs when given none, or a function of the
+        :class:`~evaluation.settings.Settings` returning them; the ``--methods``
+        help and the docs' table of experiments show them. ``func`` should use
+        the same object, so the two cannot differ.
     add_arguments : callable, optional
         Adds the experiment's own options to the argument group it is given.
     options : callable, optional
         Parsed arguments -> ``func``'s keyword options; raises ``ValueError``
         (or ``ImportError`` for a missing extra) on a usage error.
+    in_all : bool
+        Whether ``spd-eval`` / ``spd-eval all`` runs it (quick experiments only).
     overwrite : bool
         Replace an earlier registration of ``name``.
 
     Raises
     ------
     ValueError
-        On a bad or already registered name, or hooks that are not callable.
+        On a bad or already registered name, hooks that are not callable, or
+        malformed figures or default methods.
     """
     if not isinstance(name, str) or not name or name == "all" or name.startswith("-"):
         raise ValueError(
@@ -119,17 +168,57 @@ def register_experiment(
                              f"found {type(value).__name__}")
     if func is None:
         raise ValueError(f"func of experiment {name!r} must be callable; found None")
+    figures = tuple(figures)
+    for item in figures:
+        if not (isinstance(item, tuple) and len(item) == 3 and isinstance(item[0], str)
+                and callable(item[1]) and isinstance(item[2], bool)):
+            raise ValueError(
+                f"figures of experiment {name!r} must be (file stem, function, takes_every) "
+                f"tuples; found {item!r}"
+            )
+    if isinstance(default_methods, str) or not (
+        default_methods is None or callable(default_methods)
+        or all(isinstance(spec, str) for spec in default_methods)
+    ):
+        raise ValueError(
+            f"default_methods of experiment {name!r} must be a sequence of method specs or "
+            f"a function of the settings; found {default_methods!r}"
+        )
+    if default_methods is not None and not callable(default_methods):
+        default_methods = tuple(default_methods)
     if name in _EXPERIMENTS and not overwrite and _EXPERIMENTS[name].func is not func:
         raise ValueError(
             f"an experiment named {name!r} is already registered; choose another name "
             "or pass overwrite=True"
         )
     _EXPERIMENTS[name] = Experiment(name, func, str(help), bool(in_all), add_arguments,
-                                    options)
+                                    options, figures, default_methods)
+
+
+def _load_plugins() -> None:
+    """Import the modules of the entry-point group, once, on first use."""
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    for point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            loaded = point.load()
+            if point.name not in _EXPERIMENTS:
+                what = loaded.__name__ if isinstance(loaded, ModuleType) else repr(loaded)
+                raise ValueError(f"loading {what} registered no experiment {point.name!r}")
+        except Exception as exc:  # noqa: BLE001 - one broken plugin must not hide the others
+            warnings.warn(
+                f"experiment {point.name!r} of entry point {point.value!r} (group "
+                f"{ENTRY_POINT_GROUP!r}) was not registered: {type(exc).__name__}: {exc}",
+                PluginWarning,
+                stacklevel=3,
+            )
 
 
 def experiments() -> dict[str, Experiment]:
     """The registered experiments by name, in registration order (a copy)."""
+    _load_plugins()
     return dict(_EXPERIMENTS)
 
 
@@ -141,6 +230,7 @@ def experiment(name: str) -> Experiment:
     ValueError
         If no experiment has that name.
     """
+    _load_plugins()
     try:
         return _EXPERIMENTS[name]
     except (KeyError, TypeError):

@@ -13,12 +13,12 @@ other registered methods, ``method_params``) say otherwise; the DMP gains of
 ``dmp_params`` are shared by the four DMPs, so that every DMP runs with the
 same tuning.
 
-The methods each experiment runs when none are given
-(:meth:`Settings.default_methods`) are set here too: the four DMPs
+The methods each experiment runs when none are given are registered with the
+experiment (:meth:`Settings.default_methods` asks the registry): the four DMPs
 (:data:`DMP_METHODS`: the geometry-aware one and the Euclidean, Cholesky and
-Log-Euclidean baselines) everywhere, with the Riemannian GMM/GMR beside
+Log-Euclidean baselines) nearly everywhere, with the Riemannian GMM/GMR beside
 them where the paper compares it (``compare``, ``lasa``), and every
-registered method in ``bench``.
+registered method in ``bench`` (:func:`registered_methods`).
 """
 
 from __future__ import annotations
@@ -142,30 +142,27 @@ class Settings:
         return {**shared, **self.method_params.get(name, {}), **builtin}
 
     def default_methods(self, experiment: str) -> list[str]:
-        """Method specs ``experiment`` runs when no ``methods`` are given.
+        """The methods the registered ``experiment`` runs by default under these settings.
 
-        ``reproduce``, ``goal-switch``: :data:`DMP_METHODS`. ``compare``:
-        ``gmr-<k>`` for each ``k`` of ``gmr_states``, then
-        :data:`DMP_METHODS` (the paper's Table I rows, then the baselines).
-        ``lasa``: :data:`DMP_METHODS`, then ``gmr-<k>`` for each ``k`` of
-        ``lasa_gmr_states``.
+        Each experiment registers its default methods with
+        :func:`evaluation.registry.register_experiment` (the four DMPs of
+        :data:`DMP_METHODS` for ``reproduce`` and ``goal-switch``, GMR with each
+        number of states of ``gmr_states`` before them for ``compare``, GMR with
+        ``lasa_gmr_states`` after them for ``lasa``, ...); this asks the registry.
 
         Raises
         ------
         ValueError
-            For another experiment (``bench`` has its own sizes:
-            :func:`registered_methods`).
+            For an experiment that is not registered, or registered without
+            default methods (``bench`` has its own sizes: :func:`registered_methods`).
         """
-        if experiment in ("reproduce", "goal-switch"):
-            return list(DMP_METHODS)
-        if experiment == "compare":
-            return [f"gmr-{k}" for k in self.gmr_states] + list(DMP_METHODS)
-        if experiment == "lasa":
-            return list(DMP_METHODS) + [f"gmr-{k}" for k in self.lasa_gmr_states]
-        raise ValueError(
-            "experiment must be 'reproduce', 'goal-switch', 'compare' or 'lasa'; found "
-            f"{experiment!r} (its own module sets its default methods)"
-        )
+        import evaluation.experiments  # noqa: F401 - registers the built-in experiments
+        from evaluation.registry import experiment as registered
+
+        specs = registered(experiment).methods_for(self)
+        if specs is None:
+            raise ValueError(f"experiment {experiment!r} registered no default methods")
+        return specs
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""

@@ -62,11 +62,9 @@ def test_directional_force_and_hand_derived_stiffness():
 
 def test_figures_are_drawn(result):
     pytest.importorskip("matplotlib")
-    from evaluation.plots import FIGURES
-
-    stems = [stem for stem, _, _ in FIGURES["adapt"]]
-    assert stems == ["adapt_learning_curves", "adapt_ellipses"]
-    for _, fn, every in FIGURES["adapt"]:
+    figures = registry.experiment("adapt").figures
+    assert [stem for stem, _, _ in figures] == ["adapt_learning_curves", "adapt_ellipses"]
+    for _, fn, every in figures:
         fig = fn(result.tables, 40) if every else fn(result.tables)
         assert fig.axes
 

@@ -131,7 +131,7 @@ def test_missing_extras_still_write_csv(tmp_path, monkeypatch, capsys, standins)
     def no(*args, **kwargs):
         raise MissingExtraError("needs an extra; pip install 'spd-dmp[x]'")
 
-    monkeypatch.setattr(report, "to_markdown", no)
+    monkeypatch.setattr(report.tables, "to_markdown", no)
     monkeypatch.setattr(plots, "require_matplotlib", no)
     out = tmp_path / "results"
     assert cli.main(["compare", "--quick", "--out", str(out)]) == 0

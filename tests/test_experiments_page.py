@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from evaluation import cli, plots
+from evaluation import cli
 from evaluation import registry as experiments_registry
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "experiments.md"
@@ -21,7 +21,6 @@ def test_the_page_lists_every_registered_experiment():
 def test_the_example_experiment_runs_in_spd_eval(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(experiments_registry, "_EXPERIMENTS",
                         dict(experiments_registry._EXPERIMENTS))
-    monkeypatch.setattr(plots, "FIGURES", dict(plots.FIGURES))
     (block,) = re.findall(r"^```python\n(.*?)^```", PAGE.read_text(), re.S | re.M)
     exec(compile(block, str(PAGE), "exec"), {})  # noqa: S102 - the page's own code
     assert "final-error" in cli.build_parser().format_help()

@@ -238,8 +238,9 @@ def test_experiment_tables(small_run):
 def test_experiment_figures(small_run, tmp_path):
     pytest.importorskip("matplotlib")
     from evaluation import plots
+    from evaluation.experiments.lasa import figures as lasa_figures
 
-    assert plots.lasa_sources(small_run.tables["lasa_profiles"]) == [
+    assert lasa_figures.lasa_sources(small_run.tables["lasa_profiles"]) == [
         "spd-dmp-all-adapt/loo", "gmr-3/loo"]
     paths = plots.write_figures("lasa", small_run.tables, tmp_path)
     assert [p.name for p in paths] == ["lasa_ellipses.png", "lasa_errors.png"]

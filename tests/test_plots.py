@@ -3,7 +3,8 @@ import sys
 import numpy as np
 import pytest
 
-from evaluation import plots
+from evaluation import plots, registry
+from evaluation.experiments.paper import figures as paper_figures
 from evaluation.parallel import MissingExtraError
 
 pytest.importorskip("matplotlib")
@@ -38,24 +39,25 @@ def test_missing_matplotlib_says_what_to_install(monkeypatch, tmp_path):
 def test_registered_figures_are_written(monkeypatch, tmp_path):
     from matplotlib.figure import Figure
 
-    monkeypatch.setattr(plots, "FIGURES", dict(plots.FIGURES))
-    plots.register_figures("study", [("study_fig", lambda tables: Figure(), False)])
-    with pytest.raises(ValueError, match="already registered"):
-        plots.register_figures("study", [])
+    monkeypatch.setattr(registry, "_EXPERIMENTS", dict(registry._EXPERIMENTS))
+    study = [("study_fig", lambda tables: Figure(), False)]
+    registry.register_experiment("study", lambda *a, **k: None, help="x", figures=study)
     with pytest.raises(ValueError, match="tuples"):
-        plots.register_figures("other", [("stem", "not callable", False)])
+        registry.register_experiment("other", lambda *a, **k: None, help="x",
+                                     figures=[("stem", "not callable", False)])
     assert [p.name for p in plots.write_figures("study", {}, tmp_path)] == ["study_fig.png"]
+    registry.register_experiment("no-figures", lambda *a, **k: None, help="x")
     assert plots.write_figures("no-figures", {}, tmp_path) == []
 
 
 def test_coinciding_curves_take_turns_along_one_path():
     base = np.geomspace(1e-4, 1e-7, 50)
     curves = [base, 1.1 * base, 100.0 * base, base.copy(), np.r_[base[:-1], np.nan]]
-    assert plots._coinciding(curves) == [(0, 4), (1, 4), (0, 1), (2, 4), (3, 4)]
-    assert plots._shared_dashes(0, 1) == "-"
+    assert plots.coinciding(curves) == [(0, 4), (1, 4), (0, 1), (2, 4), (3, 4)]
+    assert plots.shared_dashes(0, 1) == "-"
     # n curves: equal dashes, each shifted by one dash, so together they draw the whole path
-    offsets = [plots._shared_dashes(k, 4)[0] for k in range(4)]
-    on, off = plots._shared_dashes(0, 4)[1]
+    offsets = [plots.shared_dashes(k, 4)[0] for k in range(4)]
+    on, off = plots.shared_dashes(0, 4)[1]
     assert np.allclose(np.diff(offsets), on) and off == 3 * on
 
 
@@ -70,7 +72,7 @@ def test_compare_figure_with_the_four_dmps_draws_each_method():
         pd.DataFrame({"method": m, "seed": 0, "time": t,
                       "log_euclidean_distance": np.r_[0.0, np.full(39, errors[m])]})
         for m in methods], ignore_index=True)
-    fig = plots.figure_compare_errors({"compare_per_time": per_time})
+    fig = paper_figures.figure_compare_errors({"compare_per_time": per_time})
     lines = fig.axes[0].get_lines()
     assert [line.get_label() for line in lines] == [
         "GMM/GMR, 4 states", "SPD-DMP", "Euclidean DMP", "Cholesky DMP", "Log-Euclidean DMP"]

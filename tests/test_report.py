@@ -36,7 +36,7 @@ def test_markdown_without_tabulate_still_writes_csv(tmp_path, table, monkeypatch
     def missing(*args, **kwargs):
         raise MissingExtraError("Markdown tables need tabulate; install spd-dmp[report]")
 
-    monkeypatch.setattr(report, "to_markdown", missing)
+    monkeypatch.setattr(report.tables, "to_markdown", missing)
     written, problems = report.write_tables({"a": table, "b": table}, tmp_path)
     assert [p.name for p in written] == ["a.csv", "b.csv"]
     assert len(problems) == 1 and "spd-dmp[report]" in problems[0]

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from evaluation.generalize import DEFAULT_METHODS
+from evaluation.experiments.generalize.runner import DEFAULT_METHODS
 from evaluation.timing import time_call
 from methods import registry
 from spd_envs import manifold

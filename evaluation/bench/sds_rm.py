@@ -72,7 +72,7 @@ def bench_sds_rm(
     seed : int
         Seed of the synthetic demonstrations and of the method's EM.
     shape : str, optional
-        An R-LASA shape (:func:`evaluation.datasets.rlasa.load`) instead of
+        An R-LASA shape (:func:`evaluation.experiments.rlasa.dataset.load`) instead of
         the synthetic demonstrations.
 
     Returns

@@ -59,7 +59,7 @@ import pandas as pd
 from evaluation.bench.env import time_steps
 from evaluation.bench.sds_rm import bench_sds_rm
 from evaluation.bench.vector_env import steps_per_second
-from evaluation.experiments import check_methods, make_policy, table_one
+from evaluation.harness import check_methods, make_policy, table_one
 from evaluation.parallel import MissingExtraError
 from evaluation.plots import require_matplotlib
 from evaluation.report import (

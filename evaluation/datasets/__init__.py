@@ -1,9 +1,11 @@
 """Datasets of real demonstrations turned into SPD-valued skills.
 
 :mod:`evaluation.datasets.lasa` builds manipulability and variability-stiffness
-profiles from the LASA handwriting dataset (optional extra ``lasa``);
-:mod:`evaluation.datasets.rlasa` the R-LASA SPD benchmark from the same data. Importing
-this package never imports an optional dependency; the data is read on first use.
+profiles from the LASA handwriting dataset (optional extra ``lasa``); the R-LASA
+SPD benchmark built from the same data lives with its experiment
+(:mod:`evaluation.experiments.rlasa.dataset`, also importable as
+``evaluation.datasets.rlasa``). Importing this package never imports an optional
+dependency; the data is read on first use.
 """
 
-__all__ = ["lasa", "rlasa"]
+__all__ = ["lasa"]

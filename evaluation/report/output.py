@@ -1,299 +1,35 @@
-"""Writing results: tidy CSV, Markdown, LaTeX, and a JSON record of the run.
+"""The output folder of a run, written atomically.
 
-The output folder is written atomically (:class:`OutputFolder`): everything
-goes to a hidden temporary sibling folder that is renamed to the requested
-name only once every file is written, so an interrupted (Ctrl-C, SIGTERM) or
-failed run never leaves a folder that looks complete. A run replaces an
-earlier one only when the earlier folder's manifest lists every file in it:
-files a user put there are never removed. A lock beside the folder keeps two
-runs from writing it at once.
+Everything goes to a hidden temporary sibling folder that is renamed to the
+requested name only once every file is written (:class:`OutputFolder`), so an
+interrupted (Ctrl-C, SIGTERM) or failed run never leaves a folder that looks
+complete. A run replaces an earlier one only when the earlier folder's
+manifest lists every file in it: files a user put there are never removed. A
+lock beside the folder keeps two runs from writing it at once.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.metadata
 import json
-import math
 import os
-import platform
 import shutil
 import signal
-import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pandas as pd
-
-from evaluation.parallel import MissingExtraError
-from spd_envs import __version__
+from evaluation.report.manifest import MANIFEST, WRITTEN_BY, listed_files
 
 try:
     import fcntl
 except ImportError:  # Windows
     fcntl = None  # type: ignore[assignment]
 
-__all__ = [
-    "FORMATS",
-    "MANIFEST",
-    "OutputFolder",
-    "OutputFolderError",
-    "Terminated",
-    "check_output_folder",
-    "format_table",
-    "machine_info",
-    "package_versions",
-    "to_latex",
-    "to_markdown",
-    "write_manifest",
-    "write_tables",
-]
-
-#: Table formats ``spd-eval`` can write, with their file suffixes.
-FORMATS: dict[str, str] = {"csv": ".csv", "markdown": ".md", "latex": ".tex"}
-
-#: The JSON record of a run; written last, so its presence marks a complete run.
-MANIFEST = "run.json"
-#: ``written_by`` of a manifest: with ``output_files``, what marks a folder as ours.
-WRITTEN_BY = "spd-eval"
-
-_FLOAT_FORMAT = ".4g"
-
-
-def to_markdown(df: pd.DataFrame, floatfmt: str = _FLOAT_FORMAT) -> str:
-    """A GitHub Markdown table (:meth:`pandas.DataFrame.to_markdown`, needs ``tabulate``).
-
-    Raises
-    ------
-    MissingExtraError
-        When ``tabulate`` is not installed (``pip install 'spd-dmp[report]'``).
-    """
-    try:
-        import tabulate  # noqa: F401
-    except ImportError:
-        raise MissingExtraError(
-            "Markdown tables need tabulate; install it with pip install 'spd-dmp[report]'"
-        ) from None
-    # Blank cells, not "nan", where a statistic does not apply to a row.
-    shown = df.astype(object).where(df.notna(), None)
-    return shown.to_markdown(index=False, floatfmt=floatfmt, missingval="")
-
-
-_LATEX_ESCAPES = {
-    "\\": r"\textbackslash{}",
-    "&": r"\&",
-    "%": r"\%",
-    "$": r"\$",
-    "#": r"\#",
-    "_": r"\_",
-    "{": r"\{",
-    "}": r"\}",
-    "~": r"\textasciitilde{}",
-    "^": r"\textasciicircum{}",
-}
-
-
-def _latex_escape(text: str) -> str:
-    return "".join(_LATEX_ESCAPES.get(c, c) for c in text)
-
-
-def _latex_cell(value: Any, floatfmt: str) -> str:
-    if value is None or value is pd.NA:
-        return "--"
-    if isinstance(value, (float, np.floating)):
-        if math.isnan(value):
-            return "--"
-        text = format(float(value), floatfmt)
-        if "e" in text:
-            mantissa, exponent = text.split("e")
-            return f"${mantissa} \\times 10^{{{int(exponent)}}}$"
-        return text
-    return _latex_escape(str(value))
-
-
-def to_latex(df: pd.DataFrame, floatfmt: str = _FLOAT_FORMAT, caption: str | None = None) -> str:
-    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``), without extra dependencies.
-
-    Numbers are right-aligned, text left-aligned; floats use ``floatfmt`` and
-    scientific notation is written as :math:`a \\times 10^{b}`.
-    """
-    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c]) else "l" for c in df.columns)
-    lines = []
-    if caption:
-        lines.append(f"% {caption}")
-    lines += [
-        f"\\begin{{tabular}}{{{align}}}",
-        "\\toprule",
-        " & ".join(_latex_escape(str(c)) for c in df.columns) + r" \\",
-        "\\midrule",
-    ]
-    for row in df.itertuples(index=False):
-        lines.append(" & ".join(_latex_cell(v, floatfmt) for v in row) + r" \\")
-    lines += ["\\bottomrule", "\\end{tabular}", ""]
-    return "\n".join(lines)
-
-
-def format_table(df: pd.DataFrame) -> str:
-    """The table as printed to stdout: Markdown when ``tabulate`` is there, plain text else."""
-    try:
-        return to_markdown(df)
-    except MissingExtraError:
-        return df.to_string(
-            index=False, na_rep="", float_format=lambda x: format(x, _FLOAT_FORMAT)
-        )
-
-
-def write_tables(
-    tables: Mapping[str, pd.DataFrame],
-    folder: str | os.PathLike,
-    formats: Sequence[str] = ("csv", "markdown"),
-    notes: Mapping[str, str] | None = None,
-) -> tuple[list[Path], list[str]]:
-    """Write each table as ``<folder>/<name><suffix>`` in each format.
-
-    CSV is always written when asked, whatever else is missing. A table's note
-    (how it was measured) heads its Markdown file and is a comment in LaTeX.
-
-    Returns
-    -------
-    written : list of Path
-    problems : list of str
-        What could not be written and what to install (e.g. Markdown without
-        ``tabulate``), once per missing extra.
-    """
-    unknown = [f for f in formats if f not in FORMATS]
-    if unknown:
-        raise ValueError(f"formats must be among {list(FORMATS)}; found {unknown}")
-    folder = Path(folder)
-    notes = notes or {}
-    written: list[Path] = []
-    problems: list[str] = []
-    for name, df in tables.items():
-        for fmt in formats:
-            path = folder / f"{name}{FORMATS[fmt]}"
-            if fmt == "csv":
-                df.to_csv(path, index=False, float_format="%.10g")
-            elif fmt == "markdown":
-                try:
-                    text = to_markdown(df)
-                except MissingExtraError as exc:
-                    if str(exc) not in problems:
-                        problems.append(str(exc))
-                    continue
-                note = notes.get(name)
-                path.write_text((f"{note}\n\n" if note else "") + text + "\n")
-            else:
-                note = notes.get(name)
-                path.write_text(to_latex(df, caption=f"{name}: {note}" if note else name))
-            written.append(path)
-    return written, problems
-
-
-# --------------------------------------------------------------------------- the run record
-
-
-def package_versions(
-    names: Iterable[str] = (
-        "spd-dmp", "numpy", "scipy", "pandas", "scikit-learn", "gymnasium", "joblib",
-        "matplotlib", "tabulate", "dask", "distributed", "threadpoolctl",
-    ),
-) -> dict[str, str | None]:
-    """Installed versions (``None`` when not installed), plus Python's."""
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for name in names:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    if versions.get("spd-dmp") is None:
-        versions["spd-dmp"] = f"{__version__} (not installed; from source)"
-    return versions
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _blas() -> list[dict[str, Any]]:
-    try:
-        from threadpoolctl import threadpool_info
-    except ImportError:
-        return []
-    keys = ("user_api", "internal_api", "version", "num_threads", "threading_layer", "architecture")
-    return [{k: lib.get(k) for k in keys} for lib in threadpool_info()]
-
-
-def machine_info() -> dict[str, Any]:
-    """The machine: OS, CPU model, logical cores, and the BLAS/OpenMP libraries in use."""
-    return {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "cpu_model": _cpu_model(),
-        "logical_cpus": os.cpu_count(),
-        "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "python_implementation": platform.python_implementation(),
-        "blas": _blas(),
-    }
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def _listed_files(folder: Path) -> list[str]:
-    """Every file and symbolic link under ``folder``, as sorted POSIX paths relative to it."""
-    found = []
-    for root, dirs, files in os.walk(folder):
-        base = Path(root)
-        for name in files + [d for d in dirs if (base / d).is_symlink()]:
-            found.append((base / name).relative_to(folder).as_posix())
-    return sorted(found)
-
-
-def write_manifest(path: str | os.PathLike, **record: Any) -> dict[str, Any]:
-    """Write the JSON record of a run: the given fields plus versions, machine and time.
-
-    Written last: its ``output_files`` lists every file of the folder (itself
-    included), the only files a later run into the same ``--out`` may remove.
-    """
-    path = Path(path)
-    full = {
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "argv": sys.argv,
-        **record,
-        "versions": package_versions(),
-        "machine": machine_info(),
-        "written_by": WRITTEN_BY,
-        "output_files": sorted({*_listed_files(path.parent), path.name}),
-    }
-    full = _jsonable(full)
-    path.write_text(json.dumps(full, indent=2, sort_keys=False) + "\n")
-    return full
-
-
-# --------------------------------------------------------------------------- atomic output
+__all__ = ["OutputFolder", "OutputFolderError", "Terminated", "check_output_folder"]
 
 
 class OutputFolderError(ValueError):
@@ -365,7 +101,7 @@ def _tool_files(path: Path) -> list[str]:
         for d in dirs
         if not (Path(root) / d).is_symlink()
     }
-    unlisted = set(_listed_files(path)) - set(listed)
+    unlisted = set(listed_files(path)) - set(listed)
     foreign = sorted(unlisted | {d + "/" for d in folders - parents})
     if foreign:
         more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
@@ -391,7 +127,7 @@ def _remove_tool_files(path: Path, listed: Sequence[str]) -> list[str]:
             os.rmdir(root)
         except OSError:
             pass
-    return _listed_files(path) if path.exists() else []
+    return listed_files(path) if path.exists() else []
 
 
 def check_output_folder(out: str | os.PathLike) -> Path:

@@ -1,7 +1,6 @@
 """Figures of the ``adapt`` experiment: learning curves and adapted stiffness ellipses.
 
-Registered with :func:`evaluation.plots.register_figures` under ``"adapt"``
-when :mod:`evaluation.adapt` is imported.
+Registered with the experiment (:mod:`evaluation.experiments.adapt`).
 """
 
 from __future__ import annotations

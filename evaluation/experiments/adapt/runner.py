@@ -38,12 +38,10 @@ import numpy as np
 import pandas as pd
 
 import spd_envs
-from evaluation import plots_adapt
 from evaluation.episode import stiffness_columns
-from evaluation.experiments import demonstration
+from evaluation.harness import demonstration
 from evaluation.parallel import MissingExtraError, Trial, run_trials, trial_seed_sequence
-from evaluation.plots import register_figures
-from evaluation.registry import ExperimentResult, register_experiment
+from evaluation.registry import ExperimentResult
 from evaluation.settings import Settings
 from methods.dmp import SPDDMP
 from methods.dmp.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
@@ -536,14 +534,3 @@ def options(args: Any) -> dict[str, Any]:
     if learners and "ppo" in learners and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
     return {"learners": learners, "iterations": iterations, "quick": bool(args.quick)}
-
-
-register_experiment(
-    "adapt", adapt, add_arguments=add_arguments, options=options,
-    help="policy search adapts the imitated SPD-DMP to a stronger disturbance along x, vs "
-    "the best constant and a force-aligned stiffness (not run by all)",
-)
-register_figures("adapt", [
-    ("adapt_learning_curves", plots_adapt.figure_adapt_learning_curves, False),
-    ("adapt_ellipses", plots_adapt.figure_adapt_ellipses, True),
-])

@@ -1,6 +1,6 @@
 """Figures of the ``generalize`` experiment, drawn from its tidy tables.
 
-Registered in :data:`evaluation.plots.FIGURES` under ``"generalize"``;
+Registered with the experiment (:mod:`evaluation.experiments.generalize`);
 matplotlib (``spd-dmp[plot]``) is imported only when a figure is drawn.
 """
 
@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evaluation.plots import _matrices, draw_ellipses, require_matplotlib
+from evaluation.plots import draw_ellipses, require_matplotlib, stiffness_matrices
 from methods import registry
 
 __all__ = ["figure_generalize_ellipses", "figure_generalize_non_spd"]
@@ -49,12 +49,12 @@ def figure_generalize_ellipses(tables: dict[str, pd.DataFrame], every: int = 20)
     fig = Figure(figsize=(6.5 * len(conditions), 1.1 * len(method_names) + 0.8),
                  layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(method_names), len(conditions), squeeze=False))
-    biggest = float(np.abs(np.linalg.eigvalsh(_matrices(profiles))).max())
+    biggest = float(np.abs(np.linalg.eigvalsh(stiffness_matrices(profiles))).max())
     for j, condition in enumerate(conditions):
         for i, method in enumerate(method_names):
             ax = axes[i, j]
             part = profiles[(profiles["method"] == method) & (profiles["condition"] == condition)]
-            X = _matrices(part)
+            X = stiffness_matrices(part)
             t = part["time"].to_numpy()
             idx = np.unique(np.r_[np.arange(0, len(t), every), len(t) - 1])
             spacing = (t[-1] - t[0]) / max(len(idx) - 1, 1)

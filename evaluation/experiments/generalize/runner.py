@@ -5,7 +5,7 @@ task parameters. Per seed, ``n_goals`` new goals and, separately,
 ``n_goals`` new starts are drawn from the environment's action space
 (:class:`spd_envs.spaces.SPDSpace`: Haar-random orientation, eigenvalues
 log-uniform in [10, 1000] N/m), and every DMP learned on the paper's
-demonstration (:func:`evaluation.experiments.demonstration`) is run in three
+demonstration (:func:`evaluation.harness.demonstration`) is run in three
 conditions:
 
 ``goal``
@@ -100,9 +100,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evaluation import plots_generalize
 from evaluation.episode import make_env, run_episode, stiffness_columns
-from evaluation.experiments import (
+from evaluation.harness import (
     demonstration,
     policy_params,
     recording_environment,
@@ -110,8 +109,7 @@ from evaluation.experiments import (
 )
 from evaluation.metrics import log_det, min_eigenvalues
 from evaluation.parallel import trial_seed_sequence
-from evaluation.plots import register_figures
-from evaluation.registry import ExperimentResult, register_experiment
+from evaluation.registry import ExperimentResult
 from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, Settings
 from methods import registry
 from methods.dmp.coordinate import linear_rollout
@@ -148,7 +146,7 @@ def make_method(spec: str, settings: Settings) -> Any:
     The DMP gains of ``settings.dmp_params`` (all but ``whiten``, which only
     SPD-DMP has) go to every method that takes them, so the baselines run
     with SPD-DMP's tuning; ``settings.method_params[name]`` and the spec's
-    own parameters come on top (:func:`evaluation.experiments.policy_params`).
+    own parameters come on top (:func:`evaluation.harness.policy_params`).
 
     Raises
     ------
@@ -632,14 +630,3 @@ def options(args: Any) -> dict[str, Any]:
         "n_episodes": n_episodes,
         "quick": quick,
     }
-
-
-register_experiment(
-    "generalize", generalize, add_arguments=add_arguments, options=options,
-    help="the four DMPs to 100 new goals, starts and mid-movement switches per seed, with "
-    "the paper's 20 I case: non-SPD fraction, swelling, shape kept (not run by all)",
-)
-register_figures("generalize", [
-    ("generalize_ellipses", plots_generalize.figure_generalize_ellipses, True),
-    ("generalize_non_spd", plots_generalize.figure_generalize_non_spd, False),
-])

@@ -58,11 +58,11 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import lasa as lasa_data
-from evaluation.experiments import check_methods, make_policy
+from evaluation.harness import check_methods, make_policy
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
-from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import Settings
+from evaluation.registry import ExperimentResult
+from evaluation.settings import DMP_METHODS, Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
 from spd_envs._validation import distinct_choices
@@ -81,9 +81,16 @@ __all__ = [
 #: Shapes drawn by :func:`figure_lasa_ellipses` when selected (a smooth S, sharp
 #: corners, loops).
 DEFAULT_FIGURE_SHAPES: tuple[str, ...] = ("Sshape", "Zshape", "heee")
-#: Methods compared by default: :meth:`Settings.default_methods` of ``"lasa"``
-#: under the default settings (the four DMPs, then GMR with 4, 7, 10 states).
-DEFAULT_METHODS: tuple[str, ...] = tuple(Settings.default().default_methods("lasa"))
+
+
+def default_methods(settings: Settings) -> list[str]:
+    """The methods compared by default: the four DMPs, then GMR with each number of
+    states of ``settings.lasa_gmr_states``."""
+    return list(DMP_METHODS) + [f"gmr-{k}" for k in settings.lasa_gmr_states]
+
+
+#: :func:`default_methods` under the default settings (GMR with 4, 7, 10 states).
+DEFAULT_METHODS: tuple[str, ...] = tuple(default_methods(Settings.default()))
 DEFAULT_SAMPLES = 100
 STATISTICS = ("mean", "median", "max")
 METRICS = {"log_euclidean": "log_euclidean_distance", "jbld": "jbld_divergence"}
@@ -449,7 +456,7 @@ def run_lasa(
         Samples T of each demonstration after resampling.
     methods : sequence of str, optional
         Method specs (:func:`methods.parse_spec`); by default
-        ``settings.default_methods("lasa")`` (:data:`DEFAULT_METHODS` under
+        :func:`default_methods` of ``settings`` (:data:`DEFAULT_METHODS` under
         the default settings).
     settings : Settings, optional
         Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
@@ -481,7 +488,7 @@ def run_lasa(
     kinds = distinct_choices(kinds, lasa_data.KINDS, "kinds")
     demos = distinct_choices(demos, list(range(lasa_data.N_DEMOS)), "demos")
     settings = settings or Settings.default()
-    specs = check_methods(methods, settings.default_methods("lasa"))
+    specs = check_methods(methods, default_methods(settings))
     trials = [
         Trial(f"lasa/{shape}/{kind}", seed, _lasa_trial,
               {"shape": shape, "kind": kind, "demos": demos, "n_samples": n_samples,
@@ -614,11 +621,3 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
         "n_samples": samples,
         "timing_repeat": 1 if args.quick else 3,
     }
-
-
-register_experiment(
-    "lasa", lasa, add_arguments=add_arguments, options=options,
-    help="LASA handwriting skills (manipulability, stiffness): the four DMPs vs GMR "
-    "4/7/10, "
-    "leave-one-out (needs spd-dmp[lasa]; not run by all)",
-)

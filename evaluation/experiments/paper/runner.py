@@ -18,7 +18,7 @@ call at a time. The settings live in :mod:`evaluation.settings`.
 
 Each takes ``methods=``, a list of method specs of the registry
 (:func:`methods.parse_spec`: ``"spd-dmp"``, ``"gmr-4"``, any registered
-name); the defaults (:meth:`evaluation.settings.Settings.default_methods`)
+name); the defaults, registered with each experiment,
 are the four DMPs of :data:`evaluation.settings.DMP_METHODS` (SPD-DMP and
 the Euclidean, Cholesky and Log-Euclidean DMPs), with the paper's GMM/GMR
 before them in ``compare``. A method that cannot run an experiment
@@ -35,142 +35,39 @@ import numpy as np
 import pandas as pd
 
 from evaluation.episode import make_env, run_episode, stiffness_columns
+from evaluation.harness import (
+    check_methods,
+    demonstration,
+    make_policy,
+    recording_environment,
+    run_methods,
+    seed_int,
+    table_one,
+)
 from evaluation.metrics import error_table
-from evaluation.parallel import Trial, run_trials, trial_seed_sequence
-from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.settings import DEFAULT_SEEDS, PAPER_TABLE_I, Settings
+from evaluation.parallel import trial_seed_sequence
+from evaluation.registry import ExperimentResult
+from evaluation.settings import DEFAULT_SEEDS, DMP_METHODS, Settings
 from evaluation.timing import time_call
 from methods import registry
-from spd_envs import demos, manifold
+from spd_envs import manifold
 
 __all__ = [
     "compare",
-    "check_methods",
-    "demonstration",
-    "demonstration_kwargs",
-    "demonstration_seed",
     "goal_switch",
-    "make_policy",
     "method_names",
-    "policy_params",
-    "recording_environment",
     "reproduce",
     "rotate_goal",
-    "run_methods",
-    "table_one",
 ]
 
 
 # --------------------------------------------------------------------------- building blocks
 
 
-def _seed_int(ss: np.random.SeedSequence) -> int:
-    return int(ss.generate_state(1, dtype=np.uint32)[0])
-
-
-def demonstration_seed(seed: int) -> int:
-    """Seed of the demonstration's recording under the user's ``seed``.
-
-    Shared by every trial of that seed, so all methods learn the same
-    demonstration and episodes see the same external force profile.
-    """
-    return _seed_int(trial_seed_sequence("demonstration", seed))
-
-
-def demonstration_kwargs(settings: Settings, seed: int) -> dict[str, Any]:
-    """Keyword arguments of :func:`spd_envs.demos.rotating_stiffness` for :func:`demonstration`.
-
-    ``seed`` is :func:`demonstration_seed` unless ``settings.demo_params`` sets
-    its own; the other arguments are ``settings.demo_params``.
-    """
-    return {"seed": demonstration_seed(seed), **settings.demo_params}
-
-
-def recording_environment(settings: Settings, seed: int) -> tuple[dict[str, Any], int]:
-    """The environment arguments and reset seed of the demonstration's recording.
-
-    The force profile and ``env_kwargs`` that :func:`demonstration` records
-    under, so an episode with these sees the same external forces; callers
-    add their own arguments (and ``settings.env_params``) on top.
-    """
-    recording = demonstration_kwargs(settings, seed)
-    params = {
-        "force": recording.get("force", demos.DEFAULT_FORCE),
-        **recording.get("env_kwargs", {}),
-    }
-    return params, int(recording["seed"])
-
-
-def demonstration(settings: Settings, seed: int) -> Any:
-    """The paper's demonstration (:func:`spd_envs.demos.rotating_stiffness`).
-
-    Recorded in the environment under :func:`demonstration_seed` (unless
-    ``settings.demo_params`` sets its own ``seed``), with the other arguments
-    from ``settings.demo_params``.
-    """
-    return demos.rotating_stiffness(**demonstration_kwargs(settings, seed))
-
-
 def method_names(settings: Settings) -> list[str]:
-    """Methods of :func:`compare`: ``gmr-<states>`` for each number of states, then the DMPs.
-
-    :meth:`Settings.default_methods` of ``"compare"``.
-    """
-    return settings.default_methods("compare")
-
-
-def policy_params(
-    spec: str, settings: Settings, random_state: int | None = None
-) -> dict[str, Any]:
-    """Keyword arguments of :func:`methods.make` for ``spec`` under ``settings``.
-
-    ``random_state`` (where the method takes one), then the method's
-    hyper-parameters in ``settings`` (``dmp_params``, ``gmr_params`` or
-    ``method_params[name]``), then the spec's own (``n_states=4`` of ``"gmr-4"``).
-    """
-    name, spec_params = registry.parse_spec(spec)
-    params: dict[str, Any] = {}
-    if random_state is not None and registry.accepts(name, "random_state"):
-        params["random_state"] = random_state
-    params.update(settings.params_of(name))
-    params.update(spec_params)
-    return params
-
-
-def make_policy(spec: str, settings: Settings, random_state: int | None = None) -> Any:
-    """An unfitted policy of the method ``spec`` (``"spd-dmp"``, ``"gmr-4"``, ...).
-
-    Parameters
-    ----------
-    spec : str
-        A method spec of :func:`methods.parse_spec`.
-    settings : Settings
-        Holds the methods' hyper-parameters (:meth:`Settings.params_of`).
-    random_state : int, optional
-        Seed from the trial's stream, for methods that draw random numbers.
-    """
-    name, _ = registry.parse_spec(spec)
-    return registry.make(name, **policy_params(spec, settings, random_state))
-
-
-def check_methods(specs: Sequence[str] | str | None, default: Sequence[str]) -> list[str]:
-    """Validated method specs: ``default`` when None, else distinct registered specs.
-
-    Raises
-    ------
-    ValueError
-        On an empty list, a repeated spec or one no registered method matches.
-    """
-    if specs is None:
-        return list(default)
-    values = [specs] if isinstance(specs, str) else list(specs)
-    if not values or len(set(values)) != len(values):
-        raise ValueError(
-            f"methods must be a non-empty list of distinct method specs; found {values!r}"
-        )
-    for spec in values:
-        registry.parse_spec(spec)
-    return values
+    """The default methods of :func:`compare`: ``gmr-<states>`` for each number of
+    states of ``settings.gmr_states``, then the DMPs of :data:`DMP_METHODS`."""
+    return [f"gmr-{k}" for k in settings.gmr_states] + list(DMP_METHODS)
 
 
 def rotate_goal(goal: np.ndarray, angle: float) -> np.ndarray:
@@ -274,7 +171,7 @@ def _reproduce_trial(
     ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
 ) -> dict:
     demo = demonstration(settings, seed)
-    policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
+    policy = make_policy(method, settings, random_state=seed_int(ss)).fit(demo)
     X_hat = policy.reproduce()
     episode, status = _try_episode(policy, demo, settings, seed)
     X_ep = None if episode is None else _stiffness(episode, demo.dim)
@@ -310,31 +207,6 @@ def _reproduce_trial(
         "episode": pd.DataFrame() if episode is None else _tag(episode, method=method,
                                                                seed=seed),
     }
-
-
-def run_methods(
-    name: str,
-    trial: Callable[..., Any],
-    specs: Sequence[str],
-    seeds: Sequence[int],
-    kwargs: dict[str, Any],
-    *,
-    n_jobs: int = 1,
-    backend: str = "loky",
-    scheduler: str | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[Any]:
-    """Run ``trial`` once per method spec and seed; the results in that order (methods first).
-
-    The trial ``f"{name}/{spec}"`` of seed ``s`` is called with ``kwargs``,
-    ``seed=s`` and ``method=spec`` (:class:`evaluation.parallel.Trial`), on
-    :func:`evaluation.parallel.run_trials` with ``n_jobs``, ``backend``,
-    ``scheduler`` and ``progress``.
-    """
-    trials = [Trial(f"{name}/{m}", s, trial, {**kwargs, "seed": s, "method": m})
-              for m in specs for s in seeds]
-    return run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                      progress=progress)
 
 
 def _collect(
@@ -382,7 +254,7 @@ def reproduce(
         ``summary``: ``reproduce_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, settings.default_methods("reproduce"))
+    specs = check_methods(methods, DMP_METHODS)
     results = run_methods("reproduce", _reproduce_trial, specs, seeds, {"settings": settings},
                           n_jobs=n_jobs, backend=backend, scheduler=scheduler, progress=progress)
     out = _collect("reproduce", results, ("method", "setting", "status"))
@@ -411,7 +283,7 @@ def _goal_switch_trial(
 ) -> dict:
     demo = demonstration(settings, seed)
     index, t_switch, new_goal = _switch(demo, settings)
-    policy = make_policy(method, settings, random_state=_seed_int(ss))
+    policy = make_policy(method, settings, random_state=seed_int(ss))
     if not policy.supports_goal_switching:
         return _not_supported(method, seed, t_switch, demo, new_goal,
                               f"not run: {type(policy).__name__} has no goal to switch "
@@ -511,7 +383,7 @@ def goal_switch(
         ``summary``: ``goal_switch_summary``.
     """
     settings = settings or Settings.default()
-    specs = check_methods(methods, settings.default_methods("goal-switch"))
+    specs = check_methods(methods, DMP_METHODS)
     results = run_methods("goal-switch", _goal_switch_trial, specs, seeds,
                           {"settings": settings}, n_jobs=n_jobs, backend=backend,
                           scheduler=scheduler, progress=progress)
@@ -532,7 +404,7 @@ def _compare_trial(
     ss: np.random.SeedSequence, *, settings: Settings, seed: int, method: str
 ) -> dict:
     demo = demonstration(settings, seed)
-    policy = make_policy(method, settings, random_state=_seed_int(ss)).fit(demo)
+    policy = make_policy(method, settings, random_state=seed_int(ss)).fit(demo)
     err = error_table(demo.X, policy.reproduce(), t=demo.t)
     name, spec_params = registry.parse_spec(method)
     row = {
@@ -555,7 +427,7 @@ def _timings(settings: Settings, seed: int, specs: Sequence[str]) -> pd.DataFram
     demo = demonstration(settings, seed)
     rows = []
     for method in specs:
-        random_state = _seed_int(trial_seed_sequence(f"compare/{method}", seed))
+        random_state = seed_int(trial_seed_sequence(f"compare/{method}", seed))
         learn = time_call(lambda: make_policy(method, settings, random_state).fit(demo),
                           repeat=settings.timing_repeat, warmup=settings.timing_warmup)
         fitted = make_policy(method, settings, random_state).fit(demo)
@@ -564,46 +436,6 @@ def _timings(settings: Settings, seed: int, specs: Sequence[str]) -> pd.DataFram
         rows.append({"method": method, **learn.as_dict("learning_s_"),
                      **repro.as_dict("reproduction_s_")})
     return pd.DataFrame(rows)
-
-
-def table_one(timing: pd.DataFrame) -> pd.DataFrame:
-    """Our median times beside the paper's Table I, with speed-ups and ratios to SPD-DMP.
-
-    Parameters
-    ----------
-    timing : pandas.DataFrame
-        One row per method spec: ``method``, ``learning_s_median`` and
-        ``reproduction_s_median`` (seconds per call).
-
-    Returns
-    -------
-    pandas.DataFrame
-        ``learning_s`` and ``reproduction_s`` (ours), ``paper_*_s`` (the paper's,
-        NaN for a method it does not report), ``*_speedup_vs_paper`` = paper /
-        ours, and ``*_vs_spd_dmp`` = time / SPD-DMP's time, ours and the
-        paper's (NaN without ``"spd-dmp"`` among the methods).
-    """
-    table = pd.DataFrame({
-        "method": timing["method"],
-        "learning_s": timing["learning_s_median"],
-        "paper_learning_s": [PAPER_TABLE_I.get(m, (np.nan, np.nan))[0] for m in timing["method"]],
-        "reproduction_s": timing["reproduction_s_median"],
-        "paper_reproduction_s": [
-            PAPER_TABLE_I.get(m, (np.nan, np.nan))[1] for m in timing["method"]
-        ],
-    })
-    for what in ("learning", "reproduction"):
-        table[f"{what}_speedup_vs_paper"] = table[f"paper_{what}_s"] / table[f"{what}_s"]
-    dmp = table["method"] == "spd-dmp"
-    for what in ("learning", "reproduction"):
-        for col in (f"{what}_s", f"paper_{what}_s"):
-            reference = table.loc[dmp, col].iloc[0] if dmp.any() else np.nan
-            table[col.replace("_s", "") + "_vs_spd_dmp"] = table[col] / reference
-    order = ["method", "learning_s", "paper_learning_s", "learning_speedup_vs_paper",
-             "reproduction_s", "paper_reproduction_s", "reproduction_speedup_vs_paper",
-             "learning_vs_spd_dmp", "paper_learning_vs_spd_dmp",
-             "reproduction_vs_spd_dmp", "paper_reproduction_vs_spd_dmp"]
-    return table[order]
 
 
 def compare(
@@ -658,19 +490,3 @@ def compare(
             "speedup_vs_paper = paper time / ours; *_vs_spd_dmp = time / SPD-DMP's time"
         )
     return out
-
-
-register_experiment(
-    "reproduce", reproduce, in_all=True,
-    help="the four DMPs learn and reproduce the paper's stiffness demonstration "
-    "(Figs. 1, 2)",
-)
-register_experiment(
-    "goal-switch", goal_switch, in_all=True,
-    help="switch the goal by 90 degrees at the middle of the movement (Figs. 3, 4)",
-)
-register_experiment(
-    "compare", compare, in_all=True,
-    help="SPD-DMP vs GMM/GMR with 1, 4, 7, 10 states and the baseline DMPs, Table I "
-    "(Fig. 5)",
-)

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation.experiments.rlasa.protocols import published_riemannianflow
 from evaluation.plots import require_matplotlib
-from evaluation.rlasa_protocols import published_riemannianflow
 
 __all__ = ["figure_rlasa_shape", "figure_rlasa_shapes", "figure_rlasa_summary"]
 

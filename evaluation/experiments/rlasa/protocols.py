@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from evaluation.datasets.rlasa import SHAPES
+from evaluation.experiments.rlasa.dataset import SHAPES
 from methods.blends.alignment import as_trajectory as _as_vectors
 from methods.blends.alignment import monotone_pairing
 from spd_envs import manifold
@@ -232,7 +232,7 @@ def published_riemannianflow() -> pd.DataFrame:
     -------
     pandas.DataFrame
         ``shape``, ``avg_log_euclidean``, ``max_log_euclidean``, one row per
-        shape in the order of :data:`evaluation.datasets.rlasa.SHAPES`. Source:
+        shape in the order of :data:`evaluation.experiments.rlasa.dataset.SHAPES`. Source:
         :data:`PUBLISHED_SOURCE` (also in the file's header).
     """
     path = resources.files("evaluation").joinpath("data", _PUBLISHED_FILE)

@@ -1,9 +1,9 @@
 """The ``rlasa`` experiment: every method on R-LASA SPD, the published results beside ours.
 
 One model per shape and method, learned from the shape's 4 demonstrations
-(:func:`evaluation.datasets.rlasa.load`), is reproduced from each
+(:func:`evaluation.experiments.rlasa.dataset.load`), is reproduced from each
 demonstration's first sample and scored by the protocols of
-:mod:`evaluation.rlasa_protocols`:
+:mod:`evaluation.experiments.rlasa.protocols`:
 
 ``riemannianflow``
     mean and max Log-Euclidean error after the monotone pairing, all 30
@@ -46,13 +46,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evaluation import plots_rlasa
-from evaluation.datasets import rlasa as data
-from evaluation.experiments import check_methods, make_policy
-from evaluation.parallel import Trial, run_trials
-from evaluation.plots import register_figures
-from evaluation.registry import ExperimentResult, register_experiment
-from evaluation.rlasa_protocols import (
+from evaluation.experiments.rlasa import dataset as data
+from evaluation.experiments.rlasa.protocols import (
     PROTOCOLS,
     PUBLISHED_SOURCE,
     SDSRM_SHAPES,
@@ -65,6 +60,9 @@ from evaluation.rlasa_protocols import (
     sdsrm_statistics,
     wins,
 )
+from evaluation.harness import check_methods, make_policy
+from evaluation.parallel import Trial, run_trials
+from evaluation.registry import ExperimentResult
 from evaluation.settings import Settings
 from methods import Policy, registry
 from spd_envs import Demonstration, manifold
@@ -94,8 +92,11 @@ PUBLISHED_LABEL = "RiemannianFlow (published)"
 # --------------------------------------------------------------------------- methods
 
 
-def default_methods() -> list[str]:
-    """Every registered method, as a spec: a family's default made explicit (``gmr-10``)."""
+def default_methods(settings: Settings | None = None) -> list[str]:
+    """Every registered method, as a spec: a family's default made explicit (``gmr-10``).
+
+    ``settings`` is not used: the method's own defaults give the spec.
+    """
     specs = []
     for name in registry.available():
         param = registry.entry(name).spec_param
@@ -175,7 +176,7 @@ def _non_spd(X: np.ndarray) -> int:
 
 
 def _tangent_or_nan(X: np.ndarray) -> np.ndarray:
-    """:func:`~evaluation.datasets.rlasa.tangent`, NaN for the samples outside the SPD cone."""
+    """:func:`~evaluation.experiments.rlasa.dataset.tangent`, NaN for the samples off the cone."""
     out = np.full(X.shape[:-2] + (3,), np.nan)
     finite = np.all(np.isfinite(X), axis=(-2, -1))
     ok = finite.copy()
@@ -423,10 +424,10 @@ def rlasa(
         Method specs (``"spd-dmp"``, ``"gmr-10"``, ...); every registered
         method by default (:func:`default_methods`).
     shapes : sequence of str, optional
-        From :data:`evaluation.datasets.rlasa.SHAPES`; all 30 by default,
+        From :data:`evaluation.experiments.rlasa.dataset.SHAPES`; all 30 by default,
         :data:`QUICK_SHAPES` with ``quick``.
     protocols : sequence of str, optional
-        From :data:`evaluation.rlasa_protocols.PROTOCOLS`; all by default.
+        From :data:`evaluation.experiments.rlasa.protocols.PROTOCOLS`; all by default.
     seeds : sequence of int
         One trial per shape x method x seed; the seed reaches the methods that
         draw random numbers (``random_state``) through
@@ -542,14 +543,3 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
         distinct_choices(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
     return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False)),
             "first_seed_only": getattr(args, "seeds", None) is None}
-
-
-register_experiment(
-    "rlasa", rlasa, add_arguments=add_arguments, options=options,
-    help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
-    "published errors beside ours (needs spd-dmp[lasa]; not run by all)",
-)
-register_figures("rlasa", [
-    ("rlasa_summary", plots_rlasa.figure_rlasa_summary, False),
-    ("rlasa_shapes", plots_rlasa.figure_rlasa_shapes, False),
-])

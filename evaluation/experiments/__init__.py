@@ -1,0 +1,57 @@
+"""The built-in experiments, one folder each; importing this package registers them.
+
+============================  =====================================================
+``paper/``                    ``reproduce``, ``goal-switch``, ``compare``: the
+                              paper's three experiments and Figs. 1-5
+``lasa/``                     LASA handwriting skills as SPD profiles
+``adapt/``                    policy search adapts the imitated SPD-DMP
+``generalize/``               new goals, new starts, mid-movement switches
+``rlasa/``                    the R-LASA SPD benchmark, its protocols and dataset
+============================  =====================================================
+
+Each folder holds its runner (``runner.py``), its figures (``figures.py``) and its
+settings, and registers its experiment in its ``__init__.py``
+(:func:`evaluation.registry.register_experiment`); the imports below are the one
+list of built-in experiments, in the order ``spd-eval --help`` shows them. The
+harness they share is :mod:`evaluation.harness`; its functions are importable from
+here too, as before the folders (``from evaluation.experiments import demonstration``).
+"""
+
+# isort: off
+from evaluation.experiments import paper, lasa, adapt, generalize, rlasa  # noqa: F401
+# isort: on
+from evaluation.experiments.paper.runner import (
+    compare,
+    goal_switch,
+    method_names,
+    reproduce,
+    rotate_goal,
+)
+from evaluation.harness import (
+    check_methods,
+    demonstration,
+    demonstration_kwargs,
+    demonstration_seed,
+    make_policy,
+    policy_params,
+    recording_environment,
+    run_methods,
+    table_one,
+)
+
+__all__ = [
+    "check_methods",
+    "compare",
+    "demonstration",
+    "demonstration_kwargs",
+    "demonstration_seed",
+    "goal_switch",
+    "make_policy",
+    "method_names",
+    "policy_params",
+    "recording_environment",
+    "reproduce",
+    "rotate_goal",
+    "run_methods",
+    "table_one",
+]

@@ -5,16 +5,16 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pandas as pd
 import pytest
+from paths import ROOT
 
 from evaluation import cli, plots, registry, report
 from evaluation.metrics import summary_columns
 from evaluation.parallel import MissingExtraError
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.integration
 
 TABLES = {
     "reproduce": ["reproduce", "reproduce_per_time", "reproduce_profiles", "reproduce_episode",

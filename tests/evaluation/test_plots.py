@@ -36,10 +36,9 @@ def test_missing_matplotlib_says_what_to_install(monkeypatch, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_registered_figures_are_written(monkeypatch, tmp_path):
+def test_registered_figures_are_written(isolated_registries, tmp_path):
     from matplotlib.figure import Figure
 
-    monkeypatch.setattr(registry, "_EXPERIMENTS", dict(registry._EXPERIMENTS))
     study = [("study_fig", lambda tables: Figure(), False)]
     registry.register_experiment("study", lambda *a, **k: None, help="x", figures=study)
     with pytest.raises(ValueError, match="tuples"):

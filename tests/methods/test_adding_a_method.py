@@ -3,17 +3,19 @@
 import importlib.metadata
 import re
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from paths import ROOT
 
 import methods
 from evaluation import cli
 from methods import registry
 
-PAGE = Path(__file__).resolve().parents[1] / "docs" / "adding-a-method.md"
+pytestmark = pytest.mark.docs
+
+PAGE = ROOT / "docs" / "adding-a-method.md"
 
 
 def _blocks(language):
@@ -21,13 +23,7 @@ def _blocks(language):
 
 
 @pytest.fixture
-def isolated(monkeypatch):
-    """A copy of the registry, restored afterwards."""
-    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
-
-
-@pytest.fixture
-def installed(isolated, tmp_path, monkeypatch):
+def installed(isolated_registries, tmp_path, monkeypatch):
     """The page's module as the package my_package, declared by the page's entry point."""
     module = _blocks("python")[0]
     package = tmp_path / "my_package"
@@ -55,7 +51,7 @@ def test_the_example_is_short_and_registers_itself():
     assert code[-1].startswith("methods.register(")
 
 
-def test_the_page_runs(isolated):
+def test_the_page_runs(isolated_registries):
     namespace = {}
     for block in _blocks("python"):
         exec(compile(block, str(PAGE), "exec"), namespace)  # noqa: S102 - the page's own code

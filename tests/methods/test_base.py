@@ -54,24 +54,21 @@ class MeanPolicy(Policy):
 
 
 @pytest.fixture(autouse=True)
-def registered(monkeypatch):
+def registered(isolated_registries):
     """MeanPolicy registered (save and load find classes there), for this module only."""
-    from methods import registry
-
-    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
     methods.register("test-mean", MeanPolicy)
 
 
 @pytest.fixture
-def demo():
+def small_demo():
     t = 0.1 * np.arange(5)
     x = np.stack([np.diag([1.0 + k, 2.0]) for k in range(5)])
     return Demonstration(t=t, X=x)
 
 
 @pytest.fixture
-def fitted(demo):
-    return MeanPolicy(scale=2.0, label="a").fit(demo)
+def fitted(small_demo):
+    return MeanPolicy(scale=2.0, label="a").fit(small_demo)
 
 
 # ------------------------------------------------------------------ parameters
@@ -83,12 +80,12 @@ def test_get_params_follow_the_init_signature():
     assert repr(policy) == "MeanPolicy(scale=3.0, label='b')"
 
 
-def test_is_fitted_and_not_fitted_error(demo):
+def test_is_fitted_and_not_fitted_error(small_demo):
     policy = MeanPolicy()
     assert not policy.is_fitted
     with pytest.raises(NotFittedError, match="fit"):
         policy.reproduce()
-    assert policy.fit(demo) is policy
+    assert policy.fit(small_demo) is policy
     assert policy.is_fitted
 
 
@@ -100,7 +97,7 @@ def test_saved_classes_are_found_through_the_registry():
     assert registry.policy_class("gmr") is methods.RiemannianGMR
 
 
-def test_an_unregistered_class_is_not_saved(tmp_path, demo):
+def test_an_unregistered_class_is_not_saved(tmp_path, small_demo):
     class Unregistered(MeanPolicy):
         method = ""
 
@@ -109,7 +106,7 @@ def test_an_unregistered_class_is_not_saved(tmp_path, demo):
 
     for cls in (Unregistered, Inheriting):
         with pytest.raises(ValueError, match="register"):
-            cls().fit(demo).save(tmp_path / "p.npz")
+            cls().fit(small_demo).save(tmp_path / "p.npz")
     assert not (tmp_path / "p.npz").exists()
 
 
@@ -124,19 +121,19 @@ def test_goal_switching_is_refused_by_default(fitted):
 # ------------------------------------------------------------------ as_demonstrations
 
 
-def test_as_demonstrations_accepts_one_or_many(demo):
-    assert as_demonstrations(demo) == [demo]
-    assert as_demonstrations((demo, demo)) == [demo, demo]
+def test_as_demonstrations_accepts_one_or_many(small_demo):
+    assert as_demonstrations(small_demo) == [small_demo]
+    assert as_demonstrations((small_demo, small_demo)) == [small_demo, small_demo]
 
 
-def test_as_demonstrations_rejects_bad_input(demo):
+def test_as_demonstrations_rejects_bad_input(small_demo):
     with pytest.raises(ValueError, match="at least one"):
         as_demonstrations([])
     with pytest.raises(ValueError, match="at least 6 samples"):
-        as_demonstrations(demo, min_samples=6)
+        as_demonstrations(small_demo, min_samples=6)
     other = Demonstration(t=[0.0, 1.0, 2.0], X=np.stack([np.eye(3)] * 3))
     with pytest.raises(ValueError, match="same size"):
-        as_demonstrations([demo, other])
+        as_demonstrations([small_demo, other])
     with pytest.raises(ValueError, match="Demonstration"):
         as_demonstrations([np.eye(2)])
 
@@ -172,8 +169,8 @@ def test_save_requires_a_fit(tmp_path):
         MeanPolicy().save(tmp_path / "p.npz")
 
 
-def test_save_rejects_unserializable_params(tmp_path, demo):
-    policy = MeanPolicy(label=object()).fit(demo)
+def test_save_rejects_unserializable_params(tmp_path, small_demo):
+    policy = MeanPolicy(label=object()).fit(small_demo)
     with pytest.raises(ValueError, match="JSON"):
         policy.save(tmp_path / "p.npz")
 
@@ -339,11 +336,11 @@ def test_files_of_a_later_format_version_are_refused(tmp_path, fitted):
 
 def test_a_saved_dmp_of_a_later_format_version_is_refused(tmp_path):
     rng = np.random.default_rng(0)
-    demo = Demonstration(t=0.1 * np.arange(20), X=expm(0.1 * np.cumsum(
+    small_demo = Demonstration(t=0.1 * np.arange(20), X=expm(0.1 * np.cumsum(
         np.broadcast_to(np.diag([1.0, -1.0]), (20, 2, 2)) * rng.uniform(0.5, 1.0, (20, 1, 1)),
         axis=0)))
     path = tmp_path / "dmp.npz"
-    methods.SPDDMP(n_basis=5).fit(demo).save(path)
+    methods.SPDDMP(n_basis=5).fit(small_demo).save(path)
     with np.load(path) as data:
         content = dict(data)
     meta = json.loads(str(content[METADATA_KEY][()]))
@@ -354,13 +351,13 @@ def test_a_saved_dmp_of_a_later_format_version_is_refused(tmp_path):
         methods.SPDDMP.load(path)
 
 
-def test_load_of_a_class_without_a_key_checks_the_class(tmp_path, demo, fitted):
+def test_load_of_a_class_without_a_key_checks_the_class(tmp_path, small_demo, fitted):
     class Keyless(MeanPolicy):
         method = ""
 
     methods.register("keyless", Keyless)
     path = tmp_path / "keyless.npz"
-    Keyless().fit(demo).save(path)
+    Keyless().fit(small_demo).save(path)
     assert type(Keyless.load(path)) is Keyless and type(methods.load(path)) is Keyless
     other = tmp_path / "mean.npz"
     fitted.save(other)

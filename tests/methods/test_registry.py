@@ -15,9 +15,8 @@ from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 
 @pytest.fixture
-def clean(monkeypatch):
+def clean(isolated_registries, monkeypatch):
     """A private copy of the registry, with the entry points not loaded yet."""
-    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
     monkeypatch.setattr(registry, "_plugins_loaded", False)
     monkeypatch.setattr(registry.importlib.metadata, "entry_points", lambda group: [])
 
@@ -152,9 +151,7 @@ def test_builtin_experiments_are_registered():
     assert known["lasa"].add_arguments is not None and known["lasa"].options is not None
 
 
-def test_register_and_run_an_experiment(monkeypatch):
-    monkeypatch.setattr(experiments_registry, "_EXPERIMENTS",
-                        dict(experiments_registry._EXPERIMENTS))
+def test_register_and_run_an_experiment(isolated_registries):
     seen = {}
 
     def study(settings=None, *, seeds=(0,), **options):

@@ -12,8 +12,10 @@ from evaluation import cli
 from evaluation.bench import study as bench
 from evaluation.experiments import compare, goal_switch, reproduce
 from evaluation.settings import Settings
-from methods import Policy, as_demonstrations, registry
+from methods import Policy, as_demonstrations
 from spd_envs import manifold
+
+pytestmark = pytest.mark.integration
 
 
 class LogMeanProfile(Policy):
@@ -53,8 +55,7 @@ class LogMeanProfile(Policy):
 
 
 @pytest.fixture
-def registered(monkeypatch):
-    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
+def registered(isolated_registries):
     methods.register("log-mean", LogMeanProfile, label="Log-Euclidean mean profile")
 
 

@@ -3,9 +3,12 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from paths import ROOT
 
 from evaluation.bench import study as bench
 from evaluation.settings import DMP_METHODS
+
+pytestmark = pytest.mark.integration
 
 TIMED = ["_s_median", "_s_min", "_s_max", "_s_cpu_median", "_page_faults", "_repeat"]
 COLUMNS = {
@@ -141,9 +144,8 @@ def test_module_entry_points_of_the_benchmarks(capsys):
     import importlib
     import subprocess
     import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = ROOT
     run = subprocess.run([sys.executable, "-m", "evaluation.bench", "--help"], cwd=root,
                          capture_output=True, text=True)
     assert run.returncode == 0 and "usage: spd-eval bench" in run.stdout, run.stderr

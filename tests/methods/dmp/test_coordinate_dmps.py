@@ -42,11 +42,6 @@ def _make(name: str, **params):
     return methods.make(name, **params)
 
 
-@pytest.fixture(scope="module")
-def demo() -> Demonstration:
-    return rotating_stiffness()
-
-
 @pytest.fixture(scope="module", params=DMP_NAMES)
 def name(request) -> str:
     return request.param

@@ -16,11 +16,6 @@ from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
 
 @pytest.fixture(scope="module")
-def demo() -> Demonstration:
-    return rotating_stiffness()
-
-
-@pytest.fixture(scope="module")
 def dmp(demo) -> SPDDMP:
     return SPDDMP().fit(demo)
 

@@ -18,11 +18,6 @@ from spd_envs.mass_spring_damper.demos import rotating_stiffness, rotating_stiff
 
 
 @pytest.fixture(scope="module")
-def demo() -> Demonstration:
-    return rotating_stiffness()
-
-
-@pytest.fixture(scope="module")
 def fitted(demo) -> RiemannianGMR:
     return RiemannianGMR(n_states=6).fit(demo)
 

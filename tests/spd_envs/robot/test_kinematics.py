@@ -6,6 +6,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+
+from paths import ROOT  # noqa: E402
+
 from spd_envs.robot import kinematics as kin  # noqa: E402
 from spd_envs.robot.kinematics import PandaModel  # noqa: E402
 
@@ -200,11 +203,11 @@ def test_compiled_model_and_bad_configuration():
         arm.jacobian(np.full(7, np.nan))
 
 
+@pytest.mark.docs
 def test_docs_and_docstring_examples_run():
     import doctest
-    from pathlib import Path
 
-    page = Path(__file__).resolve().parents[1] / "docs" / "robot.md"
+    page = ROOT / "docs" / "robot.md"
     result = doctest.testfile(str(page), module_relative=False, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
     result = doctest.testmod(kin)

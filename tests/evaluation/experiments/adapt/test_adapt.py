@@ -7,6 +7,8 @@ from evaluation import registry
 from evaluation.adapt import AdaptSettings, DirectionalForce, adapt, force_aligned_stiffness
 from evaluation.settings import Settings
 
+pytestmark = pytest.mark.integration
+
 TINY = AdaptSettings(iterations=3, population=3, train_episodes=1, eval_episodes=2,
                      grid_eigenvalues=3, grid_angles=2, grid_episodes=1)
 

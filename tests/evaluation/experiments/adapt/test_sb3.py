@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+pytestmark = [pytest.mark.integration, pytest.mark.docs]
+
 sb3 = pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 

@@ -23,6 +23,8 @@ from spd_envs import manifold as mf
 from spd_envs.mass_spring_damper.demos import minimum_jerk
 from spd_envs.spaces import SPDSpace
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope="module")
 def result():

@@ -3,15 +3,12 @@
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from paths import ROOT
 
 from evaluation.datasets import lasa
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 # --------------------------------------------------------------------------- without the extra
 
@@ -211,6 +208,7 @@ def small_run(lasa_extra):
 
 
 @needs_lasa
+@pytest.mark.integration
 def test_experiment_tables(small_run):
     rows = small_run.tables["lasa"]
     methods = ["spd-dmp-single", "spd-dmp-all", "spd-dmp-all-adapt", "gmr-3", "pointwise-mean"]
@@ -235,6 +233,7 @@ def test_experiment_tables(small_run):
 
 
 @needs_lasa
+@pytest.mark.integration
 def test_experiment_figures(small_run, tmp_path):
     pytest.importorskip("matplotlib")
     from evaluation import plots
@@ -271,6 +270,7 @@ def test_row_names_of_the_methods():
         ("pointwise-mean", "")]
 
 
+@pytest.mark.integration
 def test_start_driven_methods_are_reproduced_from_the_compared_start():
     import methods
     from evaluation.lasa_experiment import _reproduce, _task_inputs, method_names
@@ -300,6 +300,7 @@ def _demo_like(k):
 # --------------------------------------------------------------------------- spd-eval lasa
 
 
+@pytest.mark.integration
 def test_all_does_not_run_lasa():
     from evaluation import cli
 
@@ -310,6 +311,7 @@ def test_all_does_not_run_lasa():
 
 
 @needs_lasa
+@pytest.mark.integration
 def test_cli_runs_lasa(tmp_path, capsys):
     from evaluation import cli
 
@@ -325,6 +327,7 @@ def test_cli_runs_lasa(tmp_path, capsys):
 
 
 @needs_lasa
+@pytest.mark.integration
 def test_cli_refuses_unknown_shapes(tmp_path, capsys):
     from evaluation import cli
 
@@ -333,6 +336,7 @@ def test_cli_refuses_unknown_shapes(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.integration
 def test_cli_names_the_extra_when_missing(tmp_path, capsys, monkeypatch):
     from evaluation import cli
 

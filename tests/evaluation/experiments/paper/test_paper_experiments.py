@@ -9,6 +9,8 @@ from evaluation.report import format_table
 from evaluation.settings import DMP_METHODS, PAPER_TABLE_I, Settings
 from spd_envs import manifold
 
+pytestmark = pytest.mark.integration
+
 #: Columns that hold wall-clock times (excluded from reproducibility checks).
 TIMING = ("_s_", "speedup", "_vs_spd_dmp")
 

@@ -4,18 +4,16 @@ import math
 import subprocess
 import sys
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from paths import ROOT
 
 from evaluation import rlasa_protocols as rp
 from evaluation.datasets.rlasa import SHAPES, from_tangent, tangent
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _published_loop(X, Y):

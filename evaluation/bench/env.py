@@ -8,12 +8,12 @@ per repeat, reset excluded) for the raw environment, the ``gym.make`` stack
 
 from __future__ import annotations
 
-import argparse
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
+from evaluation.bench import one_option_main
 from evaluation.timing import Timing, time_call
 from spd_envs import ENV_ID, MassSpringDamperEnv
 from spd_envs.mass_spring_damper.demos import rotating_stiffness
@@ -93,14 +93,8 @@ def benchmark_env(repeats: int = 15, print_fn: Callable[[str], None] = print) ->
     return results
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m evaluation.bench.env``."""
-    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.env",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=15, help="timed episodes per case")
-    args = parser.parse_args(argv)
-    benchmark_env(repeats=args.repeats)
-    return 0
+main = one_option_main(benchmark_env, "evaluation.bench.env", __doc__, "repeats", 15,
+                       "timed episodes per case")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from evaluation.report import machine_info
+from evaluation.bench import machine_line
 from evaluation.timing import time_call
 from spd_envs import manifold
 
@@ -33,11 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--pairs", type=int, default=100_000, help="pairs of matrices")
     parser.add_argument("--repeat", type=int, default=7, help="timed repeats after a warm-up")
     args = parser.parse_args(argv)
-    machine = machine_info()
-    print(
-        f"machine: {machine['cpu_model']}, {machine['usable_cpus']} usable cores, "
-        f"numpy {np.__version__}"
-    )
+    print(machine_line())
     print(f"log_map on {args.pairs} pairs, median of {args.repeat} repeats")
     header = ("m", "spd_envs (s)", "naive eigh (s)", "speed-up", "max |diff|")
     print("{:>3} {:>13} {:>15} {:>9} {:>11}".format(*header))

@@ -8,7 +8,6 @@ Each run is timed end to end in this process (imports excluded) with
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import sys
@@ -16,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 from evaluation import cli
+from evaluation.bench import one_option_main
 from evaluation.timing import Timing, time_call
 
 __all__ = ["benchmark_spd_eval"]
@@ -41,14 +41,8 @@ def benchmark_spd_eval(repeat: int = 3, warmup: int = 1) -> dict[str, Timing]:
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m evaluation.bench.runs``."""
-    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.runs",
-                                     description="Time spd-eval --quick and spd-eval.")
-    parser.add_argument("--repeat", type=int, default=3, help="timed runs of each")
-    args = parser.parse_args(argv)
-    benchmark_spd_eval(repeat=args.repeat)
-    return 0
+main = one_option_main(benchmark_spd_eval, "evaluation.bench.runs", __doc__, "repeat", 3,
+                       "timed runs of each")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import spd_envs
-from evaluation.report import machine_info
+from evaluation.bench import machine_line
 from evaluation.timing import time_call
 
 __all__ = ["steps_per_second", "main"]
@@ -85,11 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=200, help="vector steps per repeat")
     parser.add_argument("--repeat", type=int, default=5, help="timed repeats after a warm-up")
     args = parser.parse_args(argv)
-    machine = machine_info()
-    print(
-        f"machine: {machine['cpu_model']}, {machine['usable_cpus']} usable cores, "
-        f"numpy {np.__version__}, gymnasium {gym.__version__}"
-    )
+    print(machine_line(gymnasium=gym.__version__))
     print(_load("before"))
     print(
         f"sub-environment steps per second, median of {args.repeat} repeats of "

@@ -8,7 +8,7 @@ import time
 
 import pandas as pd
 import pytest
-from paths import ROOT
+from helpers import ROOT
 
 from evaluation import cli, plots, registry, report
 from evaluation.metrics import summary_columns

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from paths import ROOT
+from helpers import ROOT
 
 import methods
 from evaluation import cli

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from paths import ROOT
+from helpers import ROOT
 
 from evaluation.bench import study as bench
 from evaluation.settings import DMP_METHODS

@@ -15,7 +15,7 @@ from textwrap import dedent
 
 import pandas as pd
 import pytest
-from paths import ROOT
+from helpers import ROOT
 from test_experiments_page import row_problems
 
 from evaluation import cli

@@ -4,7 +4,7 @@ import re
 
 import pandas as pd
 import pytest
-from paths import ROOT
+from helpers import ROOT
 
 from evaluation import cli
 from evaluation import registry as experiments_registry

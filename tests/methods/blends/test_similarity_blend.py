@@ -2,28 +2,13 @@
 
 import numpy as np
 import pytest
+from blend_curves import BASE, GOAL, U, demo_of, rotation
 from hypothesis import given
 from hypothesis import strategies as st
 
 import methods
 from methods.blends.similarity import SimilarityBlend, similarity
-from spd_envs import Demonstration
-from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
-
-GOAL = random_spd(2, rng=21, cond=3.0, scale=4.0)
-U = np.linspace(0.0, 1.0, 150)
-BASE = np.stack([np.cos(2 * U) * (1 - U), np.sin(3 * U) * (1 - U), 0.5 * (1 - U) ** 2], 1)
-
-
-def _demo(y):
-    root = sqrtm(GOAL)
-    return Demonstration(t=0.02 * np.arange(U.size), X=exp_map(GOAL, root @ mat(y) @ root))
-
-
-def _rotation(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
+from spd_envs.manifold import is_spd, log_euclidean, random_spd
 
 vectors = st.lists(st.floats(-3, 3), min_size=4, max_size=4).map(np.array).filter(
     lambda v: np.linalg.norm(v) > 1e-2)
@@ -58,8 +43,9 @@ def test_recovers_a_skill_that_is_a_rotated_and_scaled_copy():
     # every demonstration is one planar curve rotated in its plane and scaled about the
     # goal, and so is the test: the rotation between the starts is that rotation
     planar = BASE * np.array([1.0, 1.0, 0.0])
-    demos = [_demo(planar @ (k * _rotation(a)).T) for a, k in [(0.0, 1.0), (0.4, 1.3), (-0.5, 0.8)]]
-    test = _demo(planar @ (1.1 * _rotation(0.2)).T)
+    demos = [demo_of(planar @ (k * rotation(a)).T)
+             for a, k in [(0.0, 1.0), (0.4, 1.3), (-0.5, 0.8)]]
+    test = demo_of(planar @ (1.1 * rotation(0.2)).T)
     model = SimilarityBlend().fit(demos)
     X = model.reproduce(test.t, start=test.X[0])
     assert np.max(log_euclidean(X, test.X)) < 1e-8
@@ -69,11 +55,11 @@ def test_recovers_a_skill_that_is_a_rotated_and_scaled_copy():
 
 
 def test_weights_follow_the_start_direction():
-    demos = [_demo(BASE @ _rotation(a).T) for a in (0.0, 1.0, 2.0)]
+    demos = [demo_of(BASE @ rotation(a).T) for a in (0.0, 1.0, 2.0)]
     model = SimilarityBlend(bandwidth=0.3).fit(demos)
-    y0 = _rotation(0.1) @ BASE[0]
+    y0 = rotation(0.1) @ BASE[0]
     w = model.weights(y0)
-    starts = np.stack([_rotation(a) @ BASE[0] for a in (0.0, 1.0, 2.0)])
+    starts = np.stack([rotation(a) @ BASE[0] for a in (0.0, 1.0, 2.0)])
     angles = np.arccos(starts @ y0 / (np.linalg.norm(starts, axis=1) * np.linalg.norm(y0)))
     ref = np.exp(-0.5 * (angles / 0.3) ** 2)
     np.testing.assert_allclose(w, ref / ref.sum(), rtol=1e-6)
@@ -82,7 +68,7 @@ def test_weights_follow_the_start_direction():
 
 
 def test_starts_at_the_start_ends_at_the_goal_and_is_spd():
-    demos = [_demo(BASE @ _rotation(a).T) for a in (0.0, 0.5, -0.7)]
+    demos = [demo_of(BASE @ rotation(a).T) for a in (0.0, 0.5, -0.7)]
     model = methods.make("similarity-blend").fit(demos)
     for x0 in list(random_spd(2, 15, rng=8, cond=10.0, scale=5.0)) + [model.goal_]:
         X = model.reproduce(np.linspace(0, 3.0, 200), start=x0)
@@ -92,7 +78,7 @@ def test_starts_at_the_start_ends_at_the_goal_and_is_spd():
 
 
 def test_new_goal_online_and_save_load(tmp_path):
-    demos = [_demo(BASE @ _rotation(a).T) for a in (0.0, 0.5, -0.7)]
+    demos = [demo_of(BASE @ rotation(a).T) for a in (0.0, 0.5, -0.7)]
     model = SimilarityBlend(bandwidth=0.5).fit(demos)
     x0 = random_spd(2, rng=3, cond=4.0, scale=4.0)
     new_goal = random_spd(2, rng=4, cond=2.0, scale=3.0)
@@ -109,12 +95,12 @@ def test_new_goal_online_and_save_load(tmp_path):
 
 
 def test_bad_input_names_the_argument():
-    demos = [_demo(BASE @ _rotation(a).T) for a in (0.0, 0.5)]
+    demos = [demo_of(BASE @ rotation(a).T) for a in (0.0, 0.5)]
     with pytest.raises(ValueError, match="bandwidth"):
         SimilarityBlend(bandwidth=0.0).fit(demos)
     with pytest.raises(ValueError, match="n_phase"):
         SimilarityBlend(n_phase=1).fit(demos)
     with pytest.raises(ValueError, match=r"demos\[1\] starts at"):
-        SimilarityBlend().fit([_demo(BASE), _demo(0 * BASE)])
+        SimilarityBlend().fit([demo_of(BASE), demo_of(0 * BASE)])
     with pytest.raises(ValueError, match="goal_switch"):
         SimilarityBlend().fit(demos).reproduce(goal_switch=(1.0, GOAL))

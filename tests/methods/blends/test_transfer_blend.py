@@ -4,30 +4,18 @@ import copy
 
 import numpy as np
 import pytest
+from blend_curves import BASE, GOAL, U, demo_of, rotation
+from helpers import corrupted_save
 from hypothesis import given
 from hypothesis import strategies as st
 
 import methods
 from evaluation.rlasa_protocols import monotone_pairing
 from methods.blends.transfer import MAPS, TransferBlend, transfer
-from spd_envs import Demonstration
 from spd_envs.manifold import exp_map, is_spd, log_euclidean, mat, random_spd, sqrtm
 
-GOAL = random_spd(2, rng=21, cond=3.0, scale=4.0)
-U = np.linspace(0.0, 1.0, 150)
-BASE = np.stack([np.cos(2 * U) * (1 - U), np.sin(3 * U) * (1 - U), 0.5 * (1 - U) ** 2], 1)
 OFFSETS = np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.3, 0.5, 0.1], [0.2, 0.3, -0.4],
                     [0.1, -0.2, 0.3]])
-
-
-def _demo(y):
-    root = sqrtm(GOAL)
-    return Demonstration(t=0.02 * np.arange(U.size), X=exp_map(GOAL, root @ mat(y) @ root))
-
-
-def _rotation(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _shifted(offset):
@@ -43,7 +31,7 @@ def _min_norm_family(start):
 
 def _varied():
     """Four demonstrations of different shapes and starts (no map transfers exactly)."""
-    return [_shifted(OFFSETS[1]), BASE @ _rotation(0.5).T, 1.3 * BASE @ _rotation(-0.4).T,
+    return [_shifted(OFFSETS[1]), BASE @ rotation(0.5).T, 1.3 * BASE @ rotation(-0.4).T,
             _shifted(OFFSETS[3]) * np.array([1.0, 0.7, 1.2])]
 
 
@@ -164,7 +152,7 @@ def _carried(kind, y, y0):
 
 def test_transfer_errors_are_the_leave_one_out_errors():
     ys = _varied()
-    model = TransferBlend(maps=("shift", "similarity", "min-norm")).fit([_demo(y) for y in ys])
+    model = TransferBlend(maps=("shift", "similarity", "min-norm")).fit([demo_of(y) for y in ys])
     curves = np.stack(ys)
     np.testing.assert_allclose(model.curves_, curves, atol=1e-12)
     np.testing.assert_allclose(model.phase_, U, atol=0)
@@ -190,7 +178,7 @@ def test_transfer_errors_are_the_leave_one_out_errors():
 
 
 def test_weights_are_a_distribution_and_flatten_with_huge_bandwidth_and_temperature():
-    demos = [_demo(y) for y in _varied()]
+    demos = [demo_of(y) for y in _varied()]
     y0 = np.array([0.5, -0.2, 0.6])
     w = TransferBlend().fit(demos).weights(y0)
     assert w.shape == (2, 4) and np.all(w >= 0)
@@ -204,7 +192,7 @@ def test_weights_are_a_distribution_and_flatten_with_huge_bandwidth_and_temperat
 
 def test_without_retiming_the_blend_is_the_weighted_mean_of_the_carried_demonstrations():
     ys = _varied()
-    model = TransferBlend(retime=False).fit([_demo(y) for y in ys])
+    model = TransferBlend(retime=False).fit([demo_of(y) for y in ys])
     y0 = np.array([0.5, -0.2, 0.6])
     w = model.weights(y0)
     u = model.phase_
@@ -214,13 +202,13 @@ def test_without_retiming_the_blend_is_the_weighted_mean_of_the_carried_demonstr
         carried.append([y + np.outer(y @ a / (a @ a), y0 - a), y + np.outer(1 - u, y0 - a)])
     expected = np.einsum("df,dfpi->pi", w.T, np.array(carried))
     np.testing.assert_allclose(model.blend(y0), expected, rtol=1e-12, atol=1e-14)
-    retimed = TransferBlend().fit([_demo(y) for y in ys]).blend(y0)
+    retimed = TransferBlend().fit([demo_of(y) for y in ys]).blend(y0)
     assert np.max(np.abs(retimed - expected)) > 1e-3  # the default re-times
 
 
 def test_a_demonstration_is_reproduced_from_its_own_start():
     ys = _varied()
-    demos = [_demo(y) for y in ys]
+    demos = [demo_of(y) for y in ys]
     model = TransferBlend(bandwidth=0.01).fit(demos)
     # the nearest other start is 0.5 away against a mean start radius 1.2, so the others'
     # log-weights are below -0.5 (0.5 / 0.012)^2 ~ -870 and every map of demonstration 2
@@ -232,7 +220,7 @@ def test_a_demonstration_is_reproduced_from_its_own_start():
 
 
 def test_one_demonstration_is_replayed_and_transferred():
-    demo = _demo(_varied()[1])
+    demo = demo_of(_varied()[1])
     model = TransferBlend().fit(demo)
     assert model.transfer_errors_.shape == (2, 1, 1) and np.isnan(model.transfer_errors_).all()
     np.testing.assert_allclose(model.weights(_varied()[1][0]), np.full((2, 1), 0.5), rtol=1e-12)
@@ -245,7 +233,7 @@ def test_one_demonstration_is_replayed_and_transferred():
 
 
 def test_weights_keep_every_map_when_every_transfer_is_exact():
-    twice = [_demo(_varied()[1])] * 2  # identical: every map carries one onto the other
+    twice = [demo_of(_varied()[1])] * 2  # identical: every map carries one onto the other
     model = TransferBlend().fit(twice)
     np.testing.assert_allclose(model.transfer_errors_[:, [0, 1], [1, 0]], 0.0, atol=1e-15)
     np.testing.assert_allclose(model.weights(_varied()[1][0]), np.full((2, 2), 0.25), rtol=1e-12)
@@ -256,7 +244,7 @@ def test_weights_keep_every_map_when_every_transfer_is_exact():
 
 def test_recovers_a_skill_the_shift_map_transfers_exactly():
     ys = [_shifted(o) for o in OFFSETS]
-    demos, test = [_demo(y) for y in ys[:-1]], _demo(ys[-1])
+    demos, test = [demo_of(y) for y in ys[:-1]], demo_of(ys[-1])
     sharp = TransferBlend(temperature=0.05).fit(demos)
     assert np.all(sharp.transfer_errors_[1][~np.eye(4, dtype=bool)] < 1e-12)
     w = sharp.weights(ys[-1][0])
@@ -277,16 +265,16 @@ def test_recovers_a_skill_the_min_norm_map_transfers():
     # starts along the base's start direction: A_e A_d^{-1} is then the min-norm map between
     # any two demonstrations, so every transfer is exact
     ray = [_min_norm_family(k * b0) for k in (1.0, 1.4, 0.7, 1.2, 0.85)]
-    model = TransferBlend(temperature=0.05).fit([_demo(y) for y in ray[:-1]])
+    model = TransferBlend(temperature=0.05).fit([demo_of(y) for y in ray[:-1]])
     assert np.all(model.transfer_errors_[0][~np.eye(4, dtype=bool)] < 1e-12)
-    test = _demo(ray[-1])
+    test = demo_of(ray[-1])
     w = model.weights(ray[-1][0])
     assert w[0].min() > 1e3 * w[1].max()
     assert np.max(log_euclidean(model.reproduce(test.t, start=test.X[0]), test.X)) < 1e-10
     # general starts: the map is exact only from the base curve itself (A_d = I), which
     # then dominates; measured max error 6.8e-5 (sharp), mean 3.5e-3 (default) vs 3.9e-2
     general = [_min_norm_family(b0 + o) for o in OFFSETS]
-    demos, test = [_demo(y) for y in general[:-1]], _demo(general[-1])
+    demos, test = [demo_of(y) for y in general[:-1]], demo_of(general[-1])
     sharp = TransferBlend(temperature=0.05).fit(demos)
     w = sharp.weights(general[-1][0])
     assert w[0].sum() > 0.99 and w[0, 0] > 0.9
@@ -303,7 +291,7 @@ def test_recovers_a_skill_the_min_norm_map_transfers():
 
 @pytest.fixture(scope="module")
 def fitted():
-    return TransferBlend(bandwidth=0.5).fit([_demo(y) for y in _varied()])
+    return TransferBlend(bandwidth=0.5).fit([demo_of(y) for y in _varied()])
 
 
 def test_starts_at_the_start_ends_at_the_goal_and_is_spd(fitted):
@@ -340,7 +328,7 @@ def test_round_off_transfer_errors_do_not_weigh():
     # straight lines to the goal: every map carries one onto another exactly, so the
     # errors are round-off, and with a huge bandwidth every candidate weighs the same
     ys = [np.outer(1.0 - U, s) for s in ([0.5, 0.2, 0.1], [0.3, 0.6, -0.2], [-0.4, 0.3, 0.5])]
-    model = TransferBlend(bandwidth=1e6, maps=MAPS).fit([_demo(y) for y in ys])
+    model = TransferBlend(bandwidth=1e6, maps=MAPS).fit([demo_of(y) for y in ys])
     assert np.nanmax(model.transfer_errors_) < 1e-12
     np.testing.assert_allclose(model.weights(ys[0][0]), np.full((3, 3), 1 / 9), rtol=1e-9)
 
@@ -348,7 +336,7 @@ def test_round_off_transfer_errors_do_not_weigh():
 def test_new_goal_online_and_save_load(fitted, tmp_path):
     model = copy.deepcopy(fitted)
     model.maps = ["shift", "similarity"]
-    model.fit([_demo(y) for y in _varied()])
+    model.fit([demo_of(y) for y in _varied()])
     x0 = random_spd(2, rng=3, cond=4.0, scale=4.0)
     new_goal = random_spd(2, rng=4, cond=2.0, scale=3.0)
     X = model.reproduce(U * 3.0, start=x0, goal=new_goal)
@@ -402,14 +390,14 @@ def test_editing_the_curves_changes_the_output(fitted):
     ({"n_phase": 1}, "n_phase"),
 ])
 def test_bad_hyper_parameters_name_the_argument(params, match):
-    demos = [_demo(y) for y in _varied()[:2]]
+    demos = [demo_of(y) for y in _varied()[:2]]
     with pytest.raises(ValueError, match=match):
         TransferBlend(**params).fit(demos)
 
 
 def test_bad_demonstrations_and_goal_switch(fitted):
     with pytest.raises(ValueError, match=r"demos\[1\] starts at the demonstrations' mean goal"):
-        TransferBlend().fit([_demo(BASE), _demo(0 * BASE)])
+        TransferBlend().fit([demo_of(BASE), demo_of(0 * BASE)])
     with pytest.raises(ValueError, match="goal_switch"):
         fitted.reproduce(goal_switch=(1.0, GOAL))
     with pytest.raises(ValueError, match="start"):
@@ -417,13 +405,7 @@ def test_bad_demonstrations_and_goal_switch(fitted):
 
 
 def _corrupted(fitted, tmp_path, **arrays):
-    path = tmp_path / "transfer.npz"
-    fitted.save(path)
-    with np.load(path) as data:
-        content = dict(data)
-    content.update(arrays)
-    np.savez(path, **content)
-    return path
+    return corrupted_save(fitted, tmp_path / "transfer.npz", **arrays)
 
 
 def _negative_off_diagonal(f):

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import corrupted_save
 
 import methods
 from evaluation.bench.methods import REFERENCE_ERRORS
@@ -230,13 +231,7 @@ def test_assigned_attributes_are_what_predict_runs(fitted):
 
 
 def _corrupted(fitted, tmp_path, **arrays):
-    path = tmp_path / "gmr.npz"
-    fitted.save(path)
-    with np.load(path) as data:
-        content = dict(data)
-    content.update(arrays)
-    np.savez(path, **content)
-    return path
+    return corrupted_save(fitted, tmp_path / "gmr.npz", **arrays)
 
 
 def _cov_with(fitted, index, value):

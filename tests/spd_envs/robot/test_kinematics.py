@@ -7,7 +7,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 
-from paths import ROOT  # noqa: E402
+from helpers import ROOT  # noqa: E402
 
 from spd_envs.robot import kinematics as kin  # noqa: E402
 from spd_envs.robot.kinematics import PandaModel  # noqa: E402

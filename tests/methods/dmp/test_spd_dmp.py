@@ -462,7 +462,7 @@ def test_a_huge_basis_is_refused_with_the_memory_it_needs(demo):
 
 
 def test_the_memory_bound_is_the_formula(demo, monkeypatch):
-    import methods.dmp as module
+    import methods.dmp.spd_dmp as module
 
     rows = demo.n_samples - 1
     n = 40

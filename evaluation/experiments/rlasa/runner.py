@@ -95,15 +95,14 @@ PUBLISHED_LABEL = "RiemannianFlow (published)"
 def default_methods(settings: Settings | None = None) -> list[str]:
     """Every registered method, as a spec: a family's default made explicit (``gmr-10``).
 
-    ``settings`` is not used: the method's own defaults give the spec.
+    ``settings`` is not used: the method's own defaults give the spec (the bare
+    name where the factory's parameters do not show the family's parameter).
     """
     specs = []
     for name in registry.available():
         param = registry.entry(name).spec_param
-        if param is None:
-            specs.append(name)
-        else:
-            specs.append(f"{name}-{registry.make(name).get_params()[param]}")
+        value = None if param is None else registry.make(name).get_params().get(param)
+        specs.append(name if value is None else f"{name}-{value}")
     return specs
 
 

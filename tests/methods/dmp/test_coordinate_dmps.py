@@ -167,7 +167,7 @@ def test_larger_matrices(name, m):
 def test_save_load_round_trip_with_other_gains(name):
     # the contract's save/load check (class, parameters, profile, goal switch) on
     # non-default hyper-parameters; act, not-fitted and online-before-reset checks
-    # of the shared contract run on every method in tests/test_policy_contract.py
+    # of the shared contract run on every method in tests/methods/test_testing.py
     checks = dict(policy_checks(_make(name, n_basis=30, alpha_z=50.0, beta_z=12.0)))
     checks["save_load"]()
     checks["act_equals_reproduce"]()

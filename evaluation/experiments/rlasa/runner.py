@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation.datasets import lasa
 from evaluation.experiments.rlasa import dataset as data
 from evaluation.experiments.rlasa.protocols import (
     PROTOCOLS,
@@ -533,7 +534,10 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
     ------
     ValueError
         On an unknown or repeated shape or protocol.
+    ImportError
+        Without the ``lasa`` extra.
     """
+    lasa.check_installed()  # before any work: the shapes are drawn from the LASA dataset
     shapes = getattr(args, "shapes", None)
     protocols = getattr(args, "protocol", None)
     if shapes is not None:

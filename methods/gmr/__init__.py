@@ -6,6 +6,6 @@ and its regression.
   the regression (internal).
 """
 
-from methods.gmr.policy import RiemannianGMR
+from methods.gmr.policy import GMRRegularizationWarning, RiemannianGMR
 
-__all__ = ["RiemannianGMR"]
+__all__ = ["GMRRegularizationWarning", "RiemannianGMR"]

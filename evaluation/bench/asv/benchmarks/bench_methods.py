@@ -1,0 +1,128 @@
+"""The rows of ``spd-eval bench`` and the speed targets, one asv benchmark each.
+
+``spd-eval bench`` (:mod:`evaluation.bench.study`) stays the user-facing table;
+these benchmarks time the same calls on the same data so that
+``asv continuous A B`` shows which of them changed between two revisions.
+Every case is built in ``setup`` (untimed) from fixed seeds.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from evaluation.bench.study import BenchConfig, _demo, _policy
+from spd_envs import manifold
+
+CFG = BenchConfig()
+#: The methods of the ``bench_methods`` table (every registered method, GMR at 1-10 states).
+METHODS = [
+    "gmr-1", "gmr-4", "gmr-7", "gmr-10", "spd-dmp", "euclidean-dmp", "cholesky-dmp",
+    "log-euclidean-dmp", "sds-rm", "start-conditioned", "similarity-blend", "transfer-blend",
+]
+
+
+def _quiet() -> None:
+    warnings.simplefilter("ignore")
+
+
+class PaperDemo:
+    """``bench_methods``: learning and reproduction of the paper's demonstration (400 x 2x2)."""
+
+    params = [METHODS]
+    param_names = ["method"]
+    timeout = 120
+
+    def setup(self, method: str) -> None:
+        _quiet()
+        self.demo = _demo(CFG)
+        self.fitted = _policy(method).fit(self.demo)
+
+    def time_fit(self, method: str) -> None:
+        _policy(method).fit(self.demo)
+
+    def time_reproduce(self, method: str) -> None:
+        self.fitted.reproduce()
+
+
+class ScalingSamples:
+    """``bench_scaling``: learning and reproduction against the number of samples T."""
+
+    params = [METHODS, list(CFG.samples)]
+    param_names = ["method", "T"]
+    timeout = 300
+
+    def setup(self, method: str, T: int) -> None:
+        _quiet()
+        self.demo = _demo(CFG, n_samples=T)
+        self.fitted = _policy(method).fit(self.demo)
+
+    def time_fit(self, method: str, T: int) -> None:
+        _policy(method).fit(self.demo)
+
+    def time_reproduce(self, method: str, T: int) -> None:
+        self.fitted.reproduce()
+
+
+class ScalingSize:
+    """``bench_scaling``: learning and reproduction against the matrix size m."""
+
+    params = [METHODS, list(CFG.sizes)]
+    param_names = ["method", "m"]
+    timeout = 300
+
+    def setup(self, method: str, m: int) -> None:
+        _quiet()
+        self.demo = _demo(CFG, m=m)
+        try:
+            self.fitted = _policy(method).fit(self.demo)
+        except (ValueError, NotImplementedError):
+            raise NotImplementedError(f"{method} does not handle m = {m}") from None
+
+    def time_fit(self, method: str, m: int) -> None:
+        _policy(method).fit(self.demo)
+
+    def time_reproduce(self, method: str, m: int) -> None:
+        self.fitted.reproduce()
+
+
+class BatchGoals:
+    """``bench_scaling`` (B): SPD-DMP reproducing B goals in one call (target: B = 1000)."""
+
+    params = [list(CFG.batches)]
+    param_names = ["B"]
+
+    def setup(self, B: int) -> None:
+        self.dmp = _policy("spd-dmp").fit(_demo(CFG))
+        self.goals = manifold.random_spd(2, B, rng=0, cond=4.0, scale=100.0)
+
+    def time_reproduce(self, B: int) -> None:
+        self.dmp.reproduce(goal=self.goals)
+
+
+class RLASAShape:
+    """The R-LASA targets: one shape (4 demonstrations x 1,000 samples)."""
+
+    params = [["gmr-10", "transfer-blend", "sds-rm"]]
+    param_names = ["method"]
+    timeout = 300
+
+    def setup(self, method: str) -> None:
+        _quiet()
+        from evaluation.datasets import rlasa
+
+        self.demos = rlasa.load("Angle")
+        self.fitted = _policy(method).fit(self.demos)
+        # a new start at every call: the blends cache the last one
+        self.starts = iter(manifold.geodesic(self.demos[0].X[0], self.demos[1].X[0],
+                                             np.linspace(0.01, 0.99, 5000)))
+
+    def time_fit(self, method: str) -> None:
+        _policy(method).fit(self.demos)
+
+    def time_reproduce_new_start(self, method: str) -> None:
+        if method == "gmr-10":
+            self.fitted.reproduce(self.demos[0].t)
+        else:
+            self.fitted.reproduce(self.demos[0].t, start=next(self.starts))

@@ -40,6 +40,7 @@ from methods.base import Policy, as_demonstrations
 from spd_envs import Demonstration
 from spd_envs._validation import boolean, positive_float, real_array
 from spd_envs.demonstration import check_times
+from spd_envs.geometry import kernels
 from spd_envs.geometry.kernels import geodesic_at, geodesic_factors, sqrt_invsqrt
 from spd_envs.manifold import check_spd, congruence_matrix, frechet_mean
 
@@ -227,7 +228,7 @@ class SPDDMP(Policy):
             phases = nx.phase(t[:-1], tau=tau, alpha_x=alpha_x, t0=t[0])
             features.append(nx.forcing_features(phases, centers, widths))
         target = np.concatenate(targets)
-        coords = congruence_matrix(root)
+        coords = kernels.congruence_matrix(root)
         if not self.whiten:
             target = target @ coords.T
         weights = nx.ridge_weights(np.concatenate(features), target, reg)
@@ -243,7 +244,7 @@ class SPDDMP(Policy):
         self.t_ = samples[0][0].copy()
         self.tau_ = float(samples[0][0][-1] - samples[0][0][0])
         self._online = None
-        self._cache = self._build_model(gains, (root, inv_root, coords))
+        self._cache = self._build_model(gains, (root, inv_root, coords, centers, widths))
         return self
 
     def _restore(self) -> None:
@@ -276,15 +277,44 @@ class SPDDMP(Policy):
     def _build_model(
         self,
         gains: tuple[int, float, float, float, float, float],
-        derived: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
-        | None = None,
+        derived: tuple[NDArray[np.float64], ...] | None = None,
     ) -> _Model:
         """Validate the fitted attributes and derive frame, basis and frame weights.
 
-        ``fit`` passes ``derived = (root, inv_root, coords)`` of ``base_``,
-        which it has already computed.
+        ``fit`` passes ``derived = (root, inv_root, coords, centers, widths)``,
+        which it has already computed from validated demonstrations: its
+        attributes are then only copied, not checked again.
         """
         n_basis, _, _, alpha_x, _, _ = gains
+        if derived is None:
+            weights, base, start, goal, t, tau = self._checked_attributes(n_basis)
+            root, inv_root = sqrt_invsqrt(base, "base_")
+            coords = None if self.whiten else congruence_matrix(root)
+            centers, widths = _basis(n_basis, alpha_x)
+        else:
+            root, inv_root, coords, centers, widths = derived
+            weights, base, start, goal, t = (
+                np.array(getattr(self, name)) for name in _STATE[:-1]
+            )
+            tau = self.tau_
+        if self.whiten:
+            frame_weights = weights
+        else:
+            frame_weights = np.linalg.solve(coords, weights.T).T
+        return _Model(
+            gains=gains,
+            whiten=bool(self.whiten),
+            source=(weights, base, start, goal, t, tau),
+            m=base.shape[-1],
+            root=root,
+            inv_root=inv_root,
+            centers=centers,
+            widths=widths,
+            frame_weights=frame_weights,
+        )
+
+    def _checked_attributes(self, n_basis: int) -> tuple[Any, ...]:
+        """Copies of the fitted attributes (``_STATE``), validated."""
         base = check_spd(real_array(self.base_, "base_"), "base_")
         if base.ndim != 2:
             raise ValueError(
@@ -309,27 +339,7 @@ class SPDDMP(Policy):
             ends[name] = value
         t = check_times(real_array(self.t_, "t_"), "t_")
         tau = positive_float(self.tau_, "tau_")
-        if derived is None:
-            root, inv_root = sqrt_invsqrt(base, "base_")
-            coords = None if self.whiten else congruence_matrix(root)
-        else:
-            root, inv_root, coords = derived
-        if self.whiten:
-            frame_weights = weights
-        else:
-            frame_weights = np.linalg.solve(coords, weights.T).T
-        centers, widths = _basis(n_basis, alpha_x)
-        return _Model(
-            gains=gains,
-            whiten=bool(self.whiten),
-            source=(weights, base, ends["start_"], ends["goal_"], t, tau),
-            m=m,
-            root=root,
-            inv_root=inv_root,
-            centers=centers,
-            widths=widths,
-            frame_weights=frame_weights,
-        )
+        return weights, base, ends["start_"], ends["goal_"], t, tau
 
     # ------------------------------------------------------------------ helpers
 

@@ -375,6 +375,15 @@ def mat(v: NDArray[np.float64], m: int) -> NDArray[np.float64]:
 # ---------------------------------------------------------------------------
 
 
+def congruence_matrix(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`~spd_envs.manifold.congruence_matrix` of square float64 ``a``, unchecked."""
+    m = a.shape[-1]
+    n = m * (m + 1) // 2
+    basis = mat(np.eye(n), m)  # basis[j] = mat(e_j)
+    images = a[..., None, :, :] @ basis @ np.swapaxes(a, -1, -2)[..., None, :, :]
+    return np.swapaxes(vec(images), -1, -2)
+
+
 def whitened_log(
     inv_root: NDArray[np.float64], point: NDArray[np.float64], name: str = "X"
 ) -> NDArray[np.float64]:

@@ -86,9 +86,4 @@ def congruence_matrix(a: ArrayLike) -> NDArray[np.float64]:
     ndarray, shape (..., n, n)
         With ``n = m (m + 1) / 2``; orthogonal when ``a`` is.
     """
-    a = as_square(a, "a")
-    m = a.shape[-1]
-    n = m * (m + 1) // 2
-    basis = kernels.mat(np.eye(n), m)  # basis[j] = mat(e_j)
-    images = a[..., None, :, :] @ basis @ np.swapaxes(a, -1, -2)[..., None, :, :]
-    return np.swapaxes(kernels.vec(images), -1, -2)
+    return kernels.congruence_matrix(as_square(a, "a"))

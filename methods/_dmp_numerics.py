@@ -478,14 +478,49 @@ def _rollout2(
 
     Returns the states at every grid point (one more than steps) and the final
     scaled velocity, all in these coordinates.
+
+    The loop is :func:`_step_pauli` with :class:`~spd_envs.geometry.spd2.ScalarOps`
+    written out, the same operations in the same order (on one 2x2 state the
+    calls cost more than the arithmetic); the tests check that both agree to
+    the last bit.
     """
-    y, z = tuple(y0), tuple(z0)
+    sqrt, log, exp, hypot, atanh = math.sqrt, math.log, math.exp, math.hypot, math.atanh
+    y0_, yz, yx = y0
+    z0_, zz, zx = z0
     az, azbz = alpha_z, alpha_z * beta_z
-    out = [y]
-    for g, f, sl in zip(goals, forcing, s):
-        y, z = _step_pauli(y, z, g, f, sl, az, azbz, spd2.ScalarOps)
-        out.append(y)
-    return out, z
+    out = [(y0_, yz, yx)]
+    append = out.append
+    for (g0, gz, gx), (f0, fz, fx), sl in zip(goals, forcing, s):
+        # whitened log of the goal (spd2.whitened_log_pauli)
+        r = hypot(yz, yx)
+        cu, su = (yz / r, yx / r) if r > 0.0 else (1.0, 0.0)
+        det = (y0_ + r) * (y0_ - r)
+        sq = sqrt(det)
+        ug = cu * gz + su * gx
+        inv_det = 1.0 / det
+        m0 = (y0_ * g0 - r * ug) * inv_det
+        tm = ((y0_ - sq) * ug - r * g0) * inv_det
+        mz = gz / sq + tm * cu
+        mx = gx / sq + tm * su
+        rm = hypot(mz, mx)
+        h = 0.5 * (log(m0 + rm) + log(m0 - rm))
+        kr = atanh(rm / m0) / rm if rm > 0.0 else 1.0 / m0
+        # transformation system
+        z0_ = z0_ + sl * (azbz * h - az * z0_ + f0)
+        zz = zz + sl * (azbz * (kr * mz) - az * zz + fz)
+        zx = zx + sl * (azbz * (kr * mx) - az * zx + fx)
+        w0, wz, wx = sl * z0_, sl * zz, sl * zx
+        # Y^{1/2} expm(W) Y^{1/2} (spd2.sqrt_congruence_exp_pauli)
+        re = hypot(wz, wx)
+        xh, xl = exp(w0 + re), exp(w0 - re)
+        e0 = 0.5 * (xh + xl)
+        ke = 0.5 * (xh - xl) / re if re > 0.0 else xh
+        ez, ex = ke * wz, ke * wx
+        ue = cu * ez + su * ex
+        tp = r * e0 + (y0_ - sq) * ue
+        y0_, yz, yx = y0_ * e0 + r * ue, sq * ez + tp * cu, sq * ex + tp * su
+        append((y0_, yz, yx))
+    return out, (z0_, zz, zx)
 
 
 def _rollout2_batched(

@@ -378,6 +378,30 @@ def test_batched_2x2_kernel_equals_the_scalar_kernel():
         np.testing.assert_allclose(z[b], zs, rtol=1e-12, atol=1e-12)
 
 
+def test_scalar_2x2_loop_is_the_step_kernel_to_the_last_bit():
+    """The written-out scalar loop runs _step_pauli's operations in its order."""
+    rng = np.random.default_rng(13)
+    y0 = spd2.pauli(mf.random_spd(2, rng=rng, cond=30.0, scale=50.0)).tolist()
+    goals = spd2.pauli(mf.random_spd(2, 60, rng=rng, cond=30.0, scale=50.0)).tolist()
+    forcing = (50.0 * rng.standard_normal((60, 3))).tolist()
+    z0 = rng.standard_normal(3).tolist()
+    s = np.full(60, 0.01).tolist()
+    goals[7] = [goals[7][0], 0.0, 0.0]  # an isotropic goal and state: the r = 0 branches
+    y, z = tuple(y0), tuple(z0)
+    expected = [y]
+    for g, f, sl in zip(goals, forcing, s):
+        y, z = nx._step_pauli(y, z, g, f, sl, 25.0, 25.0 * 6.25, spd2.ScalarOps)
+        expected.append(y)
+    states, z_end = nx._rollout2(y0, goals, forcing, s, 25.0, 6.25, z0)
+    assert states == expected
+    assert z_end == z
+    iso, _ = nx._rollout2([3.0, 0.0, 0.0], [[3.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]], [0.01],
+                          25.0, 6.25)
+    ref, _ = nx._step_pauli((3.0, 0.0, 0.0), (0.0, 0.0, 0.0), (3.0, 0.0, 0.0),
+                            (0.0, 0.0, 0.0), 0.01, 25.0, 25.0 * 6.25, spd2.ScalarOps)
+    assert iso[-1] == ref
+
+
 def test_batched_2x2_rollout_reports_divergence():
     t, x = _curve(2, n=20, seed=5)
     forcing = np.zeros((19, 3))

@@ -36,8 +36,9 @@ validation); the public entry points of :class:`methods.SPDDMP` validate.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -449,7 +450,7 @@ def _step_pauli(
 
 def _rollout2(
     y0: Sequence[float],
-    goals: Sequence[Sequence[float]],
+    goals: Iterable[Sequence[float]],
     forcing: Sequence[Sequence[float]],
     s: Sequence[float],
     alpha_z: float,
@@ -728,12 +729,14 @@ def rollout(
             raise _diverged()
         return out, (z @ spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))
     if m == 2 and batch == ():
-        per_step = goals if goals.shape[0] == k else np.broadcast_to(goals, (k, 2, 2))
-        goal_coords = spd2.pauli(per_step)
+        if goals.shape[0] == k:
+            goal_coords = spd2.pauli(goals).tolist()
+        else:
+            goal_coords = itertools.repeat(spd2.pauli(goals[0]).tolist(), k)
         try:
             states, z_end = _rollout2(
                 tuple(spd2.pauli(y0).tolist()),
-                goal_coords.tolist(),
+                goal_coords,
                 (forcing @ spd2.MANDEL_TO_PAULI.T).tolist(),
                 s.tolist(),
                 alpha_z,

@@ -20,10 +20,14 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._validation import positive_float
 from spd_envs.geometry.kernels import apply, congruence, sqrt_invsqrt
 from spd_envs.mass_spring_damper.env import MassSpringDamperEnv
 
 __all__ = ["EnergyTank"]
+
+#: Spacing of floats just below 1: the finest bisection step on ``s`` in [0, 1].
+_EPS = float(np.finfo(float).eps)
 
 
 class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -62,14 +66,19 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Parameters
     ----------
     env : gymnasium.Env
-        A :class:`~spd_envs.MassSpringDamperEnv` (possibly wrapped by
-        wrappers that keep its action a stiffness matrix).
+        A :class:`~spd_envs.MassSpringDamperEnv`, or a Panda task of
+        :mod:`spd_envs.robot` (possibly wrapped by wrappers that keep its action
+        a stiffness matrix). On the arm, :math:`e = x - x_d` is the deflection
+        of the Cartesian spring and the refill :math:`D_k` is the energy the
+        controller's Cartesian damper dissipated over the step,
+        :math:`\\sum \\dot{\\tilde x}^T D(q) \\dot{\\tilde x}\\, \\delta t` over its control steps.
     capacity : float
         Tank capacity in J, > 0.
     initial_level : float, optional
         Level at reset, in ``[0, capacity]``; ``capacity`` by default.
     tolerance : float
-        Bisection tolerance on ``s``.
+        Bisection tolerance on ``s``, in ``[2.2e-16, 1]`` (the spacing of
+        floats near 1 is the finest step the bisection can take).
     """
 
     def __init__(
@@ -83,23 +92,27 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self, capacity=capacity, initial_level=initial_level, tolerance=tolerance
         )
         gym.Wrapper.__init__(self, env)
-        if not isinstance(env.unwrapped, MassSpringDamperEnv):
+        if not isinstance(env.unwrapped, MassSpringDamperEnv) and not hasattr(
+            env.unwrapped, "spring_displacement"
+        ):
             raise ValueError(
-                f"env must wrap a MassSpringDamperEnv; found {type(env.unwrapped).__name__}"
+                "env must wrap a MassSpringDamperEnv or an environment with a Cartesian "
+                "spring (spring_displacement and info['damper_dissipation'], as the Panda "
+                f"tasks of spd_envs.robot); found {type(env.unwrapped).__name__}"
             )
-        if not np.isscalar(capacity) or not np.isfinite(capacity) or capacity <= 0:
-            raise ValueError(f"capacity must be a finite number > 0 (J); found {capacity!r}")
-        level = capacity if initial_level is None else initial_level
-        if not np.isscalar(level) or not np.isfinite(level) or not 0 <= level <= capacity:
+        capacity = positive_float(capacity, "capacity", remedy="the tank capacity in J")
+        level = capacity if initial_level is None else positive_float(
+            initial_level, "initial_level", allow_zero=True, maximum=capacity,
+            remedy=f"a level in J in [0, capacity = {capacity:g}]")
+        tolerance = positive_float(tolerance, "tolerance", maximum=1.0)
+        if tolerance < _EPS:
             raise ValueError(
-                f"initial_level must be a number in [0, capacity = {capacity:g}]; "
-                f"found {initial_level!r}"
+                f"tolerance must be >= {_EPS:.3g}, the spacing of floats near s = 1, which "
+                f"the bisection on s in [0, 1] cannot get below; found {tolerance!r}"
             )
-        if not np.isscalar(tolerance) or not 0 < tolerance < 1:
-            raise ValueError(f"tolerance must be a number in (0, 1); found {tolerance!r}")
-        self.capacity = float(capacity)
-        self.initial_level = float(level)
-        self.tolerance = float(tolerance)
+        self.capacity = capacity
+        self.initial_level = level
+        self.tolerance = tolerance
         self.level = self.initial_level
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -113,6 +126,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: ArrayLike) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Pay the stiffness change from the tank (scaled back if needed), then refill it."""
         base: MassSpringDamperEnv = self.env.unwrapped
+        if not isinstance(base, MassSpringDamperEnv):
+            return self._step_spring(base, action)
         new = base.action_space.check(action)
         previous = base.stiffness
         e = base.position - base.rest_position
@@ -144,6 +159,31 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         return obs, reward, terminated, truncated, info
 
+    def _step_spring(self, base: Any, action: ArrayLike) -> tuple[Any, float, bool, bool, dict]:
+        """The tank on an arm's Cartesian spring: the switch costs
+        :math:`\\tfrac12 e^T (K' - K) e` with :math:`e = x - x_d`; the controller's
+        Cartesian damper refills it by what it dissipated over the step."""
+        new = base.action_space.check(action)
+        previous = base.stiffness
+        e = base.spring_displacement
+        requested = 0.0 if previous is None else 0.5 * float(e @ (new - previous) @ e)
+        scale, applied, injected = 1.0, new, requested
+        if requested > self.level:
+            scale, applied = self._scale_back(previous, new, e)
+            injected = 0.5 * float(e @ (applied - previous) @ e)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        refill = max(float(info["damper_dissipation"]), 0.0)
+        self.level = min(self.capacity, self.level - injected + refill)
+        info = dict(info)
+        info.update(
+            tank_level=self.level,
+            tank_scale=scale,
+            tank_requested=requested,
+            tank_injected=injected,
+            tank_refill=refill,
+        )
+        return obs, reward, terminated, truncated, info
+
     def _scale_back(
         self, previous: NDArray[np.float64], new: NDArray[np.float64], e: NDArray[np.float64]
     ) -> tuple[float, NDArray[np.float64]]:
@@ -160,6 +200,8 @@ class EnergyTank(gym.Wrapper, gym.utils.RecordConstructorArgs):
         lo, hi = 0.0, 1.0
         while hi - lo > self.tolerance:
             mid = 0.5 * (lo + hi)
+            if not lo < mid < hi:
+                break
             if injected(mid) <= self.level:
                 lo = mid
             else:

@@ -24,7 +24,7 @@ from spd_envs.mass_spring_damper import MassSpringDamperEnv, demos, energy_tank,
 from spd_envs.spaces import SPDSpace
 
 # The modules of the mass-spring-damper family under their old paths
-# (``from spd_envs.mass_spring_damper.forces import ...``): the same module objects, not copies.
+# (``from spd_envs.forces import ...``): the same module objects, not copies.
 for _module in (demos, energy_tank, forces, vector_env):
     sys.modules[f"{__name__}.{_module.__name__.rsplit('.', 1)[-1]}"] = _module
 del _module

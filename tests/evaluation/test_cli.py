@@ -362,14 +362,14 @@ def test_a_folder_that_cannot_be_replaced_keeps_the_output_visible(tmp_path, mon
     # before: a raw OSError [Errno 16], "no output written", the results in a hidden
     # .NAME.partial-* folder
     out = tmp_path / "results"
-    real = report.os.replace
+    real = report.output.os.replace
 
     def busy(src, dst):
         if Path(dst) == out:
             raise OSError(16, "Device or resource busy")
         real(src, dst)
 
-    monkeypatch.setattr(report.os, "replace", busy)
+    monkeypatch.setattr(report.output.os, "replace", busy)
     assert cli.main(["compare", "--methods", "spd-dmp", "--quick", "--no-plots",
                      "--out", str(out)]) == 1
     err = capsys.readouterr().err

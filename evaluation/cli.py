@@ -50,6 +50,7 @@ from collections.abc import Sequence
 from typing import Any, TextIO
 
 import evaluation.adapt  # noqa: F401 - registers adapt
+import evaluation.contact_experiment  # noqa: F401 - registers contact
 import evaluation.generalize  # noqa: F401 - registers generalize
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
 import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa

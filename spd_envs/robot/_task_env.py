@@ -338,8 +338,8 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         for _ in range(self.control_steps):
             k = self._k
             mujoco.mj_step1(m, d)
-            if any(warnings[i].number != n for i, n in zip(bad, before)):
-                break  # MuJoCo found a bad state and reset the data
+            if d.time < (k - 0.5) * dt:
+                break  # MuJoCo found a bad state and reset the data (time to 0)
             try:
                 tau = ctrl.torque(d, ref_x[k], orientation, ref_v[k])
             except np.linalg.LinAlgError:

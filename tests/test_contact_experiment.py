@@ -1,0 +1,85 @@
+"""spd-eval contact: the variability-stiffness demonstrations, refusals counted, the
+table and figure of a reduced run."""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from evaluation import contact_experiment as ce  # noqa: E402
+from evaluation import registry  # noqa: E402
+from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv, surface_frame  # noqa: E402
+
+
+def test_variability_stiffness_is_the_regularized_inverse_covariance():
+    rng = np.random.default_rng(0)
+    motions = np.zeros((6, 4, 3))
+    motions[:, :, 2] = rng.normal(0.0, 0.01, (6, 4))  # spread along z only
+    k = ce.variability_stiffness(motions, 300.0, 2000.0, 0.002)
+    var = motions[:, :, 2].var(axis=0, ddof=1)
+    np.testing.assert_allclose(k[:, 2, 2], 300.0 + 1700.0 * 0.002**2 / (var + 0.002**2))
+    np.testing.assert_allclose(k[:, 0, 0], 2000.0)
+    np.testing.assert_allclose(k[:, 0, 2], 0.0, atol=1e-9)
+
+
+def test_slide_demonstrations_are_soft_along_the_normal_and_stiff_along_the_surface():
+    times = 0.04 * np.arange(75)
+    demos = ce.slide_demonstrations(0, times)
+    assert len(demos) == 6 and all(d.X.shape == (75, 3, 3) for d in demos)
+    frame = surface_frame(ce.DEMO_ANGLE)
+    t_dir, b_dir, n_dir = frame.T
+    mid = demos[0].X[45]  # mid-slide
+    assert n_dir @ mid @ n_dir < 500.0
+    assert b_dir @ mid @ b_dir == pytest.approx(2000.0, rel=1e-6)
+    assert t_dir @ mid @ t_dir > 1000.0
+    again = ce.slide_demonstrations(0, times)
+    np.testing.assert_array_equal(again[3].X, demos[3].X)
+    assert not np.array_equal(ce.slide_demonstrations(1, times)[3].X, demos[3].X)
+
+
+def test_refused_actions_are_counted_and_the_last_one_held():
+    env = PandaSurfaceSlideEnv()
+    profile = np.repeat((800.0 * np.eye(3))[None], env.horizon, axis=0)
+    profile[10] = np.diag([800.0, -5.0, 800.0])
+    profile[11] = 5000.0 * np.eye(3)
+    out = ce.run_profile(env, profile, math.radians(45), 0.0)
+    assert out["refused"] == 2
+    assert set(out) >= {"success", "in_band_fraction", "tangential_rmse", "peak_normal_force"}
+    profile[0] = np.full((3, 3), np.nan)
+    assert ce.run_profile(env, profile, math.radians(45), 0.0)["first_refused"]
+
+
+def test_reduced_run_gives_every_row_and_the_figure(monkeypatch, tmp_path):
+    monkeypatch.setattr(ce, "QUICK_CONSTANT_GRID", (300.0,))
+    monkeypatch.setattr(ce, "QUICK_AXIS_GRID", (2000.0,))
+    result = registry.run_experiment("contact", methods=["spd-dmp"], seeds=[0], quick=True)
+    summary = result.summary["contact"]
+    assert list(summary["method"]) == ["spd-dmp", *ce.REFERENCES]
+    episodes = result.tables["contact_episodes"]
+    assert set(episodes["setting"]) == {"demonstrated", "new angle"}
+    assert (episodes["refused"] == 0).all()
+    row = summary.set_index("method").loc["task-aligned"]
+    assert row["success demonstrated"] == 1.0 and row["success new angle"] == 1.0
+    assert summary.set_index("method").loc["constant stiff", "success demonstrated"] == 0.0
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from evaluation.plots import write_figures
+
+    files = write_figures("contact", result.tables, tmp_path)
+    assert [p.name for p in files] == ["contact_forces.png"] and files[0].stat().st_size > 0
+
+
+def test_goal_switch_runs_only_where_the_method_supports_it():
+    from evaluation.settings import Settings
+
+    conditions = [("goal switch", ce.NEW_ANGLES[-1], 0.0)]
+    ss = np.random.SeedSequence(0)
+    rows, _, _ = ce._method_trial(ss, spec="start-conditioned", seed=0,
+                                  settings=Settings.default(), conditions=conditions)
+    assert rows == []
+    rows, _, _ = ce._method_trial(ss, spec="spd-dmp", seed=0, settings=Settings.default(),
+                                  conditions=conditions)
+    assert [r["setting"] for r in rows] == ["goal switch"] and rows[0]["goal_used"]

@@ -442,8 +442,9 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def figure_contact_forces(tables: dict[str, pd.DataFrame]) -> Any:
-    """Filtered normal force along the slide at +1 cm (demonstrated and new angle), and the
-    stiffness ellipses (x-z plane) along the tip path, for the methods and references."""
+    """Filtered normal force along the slide at +1 cm (the demonstrated 45 degrees and the
+    steepest new angle), and the stiffness ellipses (x-z plane) along the tip path, for
+    the methods and references (first seed)."""
     import matplotlib.pyplot as plt
 
     traces = tables["contact_traces"]
@@ -459,6 +460,7 @@ def figure_contact_forces(tables: dict[str, pd.DataFrame]) -> Any:
     colours = plt.cm.tab20(np.linspace(0, 1, max(len(names), 2)))
     for col, setting in enumerate(settings):
         rows = traces[traces["setting"] == setting]
+        rows = rows[rows["angle_deg"] == rows["angle_deg"].max()]  # one surface per panel
         ax = axes[0, col]
         for name, colour in zip(names, colours):
             r = rows[rows["method"] == name]

@@ -13,12 +13,12 @@ other registered methods, ``method_params``) say otherwise; the DMP gains of
 ``dmp_params`` are shared by the four DMPs, so that every DMP runs with the
 same tuning.
 
-The methods each experiment runs when none are given
-(:meth:`Settings.default_methods`) are set here too: the four DMPs
+The methods each experiment runs when none are given are registered with the
+experiment (:meth:`Settings.default_methods` asks the registry): the four DMPs
 (:data:`DMP_METHODS`: the geometry-aware one and the Euclidean, Cholesky and
-Log-Euclidean baselines) everywhere, with the Riemannian GMM/GMR beside
+Log-Euclidean baselines) nearly everywhere, with the Riemannian GMM/GMR beside
 them where the paper compares it (``compare``, ``lasa``), and every
-registered method in ``bench``.
+registered method in ``bench`` (:func:`registered_methods`).
 """
 
 from __future__ import annotations
@@ -30,16 +30,24 @@ from typing import Any
 
 from methods import registry
 
-__all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "Settings",
-           "registered_methods"]
+__all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "SHARED_DMP_GAINS",
+           "Settings", "registered_methods"]
 
 #: Seeds of the default run; each trial derives its own stream from them.
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
 #: Seeds of ``--quick``.
 QUICK_SEEDS: tuple[int, ...] = (0,)
 
-#: The four DMPs, in table order: SPD-DMP, then the baselines the paper argues against.
+#: The four DMPs, in table order: SPD-DMP, then the baselines the paper argues against;
+#: the default set of the experiments that compare DMPs (each experiment names its
+#: own default methods when it registers).
 DMP_METHODS: tuple[str, ...] = ("spd-dmp", "euclidean-dmp", "cholesky-dmp", "log-euclidean-dmp")
+
+#: The methods that take the entries of ``Settings.dmp_params`` they accept (the
+#: gains, basis functions and regularization SPD-DMP uses), so that every DMP runs
+#: with the same tuning; not tied to :data:`DMP_METHODS`.
+SHARED_DMP_GAINS: frozenset[str] = frozenset({"euclidean-dmp", "cholesky-dmp",
+                                              "log-euclidean-dmp"})
 
 #: The paper's Table I (MATLAB on an i9-8950HK), seconds: model -> (learning, reproduction).
 PAPER_TABLE_I: dict[str, tuple[float, float]] = {
@@ -67,7 +75,7 @@ class Settings:
         from the demonstration).
     dmp_params : dict
         Hyper-parameters of :class:`methods.SPDDMP` (its defaults when empty);
-        those the other DMPs of :data:`DMP_METHODS` take (the gains, the
+        those the methods of :data:`SHARED_DMP_GAINS` take (the gains, the
         basis, the regularization) go to them too.
     gmr_states : tuple of int
         Numbers of states of the Riemannian GMM/GMR compared by ``compare``
@@ -124,40 +132,37 @@ class Settings:
         """Hyper-parameters of the registered method ``name`` (a name, not a spec).
 
         ``dmp_params`` for SPD-DMP and ``gmr_params`` for GMR (over
-        ``method_params[name]``); for the other DMPs of :data:`DMP_METHODS`
+        ``method_params[name]``); for the methods of :data:`SHARED_DMP_GAINS`
         the entries of ``dmp_params`` they take, under ``method_params[name]``.
         """
         builtin = {"spd-dmp": self.dmp_params, "gmr": self.gmr_params}.get(name, {})
         shared = {}
-        if name in DMP_METHODS and name != "spd-dmp":
+        if name in SHARED_DMP_GAINS:
             shared = {k: v for k, v in self.dmp_params.items() if registry.accepts(name, k)}
         return {**shared, **self.method_params.get(name, {}), **builtin}
 
     def default_methods(self, experiment: str) -> list[str]:
-        """Method specs ``experiment`` runs when no ``methods`` are given.
+        """The methods the registered ``experiment`` runs by default under these settings.
 
-        ``reproduce``, ``goal-switch``: :data:`DMP_METHODS`. ``compare``:
-        ``gmr-<k>`` for each ``k`` of ``gmr_states``, then
-        :data:`DMP_METHODS` (the paper's Table I rows, then the baselines).
-        ``lasa``: :data:`DMP_METHODS`, then ``gmr-<k>`` for each ``k`` of
-        ``lasa_gmr_states``.
+        Each experiment registers its default methods with
+        :func:`evaluation.registry.register_experiment` (the four DMPs of
+        :data:`DMP_METHODS` for ``reproduce`` and ``goal-switch``, GMR with each
+        number of states of ``gmr_states`` before them for ``compare``, GMR with
+        ``lasa_gmr_states`` after them for ``lasa``, ...); this asks the registry.
 
         Raises
         ------
         ValueError
-            For another experiment (``bench`` has its own sizes:
-            :func:`registered_methods`).
+            For an experiment that is not registered, or registered without
+            default methods (``bench`` has its own sizes: :func:`registered_methods`).
         """
-        if experiment in ("reproduce", "goal-switch"):
-            return list(DMP_METHODS)
-        if experiment == "compare":
-            return [f"gmr-{k}" for k in self.gmr_states] + list(DMP_METHODS)
-        if experiment == "lasa":
-            return list(DMP_METHODS) + [f"gmr-{k}" for k in self.lasa_gmr_states]
-        raise ValueError(
-            "experiment must be 'reproduce', 'goal-switch', 'compare' or 'lasa'; found "
-            f"{experiment!r} (its own module sets its default methods)"
-        )
+        import evaluation.experiments  # noqa: F401 - registers the built-in experiments
+        from evaluation.registry import experiment as registered
+
+        specs = registered(experiment).methods_for(self)
+        if specs is None:
+            raise ValueError(f"experiment {experiment!r} registered no default methods")
+        return specs
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""

@@ -18,7 +18,7 @@ here too, as before the folders (``from evaluation.experiments import demonstrat
 """
 
 # isort: off
-from evaluation.experiments import paper, lasa, adapt, generalize, rlasa  # noqa: F401
+from evaluation.experiments import paper, lasa, adapt, generalize, rlasa, contact  # noqa: F401
 # isort: on
 from evaluation.experiments.paper.runner import (
     compare,

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from spd_envs.robot.impedance import CartesianImpedance
+from spd_envs.robot.impedance import CartesianImpedance, rotation_error
 from spd_envs.robot.kinematics import (
     N_JOINTS,
     TIP_SITE,
@@ -263,10 +263,6 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         d = mujoco.MjData(m)
         q = self.q_home.copy()
         jac = np.empty((6, m.nv))
-        q_err = np.empty(4)
-        q_des = np.empty(4)
-        q_cur = np.empty(4)
-        mujoco.mju_mat2Quat(q_des, np.ascontiguousarray(orientation).reshape(9))
         lo = m.jnt_range[:N_JOINTS, 0]
         hi = m.jnt_range[:N_JOINTS, 1]
         for _ in range(200):
@@ -275,12 +271,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             mujoco.mj_comPos(m, d)
             err = np.empty(6)
             err[:3] = position - d.site_xpos[self.site]
-            mujoco.mju_mat2Quat(q_cur, d.site_xmat[self.site])
-            mujoco.mju_negQuat(q_cur, q_cur)
-            mujoco.mju_mulQuat(q_err, q_des, q_cur)
-            if q_err[0] < 0:
-                q_err *= -1
-            mujoco.mju_quat2Vel(err[3:], q_err, 1.0)
+            err[3:] = rotation_error(orientation, d.site_xmat[self.site].reshape(3, 3))
             if np.linalg.norm(err) < 1e-9:
                 break
             mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.site)

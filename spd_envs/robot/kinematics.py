@@ -34,6 +34,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     ) from exc
 
 __all__ = [
+    "BatchKinematics",
     "N_JOINTS",
     "TIP_SITE",
     "PandaModel",
@@ -360,6 +361,23 @@ class PandaModel:
             raise ValueError(f"{name} must be a finite ({N_JOINTS},) array; found {value!r}")
         return arr
 
+    def tip_kinematics(self, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Tip position and 6 x 7 geometric Jacobian at ``q``, positions stage only.
+
+        ``mj_kinematics`` and ``mj_comPos``, what ``mj_jacSite`` needs, without the
+        mass matrix and velocity stages of :meth:`forward`: the evaluation a
+        kinematic control loop pays for at every step. ``q`` is checked for its
+        shape only.
+        """
+        if np.shape(q) != (N_JOINTS,):
+            raise ValueError(f"q must be a ({N_JOINTS},) array; found shape {np.shape(q)}")
+        self.data.qpos[:N_JOINTS] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        jac = np.empty((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self.site)
+        return self.data.site_xpos[self.site].copy(), jac[:, :N_JOINTS]
+
     def tip_position(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tip position :math:`x(q)` (m)."""
         self.forward(q)
@@ -398,3 +416,104 @@ class PandaModel:
         return cartesian_inertia(
             self.model, self.data, self.site, translational=translational, damping=damping
         )
+
+
+# ---------------------------------------------------------------------------
+# Many configurations at once
+# ---------------------------------------------------------------------------
+
+
+def _quat_matrix(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    w, x, y, z = quat / np.linalg.norm(quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+class BatchKinematics:
+    """Tip position and geometric Jacobian of a serial hinge chain at many configurations.
+
+    The chain from the world to the body of ``site`` is read once from the compiled
+    model (each body's offset and orientation in its parent, its hinge's axis and
+    anchor), and evaluated for a batch of configurations in array operations:
+
+    .. math:: T_b = T_{parent(b)}\\, \\mathrm{Trans}(p_b) \\mathrm{Rot}(R_b)
+              \\mathrm{Rot}_{a_b}(q_b), \\qquad
+              J_{:,i} = \\begin{pmatrix} \\omega_i \\times (x - o_i) \\\\ \\omega_i \\end{pmatrix}
+
+    with :math:`\\omega_i` the world axis of hinge i and :math:`o_i` its world anchor:
+    the quantities of :func:`tip_position` and :func:`jacobian` (equal to
+    ``mj_jacSite`` to rounding), without a MuJoCo call per configuration. For
+    generating data sets and batched inverse kinematics; a control loop uses
+    :class:`PandaModel`.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+    site : int
+        Index of the tip site.
+
+    Raises
+    ------
+    ValueError
+        If a body of the chain has a joint that is not a hinge, or more than one.
+    """
+
+    def __init__(self, model: mujoco.MjModel, site: int) -> None:
+        chain = []
+        body = int(model.site_bodyid[site])
+        while body != 0:
+            chain.append(body)
+            body = int(model.body_parentid[body])
+        self._links = []
+        for body in reversed(chain):
+            joints = [j for j in range(model.njnt) if model.jnt_bodyid[j] == body]
+            if len(joints) > 1 or any(model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE
+                                      for j in joints):
+                raise ValueError(
+                    f"BatchKinematics needs a chain of bodies with one hinge joint or none; "
+                    f"body {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)!r} has "
+                    f"joints {joints}"
+                )
+            hinge = None
+            if joints:
+                j = joints[0]
+                axis = np.array(model.jnt_axis[j], dtype=np.float64)
+                axis /= np.linalg.norm(axis)
+                cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                                  [-axis[1], axis[0], 0.0]])
+                hinge = (int(model.jnt_qposadr[j]), axis, np.array(model.jnt_pos[j]),
+                         cross, cross @ cross)
+            self._links.append((np.array(model.body_pos[body], dtype=np.float64),
+                                _quat_matrix(np.array(model.body_quat[body])), hinge))
+        self._site_pos = np.array(model.site_pos[site], dtype=np.float64)
+        self.n = sum(hinge is not None for _, _, hinge in self._links)
+
+    def __call__(self, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Tips ``(B, 3)`` and Jacobians ``(B, 6, n)`` at configurations ``q`` ``(B, nq)``."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be a finite (B, nq) array of configurations; found "
+                             f"shape {q.shape}")
+        rot = np.broadcast_to(np.eye(3), (q.shape[0], 3, 3))
+        pos = np.zeros((q.shape[0], 3))
+        axes, anchors = [], []
+        for offset, orientation, hinge in self._links:
+            pos = pos + rot @ offset
+            rot = rot @ orientation
+            if hinge is None:
+                continue
+            adr, axis, anchor, cross, cross2 = hinge
+            angle = q[:, adr, None, None]
+            turn = np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross2
+            world_anchor = pos + rot @ anchor
+            axes.append(rot @ axis)
+            anchors.append(world_anchor)
+            rot = rot @ turn
+            pos = world_anchor - rot @ anchor
+        tip = pos + rot @ self._site_pos
+        w = np.stack(axes, axis=-1)
+        v = np.cross(w, tip[:, :, None] - np.stack(anchors, axis=-1), axis=1)
+        return tip, np.concatenate([v, w], axis=1)

@@ -52,6 +52,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 
 from spd_envs import manifold
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
@@ -274,14 +275,22 @@ def _manipulability_jacobian(
     return np.swapaxes(manifold._vec(dm), -1, -2)
 
 
-#: ``a @ _SKEW`` is the row-major flattening of the cross-product matrix of ``a``.
-_SKEW = np.zeros((3, 9))
-_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1, 1, 1, -1, -1, 1
+def _skew_basis(sign: float) -> NDArray[np.float64]:
+    """(3, 9): ``a @ basis`` is the row-major flattening of ``sign * [a]_x``."""
+    out = np.zeros((3, 9))
+    out[2, 1], out[1, 2], out[2, 3], out[0, 5], out[1, 6], out[0, 7] = -1, 1, 1, -1, -1, 1
+    return sign * out
 
 
-def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Cross-product matrices :math:`[a]_\\times`, (k, 3) -> (k, 3, 3)."""
-    return (a @ _SKEW).reshape(a.shape[:-1] + (3, 3))
+#: ``(v, w) @ _CROSS_PAIR`` flattens the (3, 6) block ``[[w]_x, -[v]_x]``.
+_CROSS_PAIR = np.zeros((6, 18))
+_CROSS_PAIR[3:].reshape(3, 3, 6)[:, :, :3] = _skew_basis(1.0).reshape(3, 3, 3)
+_CROSS_PAIR[:3].reshape(3, 3, 6)[:, :, 3:] = _skew_basis(-1.0).reshape(3, 3, 3)
+#: ``S.reshape(9) @ _MANDEL3`` is the Mandel vector of a symmetric 3 x 3 ``S``.
+_MANDEL3 = np.zeros((9, 6))
+for _k, (_i, _j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]):
+    _MANDEL3[3 * _i + _j, _k] = 1.0 if _i == _j else np.sqrt(2.0)
+del _k, _i, _j
 
 
 def _translation_manipulability_jacobian(
@@ -297,16 +306,15 @@ def _translation_manipulability_jacobian(
               P_j = \\sum_{i < j} w_i^2 \\omega_i v_i^T
 
     plus its transpose (:math:`w_i` the weights), with :math:`S` and :math:`P`
-    running sums: a handful of array operations for the control loop.
+    running sums: a dozen array operations for the control loop.
     """
-    v, w = jac[:3].T, jac[3:].T  # (n, 3)
-    vr = v if ww is None else v * ww[:, None]
-    outer_vv = v[:, :, None] * vr[:, None, :]
-    outer_wv = w[:, :, None] * vr[:, None, :]
-    suffix = np.cumsum(outer_vv[::-1], axis=0)[::-1]
-    prefix = np.cumsum(outer_wv, axis=0) - outer_wv
-    half = _skew(w) @ suffix - _skew(v) @ prefix
-    return manifold._vec(half + np.swapaxes(half, -1, -2)).T
+    n = jac.shape[1]
+    right = jac[:3].T if ww is None else jac[:3].T * ww[:, None]
+    outer = jac.T[:, :, None] * right[:, None, :]  # (n, 6, 3): v_i r_i^T over w_i r_i^T
+    before = np.cumsum(outer, axis=0) - outer  # sums over i < j
+    before[:, :3] = before[-1, :3] + outer[-1, :3] - before[:, :3]  # S_j: sums over i >= j
+    half = (jac.T @ _CROSS_PAIR).reshape(n, 3, 6) @ before
+    return ((half + np.swapaxes(half, -1, -2)).reshape(n, 9) @ _MANDEL3).T
 
 
 # --------------------------------------------------------------------------- inverses
@@ -360,19 +368,20 @@ def _log_map(base: NDArray[np.float64], point: NDArray[np.float64]) -> NDArray[n
 
     The affine-invariant logarithm of :func:`spd_envs.manifold.log_map`, by its
     congruence invariance from a Cholesky factor: one factorization and one
-    eigendecomposition, without the validation and rescaling of the public function
-    (whose cost dominates a 1 kHz control step).
+    eigendecomposition, by LAPACK directly, without the validation and rescaling of
+    the public function (whose cost would dominate a 1 kHz control step).
     """
-    low = np.linalg.cholesky(base)
-    inv = np.linalg.inv(low)
-    w, u = np.linalg.eigh(inv @ point @ inv.T)
+    low, info = lapack.dpotrf(base, lower=1, clean=1)
+    if info:
+        raise ValueError(f"the current ellipsoid is not positive definite (LAPACK dpotrf "
+                         f"info {info}): the arm is at a singular configuration")
+    inv, _ = lapack.dtrtri(low, lower=1)
+    w, u, info = lapack.dsyev(inv @ point @ inv.T)
+    if info or w[0] <= 0:
+        raise ValueError("the desired ellipsoid must be positive definite; found eigenvalues "
+                         f"{w} of its whitened form")
     lu = low @ u
     return (lu * np.log(w)) @ lu.T
-
-
-def _pinv_exact(j: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:math:`J^T (J J^T)^{-1}`, for full-row-rank task Jacobians (the projector's)."""
-    return np.linalg.solve(j @ j.T, j).T
 
 
 @dataclass(frozen=True)
@@ -472,6 +481,7 @@ class ManipulabilityController:
         target: NDArray[np.float64] | None = None,
         target_velocity: NDArray[np.float64] | None = None,
         dt: float | None = None,
+        current: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """Joint velocity at ``q`` (no validation: the inner loop of :func:`track`).
 
@@ -487,17 +497,20 @@ class ManipulabilityController:
         dt : float, optional
             The step the velocity is applied for; with joint limits, a joint whose
             step would cross its limit is stopped at it (clamping).
+        current : ndarray, shape (r, r), optional
+            :math:`M(q)` if the caller has it already.
         """
+        parts = self._parts(q, jacobian, desired, position, target, target_velocity, current)
+        qdot = self._solve(parts, None, None)
+        if self.lower is None or dt is None:
+            return qdot
+        nxt = q + qdot * dt
+        if not ((nxt > self.upper).any() or (nxt < self.lower).any()):
+            return qdot
         n = q.shape[0]
         active = np.ones(n, dtype=bool)
         fixed = np.zeros(n)
-        parts = self._parts(q, jacobian, desired, position, target, target_velocity)
         for _ in range(n):
-            qdot = fixed.copy()
-            qdot[active] = self._solve(parts, active, fixed)
-            if self.lower is None or dt is None:
-                return qdot
-            nxt = q + qdot * dt
             over = active & ((nxt > self.upper) | (nxt < self.lower))
             if not over.any():
                 return qdot
@@ -505,9 +518,13 @@ class ManipulabilityController:
             active &= ~over
             if not active.any():
                 return fixed
+            qdot = fixed.copy()
+            qdot[active] = self._solve(parts, active, fixed)
+            nxt = q + qdot * dt
         return qdot
 
-    def _parts(self, q, jacobian, desired, position, target, target_velocity) -> dict:
+    def _parts(self, q, jacobian, desired, position, target, target_velocity,
+               current) -> dict:
         parts: dict = {"q": q}
         if self.mode != "main":
             rows = list(self._tip_rows)
@@ -518,42 +535,68 @@ class ManipulabilityController:
             parts["xr"] = xr
         if self.mode != "posture":
             ww = None if self.weights is None else np.asarray(self.weights) ** 2
-            jt = jacobian[self._rows, :]
-            M = _manipulability(jt, ww)
-            if self.error == "geometric":
-                e = manifold._vec(_log_map(M, desired))
-            else:
-                e = manifold._vec(desired - M)
             if self._rows == TASKS["translation"]:
+                M = _manipulability(jacobian[:3], ww) if current is None else current
                 parts["Jm"] = _translation_manipulability_jacobian(jacobian, ww)
+                diff = _log_map(M, desired) if self.error == "geometric" else desired - M
+                parts["em"] = self.gain * (diff.reshape(9) @ _MANDEL3)
             else:
+                jt = jacobian[self._rows, :]
+                M = _manipulability(jt, ww) if current is None else current
                 parts["Jm"] = _manipulability_jacobian(
                     jt, _jacobian_derivative(jacobian)[self._rows, :, :], ww)
-            parts["em"] = self.gain * e
+                diff = _log_map(M, desired) if self.error == "geometric" else desired - M
+                parts["em"] = self.gain * manifold._vec(diff)
         return parts
 
-    def _solve(self, parts: dict, active: NDArray[np.bool_], fixed: NDArray) -> NDArray:
+    def _solve(self, parts: dict, active: NDArray[np.bool_] | None,
+               fixed: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """The tasks solved for the ``active`` joints, the others moving at ``fixed``."""
+        def cols(a):
+            return a if active is None else a[:, active]
+
+        def rhs(key, a_key):
+            return parts[key] if fixed is None else parts[key] - parts[a_key] @ fixed
+
         if self.mode == "main":
-            jm = parts["Jm"][:, active]
-            rhs = parts["em"] - parts["Jm"] @ fixed
-            return _damped_pinv(jm, self.damping) @ rhs if self.damping > 0 \
-                else np.linalg.pinv(jm) @ rhs
-        j = parts["J"][:, active]
-        xr = parts["xr"] - parts["J"] @ fixed
-        jp = _damped_pinv(j, self.position_damping) if self.position_damping > 0 \
-            else np.linalg.pinv(j)
-        qdot = jp @ xr
-        proj = np.eye(j.shape[1]) - _pinv_exact(j) @ j
+            return _dls(cols(parts["Jm"]), rhs("em", "Jm"), self.damping)
+        j = cols(parts["J"])
+        qdot = _dls(j, rhs("xr", "J"), self.position_damping)
+        proj = _nullspace_projector(j)
         if self.mode == "posture":
-            q = parts["q"][active]
-            return qdot + proj @ (self.posture_gain * (self.rest_posture[active] - q))
-        jm = parts["Jm"][:, active]
-        em = parts["em"] - parts["Jm"] @ fixed
-        inv = (lambda a: _damped_pinv(a, self.damping)) if self.damping > 0 else np.linalg.pinv
+            q = parts["q"] if active is None else parts["q"][active]
+            rest = self.rest_posture if active is None else self.rest_posture[active]
+            return qdot + proj @ (self.posture_gain * (rest - q))
+        jm = cols(parts["Jm"])
+        em = rhs("em", "Jm")
         if self.nullspace == "projected":
             # the published law: the gain K_m applies to J_m^+ vec(Log), inside em here
-            return qdot + proj @ (inv(jm) @ em)
-        return qdot + inv(jm @ proj) @ (em - jm @ qdot)
+            return qdot + proj @ _dls(jm, em, self.damping)
+        return qdot + _dls(jm @ proj, em - jm @ qdot, self.damping)
+
+
+def _nullspace_projector(j: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:math:`I - J^{+} J` with the exact :math:`J^{+} = J^T (J J^T)^{-1}` (Cholesky solve)."""
+    _, x, info = lapack.dposv(j @ j.T, j)
+    if info:
+        return np.eye(j.shape[1]) - np.linalg.pinv(j) @ j
+    return np.eye(j.shape[1]) - j.T @ x
+
+
+def _dls(a: NDArray[np.float64], b: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
+    """:math:`A^{+} b` by damped least squares; the Moore-Penrose solution for ``lam = 0``.
+
+    :math:`A^T (A A^T + \\lambda^2 I)^{-1} b` by LAPACK's Cholesky solve (``dposv``),
+    falling back to the pseudo-inverse where :math:`A A^T + \\lambda^2 I` is singular.
+    """
+    if lam == 0:
+        return np.linalg.pinv(a) @ b
+    gram = a @ a.T
+    gram.flat[:: gram.shape[0] + 1] += lam * lam
+    _, x, info = lapack.dposv(gram, b)
+    if info:
+        return np.linalg.pinv(a) @ b
+    return a.T @ x
 
 
 # --------------------------------------------------------------------------- the loop
@@ -665,7 +708,7 @@ def track(
         qdot = controller.velocity(
             q, jac, None if des is None else des[k],
             position=x, target=None if tgt is None else tgt[k],
-            target_velocity=None if vel is None else vel[k], dt=dt)
+            target_velocity=None if vel is None else vel[k], dt=dt, current=ms[k])
         q = q + qdot * dt
     dist = (manifold.affine_invariant(des, ms) if des is not None
             else np.full(n_steps, np.nan))

@@ -1,0 +1,106 @@
+"""Benchmark of manipulability tracking on the Panda at 1 kHz.
+
+Run ``python -m evaluation.bench.manipulability [--seconds S] [--repeat R]``; prints
+the median wall time over repeats of ``S`` seconds of control at 1 kHz
+(:func:`spd_envs.robot.manipulability.track`: the arm's kinematics from MuJoCo, the
+ellipsoid, the manipulability Jacobian, the logarithm, the damped inverses and the
+joint clamping at every step) for each controller, its real-time factor, and the
+cost of one step's parts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from evaluation.report import machine_info
+from spd_envs.robot import manipulability as mm
+from spd_envs.robot.kinematics import PandaModel
+
+RATE = 1000.0
+#: A configuration whose tip ellipsoid is at affine-invariant distance 2.0 from home's.
+Q_DESIRED = (-0.641, -0.050, 0.165, -1.031, 0.882, 1.672, 0.058)
+
+def _timed(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median wall and CPU (process) seconds of ``fn()`` over ``repeat`` calls after a warm-up.
+
+    The CPU time is printed beside the wall time because on a shared machine the
+    wall time counts the other jobs' share of the cores too.
+    """
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
+
+
+CONTROLLERS = {
+    "geometric main": {"mode": "main", "error": "geometric"},
+    "euclidean main": {"mode": "main", "error": "euclidean"},
+    "geometric secondary": {"mode": "secondary", "error": "geometric"},
+    "geometric secondary, task-priority": {"mode": "secondary", "error": "geometric",
+                                           "nullspace": "task-priority"},
+    "posture only": {"mode": "posture"},
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m evaluation.bench.manipulability")
+    parser.add_argument("--seconds", type=float, default=1.0, help="control time per run")
+    parser.add_argument("--repeat", type=int, default=7, help="timed repeats after a warm-up")
+    args = parser.parse_args(argv)
+    panda = PandaModel()
+    n_steps = int(round(args.seconds * RATE))
+    desired = mm.manipulability(panda.jacobian(np.asarray(Q_DESIRED)))
+    x0 = panda.tip_position(panda.q_home)
+    circle = 0.05 * np.stack([np.zeros(n_steps), np.sin(np.linspace(0, 2 * np.pi, n_steps)),
+                              1 - np.cos(np.linspace(0, 2 * np.pi, n_steps))], axis=1)
+    target = x0 + circle
+    machine = machine_info()
+    print(f"machine: {machine['cpu_model']}, {machine['usable_cpus']} usable cores, "
+          f"numpy {np.__version__}")
+    print(f"{args.seconds:g} s of control at {RATE:g} Hz ({n_steps} steps), median of "
+          f"{args.repeat} repeats; the tip follows a 5 cm circle in the secondary modes")
+    print("{:<36} {:>9} {:>8} {:>11} {:>13}".format(
+        "controller", "wall (s)", "CPU (s)", "CPU / step", "x real (CPU)"))
+    for name, kwargs in CONTROLLERS.items():
+        ctrl = mm.ManipulabilityController(**kwargs, rest_posture=panda.q_home,
+                                           lower=panda.q_min, upper=panda.q_max)
+        extra = {} if kwargs["mode"] == "main" else {"target": target}
+
+        def run(ctrl=ctrl, extra=extra):
+            return mm.track(panda.tip_kinematics, panda.q_home, ctrl, n_steps=n_steps,
+                            dt=1.0 / RATE, desired=desired, **extra)
+
+        wall, cpu = _timed(run, args.repeat)
+        print(f"{name:<36} {wall:>9.4f} {cpu:>8.4f} {cpu / n_steps * 1e6:>8.1f} us "
+              f"{args.seconds / wall:>5.1f}x ({args.seconds / cpu:.1f}x)")
+    q = panda.q_home
+    x, jac = panda.tip_kinematics(q)
+    m_now = mm.manipulability(jac)
+    jm_now = mm.manipulability_jacobian(jac)
+    parts = {
+        "kinematics (MuJoCo)": lambda: panda.tip_kinematics(q),
+        "manipulability Jacobian": lambda: mm._translation_manipulability_jacobian(jac, None),
+        "logarithm Log_M(M_d)": lambda: mm._log_map(m_now, desired),
+        "damped solve with J_m": lambda: mm._dls(jm_now, np.ones(6), 1e-3),
+    }
+    parts["3 x 3 matrix product (reference)"] = lambda: m_now @ desired
+    print("one step's parts, per call (wall / CPU), medians over repeats of 1000 calls:")
+    for name, fn in parts.items():
+        def many(fn=fn):
+            for _ in range(1000):
+                fn()
+        wall, cpu = _timed(many, args.repeat)
+        print(f"  {name:<34} {wall * 1e3:>7.1f} / {cpu * 1e3:.1f} us")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

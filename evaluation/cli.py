@@ -52,6 +52,7 @@ from typing import Any, TextIO
 import evaluation.adapt  # noqa: F401 - registers adapt
 import evaluation.generalize  # noqa: F401 - registers generalize
 import evaluation.lasa_experiment  # noqa: F401 - registers lasa
+import evaluation.manipulability_experiment  # noqa: F401 - registers manipulability
 import evaluation.rlasa_experiment  # noqa: F401 - registers rlasa
 from evaluation import experiments as exp
 from evaluation import parallel, registry

@@ -122,8 +122,14 @@ def _takes_start(policy: Policy) -> bool:
     return "start" in inspect.signature(policy.reproduce).parameters
 
 
-def rollout(policy: Policy, demo: Demonstration) -> dict[str, np.ndarray | int | bool]:
+def rollout(
+    policy: Policy, demo: Demonstration, *, goal: bool = False
+) -> dict[str, np.ndarray | int | bool]:
     """Reproduce ``demo`` from its first sample (module docstring: time- vs state-driven).
+
+    With ``goal``, a policy that takes one (``supports_goal_switching``) is also
+    given the demonstration's last sample as its goal (benchmarks whose
+    demonstrations end at different goals; R-LASA's share one).
 
     Returns
     -------
@@ -135,6 +141,8 @@ def rollout(policy: Policy, demo: Demonstration) -> dict[str, np.ndarray | int |
         :data:`CONVERGENCE_TOL` (None for time-driven ones).
     """
     kwargs = {"start": demo.X[0]} if _takes_start(policy) else {}
+    if goal and policy.supports_goal_switching:
+        kwargs["goal"] = demo.X[-1]
     n = demo.n_samples
     if not policy.autonomous:
         X = np.asarray(policy.reproduce(demo.t, **kwargs))

@@ -55,6 +55,7 @@ from spd_envs import Demonstration, manifold
 
 __all__ = [
     "DT",
+    "arm",
     "IK_ITERATIONS",
     "N_DEMOS",
     "N_SAMPLES",
@@ -66,6 +67,7 @@ __all__ = [
     "curvature",
     "curvature_table",
     "generate",
+    "inverse_kinematics",
     "load",
     "paths",
     "prepare",
@@ -136,6 +138,26 @@ def _apply(a: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64
     return (a @ v[..., None])[..., 0]
 
 
+def inverse_kinematics(points: ArrayLike, rest: ArrayLike, kinematics) -> NDArray[np.float64]:
+    """Configurations reaching ``points`` (B, 3) nearest their ``rest`` postures (B, n).
+
+    The stationary point of the posture on the self-motion manifold of each point,
+    by :data:`IK_ITERATIONS` steps of a damped least-squares tip correction plus the
+    posture gradient in its null space, from the rest posture (step 3 of the recipe).
+    """
+    target = np.asarray(points, dtype=np.float64)
+    rest = np.asarray(rest, dtype=np.float64)
+    eye = np.eye(rest.shape[-1])
+    q = rest.copy()
+    for _ in range(IK_ITERATIONS):
+        x, jac = kinematics(q)
+        jt = jac[:, :3]
+        proj = eye - _pinv(jt) @ jt
+        q = q + _apply(_pinv(jt, _IK_DAMPING), target - x) \
+            + _apply(proj, _IK_POSTURE_STEP * (rest - q))
+    return q
+
+
 def generate(
     tip_paths: ArrayLike, rest: ArrayLike, kinematics, *, dt: float = DT
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -160,13 +182,7 @@ def generate(
     n_batch, n_steps, _ = path.shape
     n = rest.shape[-1]
     eye = np.eye(n)
-    q = rest.copy()
-    for _ in range(IK_ITERATIONS):
-        x, jac = kinematics(q)
-        jt = jac[:, :3]
-        proj = eye - _pinv(jt) @ jt
-        q = q + _apply(_pinv(jt, _IK_DAMPING), path[:, 0] - x) \
-            + _apply(proj, _IK_POSTURE_STEP * (rest - q))
+    q = inverse_kinematics(path[:, 0], rest, kinematics)
     velocity = np.gradient(path, dt, axis=1)
     qs = np.empty((n_batch, n_steps, n))
     tips = np.empty((n_batch, n_steps, 3))
@@ -179,6 +195,12 @@ def generate(
             + _apply(eye - jp @ jt, POSTURE_GAIN * (rest - q))
         q = q + qdot * dt
     return qs, tips
+
+
+def arm():
+    """The package's Panda and its :class:`~spd_envs.robot.kinematics.BatchKinematics`."""
+    panda, kinematics, _ = _arm()
+    return panda, kinematics
 
 
 @lru_cache(maxsize=1)

@@ -1,0 +1,579 @@
+"""The ``manipulability`` experiment: learning and tracking the Panda's 3x3 ellipsoids.
+
+On the Panda-LASA benchmark (:mod:`evaluation.datasets.panda_lasa`), four parts:
+
+``curvature``
+    per shape, the benchmark's :func:`~evaluation.datasets.panda_lasa.curvature`
+    beside the same statistics on R-LASA (exactly zero there).
+``learning``
+    every method, per shape: the training fit (learned from the 7
+    demonstrations, reproduced from each one's start, and goal where the method
+    takes one, scored against it) and leave-one-out (learned from 6, the 7th's
+    start and goal given, scored against the 7th). Each reproduction is scored
+    by RiemannianFlow's monotone pairing (:func:`evaluation.rlasa_protocols.
+    monotone_pairing` as in R-LASA's protocol, on the tangent coordinates at the
+    demonstration's own goal, standardized over the shape) with the mean
+    Log-Euclidean and affine-invariant errors of the pairs, and sample by sample
+    on the time grid (mean affine-invariant error, and at the last sample). The
+    methods learn on
+    ``samples`` samples of each demonstration (100 evenly spaced of the 1,000
+    by default), the same grid for every method.
+``tracking``
+    the Panda tracks a demonstrated profile with its redundancy while its tip
+    follows that demonstration's path (:data:`TRACKED_DEMO`), from the start
+    path's first point with another demonstration's rest posture
+    (:data:`START_DEMO`: a different posture at the same point), kinematic
+    control at the sample period, joint
+    limits clamped: the geometric law in the null space of the path (the
+    published projected form and the task-priority form), the Euclidean law,
+    and the nullspace posture alone. Beside them the main task (no path) from
+    an affine-invariant distance of 2.0 on the Panda, and the published planar
+    4-link example (:math:`K_m` = 3, dt = 0.01, 64 steps).
+``end-to-end``
+    the profile each method learned without the tracked demonstration, reproduced
+    from its start and goal on the full 1,000-sample grid, tracked as above
+    (:data:`END_TO_END_CONTROLLER`): how close the arm's ellipsoids come to the
+    held-out demonstration's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from evaluation import plots_manipulability
+from evaluation.datasets import panda_lasa as data
+from evaluation.experiments import check_methods, make_policy
+from evaluation.parallel import Trial, run_trials
+from evaluation.plots import register_figures
+from evaluation.registry import ExperimentResult, register_experiment
+from evaluation.rlasa_experiment import _label, _non_spd, default_methods, rollout
+from evaluation.rlasa_protocols import held_out_splits, monotone_pairing, pairing_scale
+from evaluation.settings import Settings
+from methods import registry
+from spd_envs import Demonstration, manifold
+from spd_envs._validation import positive_int
+from spd_envs.robot import manipulability as mm
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_SHAPES",
+    "END_TO_END_CONTROLLER",
+    "QUICK_SHAPES",
+    "START_DEMO",
+    "TRACKED_DEMO",
+    "add_arguments",
+    "manipulability",
+    "options",
+    "planar_example",
+    "track_profile",
+]
+
+#: Shapes of the default run: every third of the 30 (``--shapes all`` runs all 30).
+DEFAULT_SHAPES: tuple[str, ...] = data.SHAPES[::3]
+#: Shapes of ``quick=True``.
+QUICK_SHAPES: tuple[str, ...] = ("Sshape",)
+#: The demonstration tracked (and held out in end-to-end), and whose start posture begins.
+TRACKED_DEMO = 5
+START_DEMO = 1
+#: Samples per demonstration the methods learn on (of 1,000), default and quick.
+DEFAULT_SAMPLES = 100
+QUICK_SAMPLES = 50
+#: Gains and damping of the tracking controllers (1/s; lambda in m^2/rad and m/rad).
+GAINS = {"gain": 50.0, "position_gain": 8.0, "damping": 0.03, "position_damping": 1e-3}
+#: The controllers of the tracking table: name -> ManipulabilityController keywords.
+CONTROLLERS: dict[str, dict[str, Any]] = {
+    "geometric, projected (published)": {"mode": "secondary", "error": "geometric",
+                                         "nullspace": "projected"},
+    "geometric, task-priority": {"mode": "secondary", "error": "geometric",
+                                 "nullspace": "task-priority"},
+    "Euclidean, projected": {"mode": "secondary", "error": "euclidean",
+                             "nullspace": "projected"},
+    "Euclidean, task-priority": {"mode": "secondary", "error": "euclidean",
+                                 "nullspace": "task-priority"},
+    "posture only": {"mode": "posture"},
+}
+#: The controller that tracks the learned profiles.
+END_TO_END_CONTROLLER = "geometric, task-priority"
+#: Main task on the Panda: a configuration whose ellipsoid is 2.0 from home's.
+Q_MAIN_TASK = (-0.641, -0.050, 0.165, -1.031, 0.882, 1.672, 0.058)
+
+
+# --------------------------------------------------------------------------- data
+
+
+def _subsample(demo: Demonstration, samples: int) -> Demonstration:
+    idx = np.unique(np.linspace(0, demo.n_samples - 1, samples).round().astype(int))
+    return Demonstration(t=demo.t[idx], X=demo.X[idx], positions=demo.positions[idx],
+                         meta=dict(demo.meta))
+
+
+def _tangent(X: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Mandel coordinates of :math:`\\mathrm{Log}_G X` at the demonstration's goal."""
+    return manifold.vec(manifold.log_map(base=goal, point=X))
+
+
+# --------------------------------------------------------------------------- tracking
+
+
+def _arm():
+    return data.arm()[0]
+
+
+def start_configuration(demo: Demonstration, posture_of: Demonstration) -> np.ndarray:
+    """The arm at ``demo``'s first tip position, resting towards ``posture_of``'s posture."""
+    _, kinematics = data.arm()
+    return data.inverse_kinematics(demo.meta["path"][:1], posture_of.meta["rest_posture"][None],
+                                   kinematics)[0]
+
+
+def track_profile(
+    arm: Any, demo: Demonstration, start: np.ndarray, desired: np.ndarray,
+    controller: str, *, lower: np.ndarray, upper: np.ndarray, steps: int | None = None,
+) -> dict[str, Any]:
+    """Track ``desired`` (n, 3, 3) while the tip follows ``demo``'s path from ``start``.
+
+    Kinematic control at the demonstration's sample period (``steps`` samples of
+    the profile evenly spaced, all by default), the controller of
+    :data:`CONTROLLERS` named ``controller`` with :data:`GAINS`; the posture-only
+    baseline rests at ``start``.
+
+    Returns
+    -------
+    dict
+        ``distance`` to the demonstration's ellipsoids (affine-invariant, per step),
+        its ``mean``/``final``, the distance to ``desired`` likewise, the tip error
+        (``path_rmse``/``path_max``, m) and the run's ``wall_s``.
+    """
+    n = demo.n_samples
+    idx = np.arange(n) if steps is None else np.unique(
+        np.linspace(0, n - 1, steps).round().astype(int))
+    dt = float(demo.t[idx[1]] - demo.t[idx[0]])
+    path = demo.meta["path"][idx]
+    velocity = np.gradient(path, dt, axis=0)
+    ctrl = mm.ManipulabilityController(**CONTROLLERS[controller], **GAINS,
+                                       rest_posture=start, lower=lower, upper=upper)
+    tic = time.perf_counter()
+    run = mm.track(arm.tip_kinematics, start, ctrl, n_steps=idx.size, dt=dt,
+                   desired=desired[idx], target=path, target_velocity=velocity)
+    wall = time.perf_counter() - tic
+    to_demo = manifold.affine_invariant(demo.X[idx], run.manipulability)
+    return {
+        "t": run.t, "distance": to_demo, "manipulability": run.manipulability,
+        "position": run.position, "mean_distance": float(to_demo.mean()),
+        "final_distance": float(to_demo[-1]),
+        "mean_distance_to_desired": float(run.distance.mean()),
+        "final_distance_to_desired": float(run.distance[-1]),
+        "initial_distance": float(to_demo[0]),
+        "path_rmse": float(np.sqrt(np.mean(run.position_error**2))),
+        "path_max": float(run.position_error.max()), "wall_s": wall, "steps": int(idx.size),
+    }
+
+
+def planar_example(n_steps: int = 64) -> pd.DataFrame:
+    """The published planar main-task example: 4 links of 4, K_m = 3, dt = 0.01.
+
+    ``ManipulabilityTrackingMainTask.m`` (task 1) of Jaquier et al.'s code, with
+    their undamped pseudo-inverse: the distance per step.
+    """
+    from spd_envs.robot.planar import PlanarArm
+
+    arm = PlanarArm((4.0, 4.0, 4.0, 4.0))
+    desired = mm.manipulability(arm.jacobian([np.pi / 16, np.pi / 4, np.pi / 8, -np.pi / 8]),
+                                task="planar")
+    ctrl = mm.ManipulabilityController(mode="main", gain=3.0, damping=0.0, task="planar")
+    run = mm.track(arm.kinematics, [np.pi / 2, -np.pi / 6, -np.pi / 2, -np.pi / 2], ctrl,
+                   n_steps=n_steps, dt=0.01, desired=desired)
+    return pd.DataFrame({"case": "planar 4-link, main task", "t": run.t,
+                         "distance": run.distance})
+
+
+def _panda_main_task(arm: Any, n_steps: int) -> pd.DataFrame:
+    desired = mm.manipulability(arm.jacobian(np.asarray(Q_MAIN_TASK)))
+    frames = []
+    for error in ("geometric", "euclidean"):
+        ctrl = mm.ManipulabilityController(mode="main", error=error, gain=3.0, damping=1e-3,
+                                           lower=arm.q_min, upper=arm.q_max)
+        run = mm.track(arm.tip_kinematics, arm.q_home, ctrl, n_steps=n_steps, dt=1e-3,
+                       desired=desired)
+        frames.append(pd.DataFrame({"case": f"Panda main task, {error}", "t": run.t,
+                                    "distance": run.distance}))
+    return pd.concat(frames, ignore_index=True)
+
+
+# --------------------------------------------------------------------------- one trial
+
+
+def _score(demo: Demonstration, out: dict, center: np.ndarray, scale: np.ndarray) -> dict:
+    goal = demo.X[-1]
+    bad = max(_non_spd(out["paired"]), _non_spd(out["grid"]))
+    if bad:
+        return {"non_spd_samples": bad, "paired_log_euclidean": np.nan,
+                "paired_affine_invariant": np.nan, "aligned_affine_invariant": np.nan,
+                "final_affine_invariant": np.nan}
+    paired = out["paired"]
+    pairs = monotone_pairing((_tangent(paired, goal) - center) / scale,
+                             (_tangent(demo.X, goal) - center) / scale)
+    aligned = manifold.affine_invariant(demo.X, out["grid"])
+    return {"non_spd_samples": 0,
+            "paired_log_euclidean": float(manifold.log_euclidean(demo.X, paired[pairs]).mean()),
+            "paired_affine_invariant": float(manifold.affine_invariant(
+                demo.X, paired[pairs]).mean()),
+            "aligned_affine_invariant": float(aligned.mean()),
+            "final_affine_invariant": float(aligned[-1])}
+
+
+def _trial(
+    ss: np.random.SeedSequence, *, shape: str, method: str, samples: int,
+    folds: Sequence[int], settings: Settings, seed: int, track_steps: int | None,
+    end_to_end: bool,
+) -> dict[str, pd.DataFrame]:
+    full = data.load(shape)
+    demos = [_subsample(d, samples) for d in full]
+    tangents = np.concatenate([_tangent(d.X, d.X[-1]) for d in demos])
+    center, scale = pairing_scale(tangents)
+    random_state = int(ss.generate_state(1, dtype=np.uint32)[0])
+    base = {"shape": shape, "method": method, "label": _label(method), "seed": seed}
+    rows: list[dict] = []
+    policy = make_policy(method, settings, random_state)
+    tic = time.perf_counter()
+    policy.fit(demos)
+    train_s = time.perf_counter() - tic
+    for k, demo in enumerate(demos):
+        rows.append({**base, "protocol": "training fit", "demo": k, "train_s": train_s,
+                     **_score(demo, rollout(policy, demo, goal=True), center, scale)})
+    track_rows, series = [], []
+    for train, k in held_out_splits(len(demos)):
+        if k not in folds:
+            continue
+        policy = make_policy(method, settings, random_state)
+        tic = time.perf_counter()
+        policy.fit([demos[j] for j in train])
+        fit_s = time.perf_counter() - tic
+        rows.append({**base, "protocol": "held out", "demo": k, "train_s": fit_s,
+                     **_score(demos[k], rollout(policy, demos[k], goal=True), center, scale)})
+        if end_to_end and k == TRACKED_DEMO:
+            arm = _arm()
+            learned = np.asarray(rollout(policy, full[k], goal=True)["grid"])
+            if _non_spd(learned):
+                track_rows.append({**base, "controller": END_TO_END_CONTROLLER,
+                                   "non_spd_samples": _non_spd(learned)})
+                continue
+            out = track_profile(arm, full[k], start_configuration(full[k], full[START_DEMO]),
+                                learned,
+                                END_TO_END_CONTROLLER, lower=arm.q_min, upper=arm.q_max,
+                                steps=track_steps)
+            track_rows.append({**base, "controller": END_TO_END_CONTROLLER,
+                               "profile_mean_distance": float(manifold.affine_invariant(
+                                   full[k].X, learned).mean()),
+                               **{key: out[key] for key in (
+                                   "mean_distance", "final_distance", "initial_distance",
+                                   "path_rmse", "path_max", "wall_s", "steps")}})
+            series.append(pd.DataFrame({"shape": shape, "source": method, "t": out["t"],
+                                        "distance": out["distance"]}))
+    return {"rows": pd.DataFrame(rows), "end_to_end": pd.DataFrame(track_rows),
+            "series": pd.concat(series, ignore_index=True) if series else pd.DataFrame()}
+
+
+def _ellipsoid_frame(shape: str, source: str, t: np.ndarray, x: np.ndarray,
+                     M: np.ndarray) -> pd.DataFrame:
+    return pd.DataFrame({
+        "shape": shape, "source": source, "t": t, **{f"x{i}": x[:, i] for i in range(3)},
+        **{f"M{i}{j}": M[:, i, j] for i in range(3) for j in range(i, 3)},
+    })
+
+
+def _tracking_trial(ss: np.random.SeedSequence, *, shape: str, controller: str,
+                    track_steps: int | None) -> dict[str, pd.DataFrame]:
+    arm = _arm()
+    full = data.load(shape)
+    demo = full[TRACKED_DEMO]
+    out = track_profile(arm, demo, start_configuration(demo, full[START_DEMO]), demo.X,
+                        controller,
+                        lower=arm.q_min, upper=arm.q_max, steps=track_steps)
+    row = {"shape": shape, "controller": controller,
+           **{k: out[k] for k in ("initial_distance", "mean_distance", "final_distance",
+                                  "path_rmse", "path_max", "wall_s", "steps")}}
+    series = pd.DataFrame({"shape": shape, "source": controller, "t": out["t"],
+                           "distance": out["distance"]})
+    frames = [_ellipsoid_frame(shape, controller, out["t"], out["position"],
+                               out["manipulability"])]
+    if controller == next(iter(CONTROLLERS)):
+        idx = np.unique(np.linspace(0, demo.n_samples - 1, out["steps"]).round().astype(int))
+        frames.append(_ellipsoid_frame(shape, "demonstration", demo.t[idx],
+                                       demo.positions[idx], demo.X[idx]))
+    ellipsoids = pd.concat(frames, ignore_index=True)
+    return {"rows": pd.DataFrame([row]), "series": series, "ellipsoids": ellipsoids}
+
+
+# --------------------------------------------------------------------------- summaries
+
+
+def _learning_table(rows: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
+    out = []
+    for m in methods:
+        group = rows[rows["method"] == m]
+        row: dict[str, Any] = {"method": m, "label": _label(m)}
+        for protocol, key in (("held out", "held_out"), ("training fit", "fit")):
+            sel = group[group["protocol"] == protocol]
+            per_shape = sel.groupby("shape")
+            for col in ("paired_log_euclidean", "paired_affine_invariant",
+                        "aligned_affine_invariant", "final_affine_invariant"):
+                # skipna=False: a shape with a rollout that left the cone has no score
+                row[f"{key}_{col}"] = float(per_shape[col].agg(
+                    lambda x: x.mean(skipna=False)).mean(skipna=False)) if len(sel) else np.nan
+        row["non_spd_rollouts"] = int((group["non_spd_samples"] > 0).sum())
+        row["train_s_median"] = float(group["train_s"].median())
+        out.append(row)
+    table = pd.DataFrame(out)
+    return table.sort_values("held_out_paired_affine_invariant", kind="stable",
+                             ignore_index=True)
+
+
+def _per_shape(rows: pd.DataFrame, methods: list[str], shapes: list[str]) -> pd.DataFrame:
+    held = rows[rows["protocol"] == "held out"]
+    mean = held.groupby(["shape", "method"])["paired_affine_invariant"].mean().unstack("method")
+    table = pd.DataFrame({"shape": shapes})
+    for m in methods:
+        table[m] = mean[m].reindex(shapes).to_numpy() if m in mean else np.nan
+    best = table[methods].idxmin(axis=1, skipna=True)
+    table["best"] = best
+    if "spd-dmp" in methods:
+        for other in ("log-euclidean-dmp", "cholesky-dmp", "euclidean-dmp"):
+            if other in methods:
+                table[f"spd-dmp_vs_{other}_pct"] = 100.0 * (table["spd-dmp"] / table[other] - 1)
+    return table
+
+
+def _tracking_summary(rows: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    for name in CONTROLLERS:
+        g = rows[rows["controller"] == name]
+        if not len(g):
+            continue
+        out.append({"controller": name, "n_shapes": len(g),
+                    "initial_distance": float(g["initial_distance"].mean()),
+                    "mean_distance": float(g["mean_distance"].mean()),
+                    "final_distance": float(g["final_distance"].mean()),
+                    "path_rmse_mm": 1e3 * float(g["path_rmse"].mean()),
+                    "path_max_mm": 1e3 * float(g["path_max"].max()),
+                    "wall_s_per_step_median": float((g["wall_s"] / g["steps"]).median())})
+    return pd.DataFrame(out)
+
+
+def _end_to_end_summary(rows: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
+    out = []
+    for m in methods:
+        g = rows[rows["method"] == m] if len(rows) else rows
+        if not len(g):
+            continue
+        ok = g["mean_distance"].notna() if "mean_distance" in g else pd.Series(False, g.index)
+        out.append({"method": m, "label": _label(m), "n_shapes": int(ok.sum()),
+                    "profile_mean_distance": float(g.loc[ok, "profile_mean_distance"].mean()),
+                    "tracked_mean_distance": float(g.loc[ok, "mean_distance"].mean()),
+                    "tracked_final_distance": float(g.loc[ok, "final_distance"].mean()),
+                    "path_rmse_mm": 1e3 * float(g.loc[ok, "path_rmse"].mean()),
+                    "non_spd_profiles": int((~ok).sum())})
+    table = pd.DataFrame(out)
+    return table.sort_values("tracked_mean_distance", ignore_index=True) if len(table) else table
+
+
+# --------------------------------------------------------------------------- the experiment
+
+
+def manipulability(
+    settings: Settings | None = None,
+    *,
+    methods: Sequence[str] | None = None,
+    shapes: Sequence[str] | None = None,
+    samples: int | None = None,
+    seeds: Sequence[int] = (0,),
+    n_jobs: int = 1,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    quick: bool = False,
+    first_seed_only: bool = True,
+) -> ExperimentResult:
+    """Panda-LASA manipulability: curvature, learning, tracking, end to end (module docstring).
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        The methods' hyper-parameters (defaults when empty).
+    methods : sequence of str, optional
+        Method specs; every registered method by default.
+    shapes : sequence of str, optional
+        Panda-LASA shapes (:data:`DEFAULT_SHAPES`; :data:`QUICK_SHAPES` with ``quick``);
+        the curvature table covers all 30 (the run's shapes with ``quick``).
+    samples : int, optional
+        Samples per demonstration the methods learn on (100; 50 with ``quick``).
+    seeds : sequence of int
+        One learning trial per shape x method x seed (the data are fixed; a seed only
+        reaches methods with random initializations); the first only when
+        ``first_seed_only``.
+    n_jobs, backend, scheduler, progress
+        As :func:`evaluation.parallel.run_trials`.
+    quick : bool
+        One shape, 50 samples, one held-out fold, tracking on 300 of the 1,000 steps.
+
+    Returns
+    -------
+    ExperimentResult
+        ``tables``: ``manipulability_learning`` (one row per reproduction),
+        ``manipulability_tracking``, ``manipulability_end_to_end``,
+        ``manipulability_distance_per_time`` (per step), ``manipulability_ellipsoids``
+        (the tracked ellipsoids along the path), ``manipulability_main_task``;
+        ``summary``: ``manipulability_curvature``, ``manipulability_table`` (the
+        README table), ``manipulability_per_shape``, ``manipulability_tracking_table``,
+        ``manipulability_end_to_end_table``, ``manipulability_convergence``.
+    """
+    settings = settings or Settings.default()
+    methods = check_methods(methods, default_methods())
+    for spec in methods:
+        registry.make(spec)
+    if shapes is None:
+        shapes = list(QUICK_SHAPES if quick else DEFAULT_SHAPES)
+    elif list(shapes) == ["all"]:
+        shapes = list(data.SHAPES)
+    else:
+        shapes = list(shapes)
+        for s in shapes:
+            data._check_shape(s)
+        if len(set(shapes)) != len(shapes):
+            raise ValueError(f"shapes must be distinct; found {shapes}")
+    samples = positive_int(samples if samples is not None else
+                           (QUICK_SAMPLES if quick else DEFAULT_SAMPLES), "samples", minimum=10,
+                           maximum=data.N_SAMPLES)
+    seeds = [int(s) for s in seeds][: 1 if first_seed_only else None]
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed; found none")
+    folds = (TRACKED_DEMO,) if quick else tuple(range(data.N_DEMOS))
+    track_steps = 300 if quick else None
+    tic = time.perf_counter()
+    generate_s = data.prepare(shapes if quick else data.SHAPES)
+    trials = [Trial(f"manipulability/track/{shape}/{c}", 0, _tracking_trial,
+                    {"shape": shape, "controller": c, "track_steps": track_steps})
+              for shape in shapes for c in CONTROLLERS]
+    trials += [Trial(f"manipulability/{shape}/{m}", seed, _trial,
+                     {"shape": shape, "method": m, "samples": samples, "folds": folds,
+                      "settings": settings, "seed": seed, "track_steps": track_steps,
+                      "end_to_end": seed == seeds[0]})
+               for shape in shapes for m in methods for seed in seeds]
+    results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
+                         progress=progress)
+    wall = time.perf_counter() - tic
+    n_track = len(shapes) * len(CONTROLLERS)
+    tracking, learning = results[:n_track], results[n_track:]
+    out = ExperimentResult("manipulability")
+    rows = pd.concat([r["rows"] for r in learning], ignore_index=True)
+    e2e = pd.concat([r["end_to_end"] for r in learning if len(r["end_to_end"])],
+                    ignore_index=True) if any(len(r["end_to_end"]) for r in learning) \
+        else pd.DataFrame()
+    track_rows = pd.concat([r["rows"] for r in tracking], ignore_index=True)
+    out.tables["manipulability_learning"] = rows
+    out.tables["manipulability_tracking"] = track_rows
+    out.tables["manipulability_end_to_end"] = e2e
+    out.tables["manipulability_distance_per_time"] = pd.concat(
+        [r["series"] for r in tracking] + [r["series"] for r in learning if len(r["series"])],
+        ignore_index=True)
+    out.tables["manipulability_ellipsoids"] = pd.concat([r["ellipsoids"] for r in tracking],
+                                                        ignore_index=True)
+    arm = _arm()
+    convergence = pd.concat([planar_example(), _panda_main_task(arm, 300 if quick else 3000)],
+                            ignore_index=True)
+    out.tables["manipulability_main_task"] = convergence
+    curv = data.curvature_table(shapes if quick else data.SHAPES)
+    out.summary["manipulability_curvature"] = curv
+    out.notes["manipulability_curvature"] = (
+        "distance_gap: mean |d_AI - d_LE| / d_AI from each sample to its demonstration's "
+        "goal; commutator: mean ||X G - G X||_F / (||X||_F ||G||_F); rlasa_*: the same on "
+        f"R-LASA (goal 100 I); benchmark generated in {generate_s:.1f} s (0 if cached)")
+    out.summary["manipulability_table"] = _learning_table(rows, methods)
+    out.notes["manipulability_table"] = (
+        f"{len(shapes)} shape(s), {samples} samples per demonstration; held_out: learned "
+        "from 6 demonstrations, reproduced from the 7th's start (and goal where the method "
+        "takes one), all 7 folds" + (" (quick: fold 5 only)" if quick else "") +
+        "; fit: learned from all 7; paired_*: RiemannianFlow's monotone pairing, mean "
+        "Log-Euclidean / affine-invariant error of the pairs; aligned: sample by sample; "
+        f"final: at the last sample; mean over shapes; {wall:.0f} s wall, n_jobs={n_jobs}")
+    out.summary["manipulability_per_shape"] = _per_shape(rows, methods, shapes)
+    out.notes["manipulability_per_shape"] = (
+        "held-out paired affine-invariant error per shape; spd-dmp_vs_*_pct: SPD-DMP's error "
+        "relative to the other DMP's, percent (negative: SPD-DMP better)")
+    out.summary["manipulability_tracking_table"] = _tracking_summary(track_rows)
+    out.notes["manipulability_tracking_table"] = (
+        f"the Panda tracks demonstration {TRACKED_DEMO}'s profile while its tip follows "
+        f"that demonstration's path, starting at its first point in demonstration "
+        f"{START_DEMO}'s posture; "
+        f"distances affine-invariant to the demonstrated ellipsoids, mean over shapes; K_m = "
+        f"{GAINS['gain']}, K_p = {GAINS['position_gain']} /s, lambda = {GAINS['damping']} "
+        "(J_m) and 1e-3 (tip); kinematic control at the 3 ms sample period, joint limits "
+        "clamped")
+    out.summary["manipulability_end_to_end_table"] = _end_to_end_summary(e2e, methods)
+    out.notes["manipulability_end_to_end_table"] = (
+        f"each method's profile learned without demonstration {TRACKED_DEMO} (from its start "
+        f"and goal, on 1000 samples), tracked by '{END_TO_END_CONTROLLER}' as in the "
+        "tracking table; profile_mean_distance: the learned profile's own distance to the "
+        "demonstration; tracked_*: the arm's ellipsoids' distance to the demonstration's")
+    conv = []
+    for case, g in convergence.groupby("case", sort=False):
+        d = g["distance"].to_numpy()
+        below = np.flatnonzero(d <= 0.01)
+        conv.append({"case": case, "steps": len(d), "initial_distance": float(d[0]),
+                     "final_distance": float(d[-1]),
+                     "t_to_0.01_s": float(g["t"].iloc[below[0]]) if below.size else np.nan})
+    out.summary["manipulability_convergence"] = pd.DataFrame(conv)
+    out.notes["manipulability_convergence"] = (
+        "main task alone: the published planar example (4 links of 4, K_m = 3, dt = 0.01, "
+        "undamped pseudo-inverse) and the Panda from home to an ellipsoid 2.0 away (K_m = 3, "
+        "1 kHz, lambda = 1e-3, joint limits clamped)")
+    return out
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_arguments(group: Any) -> None:
+    """``--shapes`` (shared with lasa and rlasa) and ``--samples``."""
+    try:
+        group.add_argument("--shapes", nargs="+", metavar="SHAPE",
+                           help="shapes (default: per experiment; 'all' for the 30 in the "
+                           "manipulability experiment)")
+    except argparse.ArgumentError:
+        pass  # lasa and rlasa define --shapes over the same names
+    try:
+        group.add_argument("--samples", type=int, metavar="N",
+                           help="samples per demonstration (manipulability: the methods "
+                           f"learn on N of 1000, default {DEFAULT_SAMPLES}, with --quick "
+                           f"{QUICK_SAMPLES})")
+    except argparse.ArgumentError:
+        pass  # lasa defines --samples too: samples per demonstration, the same meaning
+
+
+def options(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword options of :func:`manipulability` from the parsed command line."""
+    shapes = getattr(args, "shapes", None)
+    if shapes is not None and shapes != ["all"]:
+        for s in shapes:
+            data._check_shape(s)
+    return {"shapes": shapes, "samples": getattr(args, "samples", None),
+            "quick": bool(getattr(args, "quick", False)),
+            "first_seed_only": getattr(args, "seeds", None) is None}
+
+
+register_experiment(
+    "manipulability", manipulability, add_arguments=add_arguments, options=options,
+    help="Panda-LASA 3x3 manipulability: curvature beside R-LASA, every method held out "
+    "and fitted, geometry-aware tracking vs Euclidean and posture-only, end to end (needs "
+    "spd-dmp[lasa,robot]; not run by all)",
+)
+register_figures("manipulability", [
+    ("manipulability_ellipses", plots_manipulability.figure_manipulability_ellipses, False),
+    ("manipulability_distances", plots_manipulability.figure_manipulability_distances, False),
+])

@@ -74,8 +74,8 @@ __all__ = [
     "track_profile",
 ]
 
-#: Shapes of the default run: every third of the 30 (``--shapes all`` runs all 30).
-DEFAULT_SHAPES: tuple[str, ...] = data.SHAPES[::3]
+#: Shapes of the default run: every sixth of the 30 (``--shapes all`` runs all 30).
+DEFAULT_SHAPES: tuple[str, ...] = data.SHAPES[::6]
 #: Shapes of ``quick=True``.
 QUICK_SHAPES: tuple[str, ...] = ("Sshape",)
 #: The demonstration tracked (and held out in end-to-end), and whose start posture begins.

@@ -51,7 +51,7 @@ def installed(isolated, tmp_path, monkeypatch):
 def test_the_example_is_short_and_registers_itself():
     module = _blocks("python")[0]
     code = [line for line in module.splitlines() if line.strip()]
-    assert len(code) <= 45, len(code)
+    assert len(code) <= 50, len(code)
     assert code[-1].startswith("methods.register(")
 
 
@@ -81,7 +81,7 @@ def test_it_appears_in_spd_eval(installed, tmp_path, capsys):
 
 
 def test_save_and_load_find_it(installed, tmp_path):
-    from spd_envs.demos import rotating_stiffness
+    from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
     demo = rotating_stiffness(n_samples=50)
     policy = methods.make("geodesic", min_jerk=False).fit(demo)

@@ -1,5 +1,7 @@
 """The natively vectorized environment against SyncVectorEnv, step by step."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,11 +9,11 @@ from gymnasium.utils.env_checker import check_env
 
 import spd_envs
 from spd_envs import MassSpringDamperEnv, SPDSpace
-from spd_envs.mass_spring_damper import zoh_modal_coefficients
-from spd_envs.vector_env import (
-    MassSpringDamperVectorEnv,
-    _ratio_coefficients,
+from spd_envs.mass_spring_damper import MassSpringDamperVectorEnv
+from spd_envs.mass_spring_damper.integrator import (
     batched_mode_coefficients,
+    ratio_coefficients,
+    zoh_modal_coefficients,
 )
 
 ENV_ID = spd_envs.ENV_ID
@@ -208,7 +210,7 @@ def test_ratio_coefficients_match_the_scalar_kernel(zeta):
     # the regime decided once from zeta, against the per-mode branches of the reference
     omega2 = np.array([[1.0, 100.0, 400.0], [1000.0, 10.0, 2500.0]])
     modes = np.full((2, 2, 3, 3), np.nan)
-    _ratio_coefficients(omega2, zeta, 0.01, modes)
+    ratio_coefficients(omega2, zeta, 0.01, modes)
     got = [modes[:, 0, 0], modes[:, 0, 1], modes[:, 1, 0], modes[:, 1, 1],
            modes[:, 0, 2], modes[:, 1, 2]]
     for j in range(2):
@@ -272,3 +274,23 @@ def test_returned_arrays_are_not_reused_by_later_steps():
         assert set(out[-1]) == set(copy[-1])
         for key in copy[-1]:
             np.testing.assert_array_equal(out[-1][key], copy[-1][key])
+
+
+@pytest.mark.parametrize("actions, match", [
+    (np.array([np.diag([1e308, 1e308])] * 3), r"actions\[0\] must have eigenvalues in"),
+    (np.array([100.0 * np.eye(2) + 1e-3j] * 3), "found complex"),
+    (np.array([100.0 * np.eye(2) + 0j] * 3), "found complex"),
+    (np.array([[["100", "0"], ["0", "100"]]] * 3), "found strings"),
+])
+def test_actions_that_the_single_env_refuses_are_refused_the_same_way(actions, match):
+    # before: complex actions lost their imaginary part behind a ComplexWarning, strings
+    # were parsed, and 1e308 got a vague message
+    fast, slow = _pair(3)
+    fast.reset(seed=0)
+    slow.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=match):
+            fast.step(actions)
+    with pytest.raises(ValueError):
+        slow.step(actions)

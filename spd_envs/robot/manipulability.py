@@ -56,6 +56,7 @@ from scipy.linalg import lapack
 
 from spd_envs import manifold
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
+from spd_envs.geometry import kernels
 
 __all__ = [
     "ERRORS",
@@ -272,7 +273,7 @@ def _manipulability_jacobian(
     dj = np.moveaxis(djt, -1, -3)  # (..., n, r, n): dj[..., j] = dJ/dq_j
     half = dj @ np.swapaxes(right, -1, -2)[..., None, :, :]
     dm = half + np.swapaxes(half, -1, -2)
-    return np.swapaxes(manifold._vec(dm), -1, -2)
+    return np.swapaxes(kernels.vec(dm), -1, -2)
 
 
 def _skew_basis(sign: float) -> NDArray[np.float64]:
@@ -357,7 +358,7 @@ def tracking_error(
         return manifold.vec(manifold.log_map(base=current, point=desired))
     cur = manifold.check_spd(current, "current")
     des = manifold.check_spd(desired, "desired")
-    return manifold._vec(des - cur)
+    return kernels.vec(des - cur)
 
 
 # --------------------------------------------------------------------------- control
@@ -546,7 +547,7 @@ class ManipulabilityController:
                 parts["Jm"] = _manipulability_jacobian(
                     jt, _jacobian_derivative(jacobian)[self._rows, :, :], ww)
                 diff = _log_map(M, desired) if self.error == "geometric" else desired - M
-                parts["em"] = self.gain * manifold._vec(diff)
+                parts["em"] = self.gain * kernels.vec(diff)
         return parts
 
     def _solve(self, parts: dict, active: NDArray[np.bool_] | None,

@@ -31,8 +31,9 @@ dataset (Khansari-Zadeh & Billard, IEEE T-RO 2011, read by
    manipulability of the tool tip (m^2/rad^2), 3 x 3.
 
 Every demonstration ends where its drawing ends, at the shape's goal point, but with
-its own posture, so the 7 final ellipsoids differ (by about 0.2 in affine-invariant
-distance): a method is given the held-out demonstration's start and goal.
+its own posture, so the 7 final ellipsoids differ (the first and last
+demonstrations' by 0.2 to 0.3 in affine-invariant distance): a method is given the
+held-out demonstration's start and goal.
 :func:`curvature` quantifies how far the profiles are from the flat case R-LASA is.
 """
 

@@ -2,8 +2,10 @@
 
 :mod:`evaluation.datasets.lasa` builds manipulability and variability-stiffness
 profiles from the LASA handwriting dataset (optional extra ``lasa``);
-:mod:`evaluation.datasets.rlasa` the R-LASA SPD benchmark from the same data. Importing
+:mod:`evaluation.datasets.rlasa` the R-LASA SPD benchmark from the same data;
+:mod:`evaluation.datasets.panda_lasa` the Panda-LASA benchmark, the 3x3 manipulability
+of the package's Panda drawing the same shapes (extras ``lasa`` and ``robot``). Importing
 this package never imports an optional dependency; the data is read on first use.
 """
 
-__all__ = ["lasa", "rlasa"]
+__all__ = ["lasa", "panda_lasa", "rlasa"]

@@ -51,7 +51,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from evaluation.datasets import lasa
-from evaluation.datasets.rlasa import SHAPES
+from evaluation.experiments.rlasa.dataset import SHAPES
 from spd_envs import Demonstration, manifold
 
 __all__ = [
@@ -358,7 +358,7 @@ def curvature(profiles: ArrayLike, goals: ArrayLike | None = None) -> dict[str, 
 
 def curvature_table(shapes: tuple[str, ...] | list[str] = SHAPES) -> pd.DataFrame:
     """:func:`curvature` of every shape, beside the same statistics on R-LASA's."""
-    from evaluation.datasets import rlasa
+    from evaluation.experiments.rlasa import dataset as rlasa
 
     rows = []
     for shape in shapes:

@@ -19,7 +19,8 @@ here too, as before the folders (``from evaluation.experiments import demonstrat
 """
 
 # isort: off
-from evaluation.experiments import paper, lasa, adapt, generalize, rlasa, manipulability  # noqa: F401,E501
+from evaluation.experiments import paper, lasa, adapt, generalize, rlasa, contact  # noqa: F401
+from evaluation.experiments import manipulability  # noqa: F401
 # isort: on
 from evaluation.experiments.paper.runner import (
     compare,

@@ -10,19 +10,21 @@ preserves the Frobenius norm.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, Sequence
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.spaces import utils as space_utils
+from gymnasium.vector import utils as vector_utils
 from numpy.typing import NDArray
 
 from spd_envs._spd2 import eigh_scalar
 from spd_envs._validation import positive_float, positive_int
 from spd_envs.manifold import SYMMETRY_RTOL, _mandel_indices, _real_array
 
-__all__ = ["SPDSpace"]
+__all__ = ["SPDBatchSpace", "SPDSpace"]
 
 #: Relative slack on the eigenvalue bounds, for round-off in ``V diag(w) V^T``.
 EIG_RTOL = 1e-9
@@ -63,9 +65,10 @@ class SPDSpace(spaces.Space[NDArray[np.float64]]):
       off-diagonal entries in :math:`\\pm (\\lambda_{max} - \\lambda_{min}) /
       \\sqrt 2` (a symmetric matrix with spectrum in ``[a, b]`` has
       :math:`|k_{ij}| \\le (b - a) / 2`).
-    - Batched for vector environments by Gymnasium's default for custom
-      spaces: a ``Tuple`` of copies, so a batch of actions is a sequence (or
-      an ``(n_envs, m, m)`` array) of matrices.
+    - Batched for vector environments by Gymnasium's ``batch_space`` as a
+      :class:`SPDBatchSpace`: ``sample()`` is one ``(N, m, m)`` array and
+      ``contains`` checks every matrix of a batch; ``iterate``,
+      ``concatenate`` and ``create_empty_array`` split and stack batches.
     """
 
     def __init__(
@@ -321,3 +324,117 @@ def _flatten_space_spd(space: SPDSpace) -> spaces.Box:
     low = np.where(row == col, space.min_eig, -off)
     high = np.where(row == col, space.max_eig, off)
     return spaces.Box(low=low, high=high, dtype=np.float64, seed=space.np_random)
+
+
+class SPDBatchSpace(spaces.Space[NDArray[np.float64]]):
+    """A batch of ``n`` matrices of one :class:`SPDSpace`: arrays of shape ``(n, m, m)``.
+
+    What ``gymnasium.vector.utils.batch_space(SPDSpace(...), n)`` returns, the
+    ``action_space`` of a vector environment whose ``single_action_space`` is an
+    :class:`SPDSpace`.
+
+    Parameters
+    ----------
+    space : SPDSpace
+        The space of each matrix.
+    n : int
+        Batch size, >= 1.
+    seed : int or numpy.random.Generator, optional
+        Seed of :meth:`sample`.
+    """
+
+    def __init__(self, space: SPDSpace, n: int,
+                 seed: int | np.random.Generator | None = None) -> None:
+        if not isinstance(space, SPDSpace):
+            raise TypeError(f"space must be an SPDSpace; found {type(space).__name__}")
+        self.space = space
+        self.n = positive_int(n, "n")
+        super().__init__(shape=(self.n, space.m, space.m), dtype=np.float64, seed=seed)
+
+    @property
+    def is_np_flattenable(self) -> bool:
+        """Each matrix flattens to its Mandel vector."""
+        return True
+
+    def sample(
+        self, mask: Any | None = None, probability: Any | None = None
+    ) -> NDArray[np.float64]:
+        """Draw ``n`` independent matrices as :meth:`SPDSpace.sample` does, shape ``(n, m, m)``."""
+        if mask is not None or probability is not None:
+            raise ValueError(
+                "SPDBatchSpace.sample takes no mask or probability; found "
+                f"mask={mask!r}, probability={probability!r}"
+            )
+        one = SPDSpace(self.space.m, self.space.min_eig, self.space.max_eig, seed=self.np_random)
+        return np.stack([one.sample() for _ in range(self.n)])
+
+    def check(self, x: Any, name: str = "actions") -> NDArray[np.float64]:
+        """Validate a batch and return it symmetrized as float64, shape ``(n, m, m)``.
+
+        Raises
+        ------
+        ValueError
+            If ``x`` is not of shape ``(n, m, m)``, or on the first matrix that
+            :meth:`SPDSpace.check` refuses, named ``name[i]``.
+        """
+        arr = _real_array(x, name)
+        if arr.shape != self.shape:
+            raise ValueError(
+                f"{name} must be a batch of {self.n} matrices, shape {self.shape}; "
+                f"found shape {arr.shape}"
+            )
+        return np.stack([self.space.check(arr[i], f"{name}[{i}]") for i in range(self.n)])
+
+    def contains(self, x: Any) -> bool:
+        """Whether ``x`` is an ``(n, m, m)`` array of elements of :attr:`space`."""
+        try:
+            arr = _real_array(x, "x")
+        except ValueError:
+            return False
+        return arr.shape == self.shape and all(self.space.contains(k) for k in arr)
+
+    def to_jsonable(self, sample_n: Sequence[NDArray[np.float64]]) -> list[Any]:
+        """Nested lists, one ``n x m x m`` list per batch."""
+        return [np.asarray(s, dtype=np.float64).tolist() for s in sample_n]
+
+    def from_jsonable(self, sample_n: Sequence[Any]) -> list[NDArray[np.float64]]:
+        """Inverse of :meth:`to_jsonable`."""
+        return [np.asarray(s, dtype=np.float64) for s in sample_n]
+
+    def __repr__(self) -> str:
+        return f"SPDBatchSpace({self.space!r}, n={self.n})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, SPDBatchSpace) and other.n == self.n and other.space == self.space
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@vector_utils.batch_space.register(SPDSpace)
+def _batch_spd(space: SPDSpace, n: int = 1) -> SPDBatchSpace:
+    return SPDBatchSpace(space, n, seed=copy.deepcopy(space.np_random))
+
+
+@vector_utils.iterate.register(SPDBatchSpace)
+def _iterate_spd(space: SPDBatchSpace, items: Any) -> Any:
+    return iter(np.asarray(items, dtype=np.float64))
+
+
+@vector_utils.concatenate.register(SPDSpace)
+def _concatenate_spd(space: SPDSpace, items: Any, out: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.stack(items, axis=0, out=out)
+
+
+@vector_utils.create_empty_array.register(SPDSpace)
+def _empty_spd(space: SPDSpace, n: int = 1, fn: Any = np.zeros) -> NDArray[np.float64]:
+    return fn((n, space.m, space.m), dtype=np.float64)
+
+
+@space_utils.flatdim.register(SPDBatchSpace)
+def _flatdim_spd_batch(space: SPDBatchSpace) -> int:
+    return space.n * space.space.n
+
+
+@space_utils.flatten.register(SPDBatchSpace)
+def _flatten_spd_batch(space: SPDBatchSpace, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.concatenate([_flatten_spd(space.space, k) for k in _real_array(x, "x")])

@@ -270,7 +270,8 @@ class MassSpringDamperVectorEnv(VectorEnv):
     -----
     The action is a batch of stiffness matrices, an ``(N, m, m)`` array (or a
     sequence of ``N`` matrices): the action space is the batch of the
-    :class:`~spd_envs.SPDSpace` (a ``Tuple``). An invalid matrix raises a
+    :class:`~spd_envs.SPDSpace`, an :class:`~spd_envs.spaces.SPDBatchSpace` whose
+    ``sample()`` is one ``(N, m, m)`` array. An invalid matrix raises a
     ``ValueError`` naming the environment; nothing is clipped. A batch equal bit
     for bit to the last step's (a held stiffness) reuses that step's validation,
     eigendecomposition and modal coefficients, which depend on the stiffness alone.

@@ -1,5 +1,7 @@
 """Test configuration shared by every test module."""
 
+import os
+
 import pytest
 from hypothesis import settings
 from standins import NoSwitchPolicy, ReplayPolicy
@@ -26,3 +28,18 @@ def standins(monkeypatch):
     registry.register("spd-dmp", ReplayPolicy, label="SPD-DMP", overwrite=True)
     registry.register("gmr", _gmr_standin, label=registry.entry("gmr").label,
                       spec_param="n_states", overwrite=True)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--integration", action="store_true",
+                     help="run the tests marked integration (CI runs them: CI is set there)")
+
+
+def pytest_collection_modifyitems(config, items):
+    in_ci = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+    if config.getoption("--integration") or in_ci:
+        return
+    skip = pytest.mark.skip(reason="integration: long; run with --integration (CI runs it)")
+    for item in items:
+        if "integration" in item.keywords:
+            item.add_marker(skip)

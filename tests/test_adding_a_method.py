@@ -55,10 +55,10 @@ def test_the_example_is_short_and_registers_itself():
     assert code[-1].startswith("methods.register(")
 
 
-def test_the_page_runs(isolated):
-    namespace = {}
-    for block in _blocks("python"):
-        exec(compile(block, str(PAGE), "exec"), namespace)  # noqa: S102 - the page's own code
+def test_the_page_runs(installed):
+    """The usage block, with the page's module importable as my_package.geodesic."""
+    for block in _blocks("python")[1:]:
+        exec(compile(block, str(PAGE), "exec"), {})  # noqa: S102 - the page's own code
     assert "geodesic" in methods.available()
 
 

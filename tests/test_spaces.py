@@ -2,16 +2,19 @@
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.spaces import Box, Tuple
+from gymnasium.spaces import Box
 from gymnasium.spaces import utils as space_utils
-from gymnasium.vector.utils import batch_space, iterate
+from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import spd_envs  # noqa: F401  (registers the environment ids)
 from spd_envs import SPDSpace
 from spd_envs.manifold import random_spd
+from spd_envs.spaces import SPDBatchSpace
 
 PROFILE = settings(derandomize=True, deadline=None, max_examples=60)
 
@@ -153,14 +156,59 @@ def test_flatten_space_bounds_are_tight():
     assert np.isclose(abs(v[2]), box.high[2])
 
 
-def test_batch_space_and_iterate_for_vector_envs():
+def test_batch_space_is_one_array_of_matrices():
     space = SPDSpace(2, 1.0, 10.0, seed=0)
     batched = batch_space(space, 4)
-    assert isinstance(batched, Tuple) and len(batched) == 4
+    assert isinstance(batched, SPDBatchSpace) and batched.shape == (4, 2, 2)
+    assert batched.space == space and batched == batch_space(SPDSpace(2, 1.0, 10.0), 4)
     sample = batched.sample()
+    assert sample.shape == (4, 2, 2) and batched.contains(sample)
     assert all(space.contains(x) for x in iterate(batched, sample))
-    stacked = np.stack(sample)
-    assert [np.array_equal(a, b) for a, b in zip(iterate(batched, stacked), sample)] == [True] * 4
+    assert [np.array_equal(a, b) for a, b in zip(iterate(batched, sample), sample)] == [True] * 4
+    assert not batched.contains(sample[:3])  # wrong batch size
+    bad = sample.copy()
+    bad[2] = np.diag([0.5, 5.0])  # one eigenvalue below the bound
+    assert not batched.contains(bad)
+    with pytest.raises(ValueError, match=r"actions\[2\] must have eigenvalues in \[1, 10\]"):
+        batched.check(bad)
+    with pytest.raises(ValueError, match=r"shape \(4, 2, 2\); found shape \(3, 2, 2\)"):
+        batched.check(sample[:3])
+    assert not batched.contains(sample.astype(complex))
+    assert repr(batched) == "SPDBatchSpace(SPDSpace(2, min_eig=1, max_eig=10), n=4)"
+    assert space_utils.flatten(batched, sample).shape == (12,) == (space_utils.flatdim(batched),)
+    with pytest.raises(TypeError, match="space must be an SPDSpace; found Box"):
+        SPDBatchSpace(Box(0, 1, (2, 2)), 3)
+
+
+def test_batch_sample_is_reproducible_from_the_seed():
+    a = batch_space(SPDSpace(3, 1.0, 10.0, seed=5), 6)
+    b = batch_space(SPDSpace(3, 1.0, 10.0, seed=5), 6)
+    assert np.array_equal(a.sample(), b.sample())
+    a.seed(1)
+    b.seed(1)
+    assert np.array_equal(a.sample(), b.sample())
+
+
+def test_concatenate_and_empty_array_stack_matrices():
+    space = SPDSpace(2, 1.0, 10.0, seed=0)
+    items = [space.sample() for _ in range(3)]
+    out = create_empty_array(space, 3)
+    assert out.shape == (3, 2, 2)
+    assert np.array_equal(concatenate(space, items, out), np.stack(items))
+
+
+def test_vector_envs_batch_their_action_space():
+    for mode in ("vector_entry_point", "sync"):
+        envs = gym.make_vec("spd_envs/MassSpringDamper-v0", num_envs=3, vectorization_mode=mode)
+        assert isinstance(envs.single_action_space, SPDSpace)
+        assert envs.action_space == batch_space(envs.single_action_space, 3)
+        envs.action_space.seed(0)
+        actions = envs.action_space.sample()
+        assert actions.shape == (3, 2, 2)
+        envs.reset(seed=0)
+        _, reward, _, _, _ = envs.step(actions)
+        assert reward.shape == (3,)
+        envs.close()
 
 
 def test_jsonable_equality_and_repr():

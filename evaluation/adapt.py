@@ -48,6 +48,7 @@ from evaluation.settings import Settings
 from methods.dmp import SPDDMP
 from methods.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
 from spd_envs import MassSpringDamperEnv
+from spd_envs._extras import install_hint
 from spd_envs.forces import ForceProfile, SmoothRandomForce
 from spd_envs.manifold import vec
 from spd_envs.wrappers import SpectralAction
@@ -357,7 +358,7 @@ def _ppo_trial(ss: np.random.SeedSequence, *, settings: Settings, adapt_settings
 
 
 _PPO_MISSING = (
-    "the ppo method needs stable-baselines3 and torch: pip install 'spd-dmp[rl]'"
+    "the ppo method needs stable-baselines3 and torch: " + install_hint("rl")
 )
 
 
@@ -475,7 +476,7 @@ def adapt(
         raise ValueError(f"learners must be distinct names among {list(LEARNERS)}; "
                          f"found {methods}")
     if "cma" in methods and not _cma_available():
-        raise MissingExtraError("the cma method needs the cma package: pip install 'spd-dmp[cma]'")
+        raise MissingExtraError("the cma method needs the cma package: " + install_hint("cma"))
     if "ppo" in methods and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
     common = {"settings": settings, "adapt_settings": a}
@@ -532,7 +533,7 @@ def options(args: Any) -> dict[str, Any]:
         raise ValueError(f"--iterations must be >= 1; found {iterations}")
     if learners and "cma" in learners and not _cma_available():
         raise MissingExtraError("the cma learner needs the cma package: "
-                                "pip install 'spd-dmp[cma]'")
+                                + install_hint("cma"))
     if learners and "ppo" in learners and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
     return {"learners": learners, "iterations": iterations, "quick": bool(args.quick)}

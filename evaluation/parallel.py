@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from spd_envs._extras import install_hint
 from spd_envs._validation import positive_int
 
 __all__ = [
@@ -105,7 +106,7 @@ def check_backend(backend: str, scheduler: str | None = None) -> None:
         except ImportError:
             raise MissingExtraError(
                 "the dask backend needs dask.distributed; install it with "
-                "pip install 'spd-dmp[dask]'"
+                + install_hint("dask")
             ) from None
         if scheduler is not None:
             check_scheduler(scheduler)

@@ -21,6 +21,7 @@ from evaluation.episode import stiffness_columns
 from evaluation.parallel import MissingExtraError
 from methods import registry
 from spd_envs import manifold
+from spd_envs._extras import install_hint
 
 __all__ = [
     "FIGURES",
@@ -53,13 +54,13 @@ def require_matplotlib() -> Any:
     Raises
     ------
     MissingExtraError
-        When matplotlib is not installed (``pip install 'spd-dmp[plot]'``).
+        When matplotlib is not installed (extra ``plot``).
     """
     try:
         from matplotlib.figure import Figure
     except ImportError:
         raise MissingExtraError(
-            "figures need matplotlib; install it with pip install 'spd-dmp[plot]' "
+            f"figures need matplotlib; install it with {install_hint('plot')} "
             "(the CSV tables were written anyway)"
         ) from None
     return Figure

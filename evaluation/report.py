@@ -32,6 +32,7 @@ import pandas as pd
 
 from evaluation.parallel import MissingExtraError
 from spd_envs import __version__
+from spd_envs._extras import install_hint
 
 try:
     import fcntl
@@ -71,13 +72,13 @@ def to_markdown(df: pd.DataFrame, floatfmt: str = _FLOAT_FORMAT) -> str:
     Raises
     ------
     MissingExtraError
-        When ``tabulate`` is not installed (``pip install 'spd-dmp[report]'``).
+        When ``tabulate`` is not installed (extra ``report``).
     """
     try:
         import tabulate  # noqa: F401
     except ImportError:
         raise MissingExtraError(
-            "Markdown tables need tabulate; install it with pip install 'spd-dmp[report]'"
+            f"Markdown tables need tabulate; install it with {install_hint('report')}"
         ) from None
     # Blank cells, not "nan", where a statistic does not apply to a row.
     shown = df.astype(object).where(df.notna(), None)

@@ -17,7 +17,7 @@ Two searches share one interface, ``search(evaluate, theta0, ...)`` with
   mean moved to :math:`\\sum_k P_k \\theta_k`, and an exploration scale that
   decays.
 - :func:`cma_search`: CMA-ES (Hansen) through the optional ``cma`` package
-  (``pip install "spd-dmp[cma]"``).
+  (extra ``cma``).
 
 :func:`evaluate_profiles` runs a batch of stiffness profiles open-loop in the
 natively vectorized environment (same episode seeds for every member).
@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from methods import _dmp_numerics as nx
 from methods.dmp import SPDDMP
 from spd_envs import _spd2
+from spd_envs._extras import install_hint
 from spd_envs.manifold import congruence_matrix
 from spd_envs.vector_env import MassSpringDamperVectorEnv
 
@@ -381,7 +382,7 @@ def cma_search(
     try:
         import cma
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError('cma_search needs the cma package: pip install "spd-dmp[cma]"') from exc
+        raise ImportError("cma_search needs the cma package: " + install_hint("cma")) from exc
     if seed is None:
         seed = int(np.random.default_rng().integers(1, 2**31 - 1))
     es = cma.CMAEvolutionStrategy(

@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs._extras import install_hint
 from spd_envs._spd2 import function_scalar
 from spd_envs._validation import positive_float, real_array
 from spd_envs.demonstration import Demonstration
@@ -819,7 +820,7 @@ class MassSpringDamperEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             from matplotlib.patches import Polygon
         except ImportError as exc:
             raise gym.error.DependencyNotInstalled(
-                'rendering needs matplotlib: pip install "spd-dmp[plot]"'
+                f"rendering needs matplotlib: {install_hint('plot')}"
             ) from exc
 
         def planar(p: NDArray[np.float64]) -> NDArray[np.float64]:

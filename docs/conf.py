@@ -6,6 +6,7 @@ docstrings of the public modules, and a gallery of examples run at build time.
 """
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -66,3 +67,62 @@ html_theme_options = {
     "secondary_sidebar_items": ["page-toc"],
 }
 html_static_path = []
+
+
+# --------------------------------------------------------------------------- env cards
+# An environment's class docstring is its Gymnasium env card, written in Markdown
+# ("## Description", pipe tables, fenced examples) as Gymnasium's own cards are. The
+# API reference renders it by turning that Markdown into reStructuredText.
+
+_TICK = re.compile(r"(?<![`\w])`([^`\n]+)`(?![`\w])")
+
+
+def _table(rows):
+    cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
+    cells = [c for c in cells if not all(set(x) <= set("-: ") for x in c)]
+    out = [".. list-table::", "   :header-rows: 1", ""]
+    for row in cells:
+        out += [f"   * - {row[0]}"] + [f"     - {c}" for c in row[1:]]
+    return out + [""]
+
+
+def markdown_card_to_rst(lines):
+    """The reStructuredText of a Markdown env card (headings, tables, code, literals)."""
+    out, i = [], 0
+    while i < len(lines):
+        line = lines[i]
+        if line.startswith("## "):
+            out += [f".. rubric:: {line[3:].strip()}", ""]
+        elif line.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                rows.append(_TICK.sub(r"``\1``", lines[i]))
+                i += 1
+            out += _table(rows)
+            continue
+        elif line.startswith("```"):
+            language = line[3:].strip() or "text"
+            out += [f".. code-block:: {language}", ""]
+            i += 1
+            while i < len(lines) and not lines[i].startswith("```"):
+                out.append("   " + lines[i] if lines[i] else "")
+                i += 1
+        elif line.startswith("    ") and (not out or not out[-1].strip()):
+            out += ["::", ""]
+            while i < len(lines) and (lines[i].startswith("    ") or not lines[i].strip()):
+                out.append(lines[i])
+                i += 1
+            continue
+        else:
+            out.append(_TICK.sub(r"``\1``", line))
+        i += 1
+    return out
+
+
+def _env_card(app, what, name, obj, options, lines):
+    if what == "class" and lines and lines[0].startswith("## "):
+        lines[:] = markdown_card_to_rst(list(lines))
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _env_card, priority=400)

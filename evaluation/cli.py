@@ -13,25 +13,25 @@ options come from its ``add_arguments`` hook), the methods those of
 Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
 
-=======================  ====================================================
-``reproduce``            errors of the four DMPs, one row per method x
-                         setting x seed (``reproduce`` = :meth:`Policy.reproduce`,
-                         ``episode`` = run in the environment)
-``reproduce_per_time``   Log-Euclidean distance and JBLD divergence per sample
-``reproduce_profiles``   stiffness (Mandel) and positions: demonstration,
-                         reproduction, episode
-``reproduce_episode``    the episodes of :func:`evaluation.run_episode`
-``goal_switch``          d1 / d2 summaries, smoothness, goal reached, per seed
-``goal_switch_per_time`` d1 (before the switch) and d2 (after it) per sample
-``goal_switch_profiles`` stiffness profiles and the new goal
-``compare``              errors of GMM/GMR (1, 4, 7, 10 states) and the four DMPs
-``compare_per_time``     their errors per sample
-``compare_timing``       learning and reproduction times: median, min, max, IQR
-``*_summary``            means over seeds (printed)
-``compare_table_i``      our times beside the paper's Table I (printed)
-``fig1`` ... ``fig5``    PNG figures of the paper's Figs. 1-5
-``run.json``             versions, seeds, settings, hyper-parameters, machine
-=======================  ====================================================
+========================  ====================================================
+``reproduce``             errors of the four DMPs, one row per method x
+                          setting x seed (``reproduce`` = :meth:`Policy.reproduce`,
+                          ``episode`` = run in the environment)
+``reproduce_per_time``    Log-Euclidean distance and JBLD divergence per sample
+``reproduce_profiles``    stiffness (Mandel) and positions: demonstration,
+                          reproduction, episode
+``reproduce_episode``     the episodes of :func:`evaluation.run_episode`
+``goal_switch``           d1 / d2 summaries, smoothness, goal reached, per seed
+``goal_switch_per_time``  d1 (before the switch) and d2 (after it) per sample
+``goal_switch_profiles``  stiffness profiles and the new goal
+``compare``               errors of GMM/GMR (1, 4, 7, 10 states) and the four DMPs
+``compare_per_time``      their errors per sample
+``compare_timing``        learning and reproduction times: median, min, max, IQR
+``*_summary``             means over seeds (printed)
+``compare_table_i``       our times beside the paper's Table I (printed)
+``fig1`` ... ``fig5``     PNG figures of the paper's Figs. 1-5
+``run.json``              versions, seeds, settings, hyper-parameters, machine
+========================  ====================================================
 
 Exit codes: 0 on success, 1 when an experiment fails, 2 on a usage error
 (nothing is written then; also when another run is writing the same ``--out``,
@@ -58,6 +58,7 @@ from evaluation import parallel, registry
 from evaluation.bench import study as bench_study
 from evaluation.parallel import MissingExtraError
 from evaluation.plots import write_figures
+from evaluation.progress import Progress
 from evaluation.report import (
     MANIFEST,
     OutputFolder,
@@ -122,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
             "and per sample), the summary tables in the --format formats, PNG figures, "
             "and run.json (versions, seeds, settings, machine). The folder appears only "
             "when the run is complete. "
-            "Summary tables go to stdout, progress to stderr (a bar on a terminal only)."
+            "Summary tables go to stdout, progress to stderr (a bar on a terminal, a line "
+            "every 5 s in a log; --quiet silences it)."
         ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -166,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not draw the PNG figures (which need spd-dmp[plot])")
     parser.add_argument("--quick", action="store_true",
                         help="few timing repeats and one seed: a few seconds, for tests")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress on stderr (by default a bar on a terminal, "
+                        "otherwise a line every 5 s: what runs, how far, the time left)")
     parser.add_argument(
         "--methods", nargs="*", metavar="SPEC",
         help="methods every chosen experiment compares, as registered names or name-<int> "
@@ -177,27 +182,6 @@ def build_parser() -> argparse.ArgumentParser:
         if entry.add_arguments is not None:
             entry.add_arguments(parser.add_argument_group(f"{name} experiment"))
     return parser
-
-
-class Progress:
-    """Progress of the trials on stderr: a bar on a terminal, nothing otherwise."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
-        self.label = ""
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = width * done // max(total, 1)
-        self.stream.write(
-            f"\r{self.label:<12} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}"
-        )
-        if done == total:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[str]:
@@ -291,7 +275,7 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
          stderr: TextIO) -> int:
     settings = Settings.quick() if args.quick else Settings.default()
     seeds = list(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
-    progress = Progress(stderr)
+    progress = Progress(stderr, enabled=not args.quiet)
     problems: list[str] = []
     durations: dict[str, float] = {}
     files: list[str] = []
@@ -363,5 +347,7 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
         traceback.print_exc(file=stderr)
         stderr.write(f"spd-eval: {type(exc).__name__}: {exc}; no output written\n")
         return 1
+    finally:
+        progress.close()
     stdout.write(f"\nWrote {len(files) + 1} files to {output.out}\n")
     return 0

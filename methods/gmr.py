@@ -82,7 +82,7 @@ class RiemannianGMR(Policy):
     means_X_ : ndarray, shape (K, m, m)
     covariances_ : ndarray, shape (K, 1 + m (m + 1) / 2, 1 + m (m + 1) / 2)
         Time first, then whitened Mandel coordinates at ``means_X_``.
-    loglik_ : ndarray, shape (n_iter_ + 1,)
+    loglik_ : ndarray, shape ``(n_iter_ + 1,)``
         Average log-likelihood after the initialization and each EM
         iteration; non-decreasing up to round-off (generalized EM).
     n_iter_ : int

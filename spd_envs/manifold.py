@@ -1283,7 +1283,7 @@ def random_spd(
 
     Returns
     -------
-    ndarray, shape (*size, m, m)
+    ndarray, shape ``(*size, m, m)``
     """
     m = positive_int(m, "m")
     remedy = (

@@ -195,24 +195,6 @@ def test_quick_run_meets_the_spd_dmp_targets(tmp_path, capsys):
         "gmr-1", "log_euclidean_distance_mean"]
 
 
-def test_progress_bar_only_on_a_terminal():
-    import io
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty, pipe = Terminal(), io.StringIO()
-    for stream in (tty, pipe):
-        bar = cli.Progress(stream)
-        bar.label = "compare"
-        for done in range(3):
-            bar(done, 2)
-    assert pipe.getvalue() == ""
-    assert "compare" in tty.getvalue() and "2/2" in tty.getvalue()
-    assert tty.getvalue().endswith("\n")
-
-
 def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):
     pytest.importorskip("distributed")
     from distributed import LocalCluster

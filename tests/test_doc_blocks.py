@@ -2,8 +2,10 @@
 
 A block whose first line is a docstring naming a file (``\"\"\"my_package/geodesic.py: ...``)
 is a module of that page: it is written at that path beside the scripts, so the page's other
-blocks can import it. A block that imports an optional dependency which is not installed is
-skipped with the name of the extra; the long blocks are marked ``integration``.
+blocks can import it. A block in doctest form (``>>>`` prompts) runs through
+``python -m doctest``, its printed outputs checked. A block that imports an optional
+dependency which is not installed is skipped with the name of the extra; the long blocks
+are marked ``integration``.
 """
 
 import ast
@@ -46,9 +48,19 @@ def _cases():
                                id=f"{page.relative_to(ROOT)}:{index + 1}")
 
 
+def _is_doctest(block):
+    return block.lstrip().startswith(">>>")
+
+
+def _source(block):
+    if not _is_doctest(block):
+        return block
+    return "\n".join(line[4:] for line in block.splitlines() if line[:4] in (">>> ", "... "))
+
+
 def _imported(block):
     names = set()
-    for node in ast.walk(ast.parse(block)):
+    for node in ast.walk(ast.parse(_source(block))):
         if isinstance(node, ast.Import):
             names.update(alias.name.split(".")[0] for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -74,12 +86,14 @@ def test_block_runs_on_its_own(page, index, block, tmp_path):
             module.parent.mkdir(parents=True, exist_ok=True)
             (module.parent / "__init__.py").touch()
             module.write_text(other)
-    script = tmp_path / f"block_{index + 1}.py"
+    script = tmp_path / f"block_{index + 1}.{'txt' if _is_doctest(block) else 'py'}"
     script.write_text(block)
+    command = [sys.executable, *(["-m", "doctest"] if _is_doctest(block) else []), str(script)]
     path = os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": path}
-    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env,
+    done = subprocess.run(command, cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, (
-        f"{page.relative_to(ROOT)}, Python block {index + 1} failed on its own:\n{done.stderr}"
+        f"{page.relative_to(ROOT)}, Python block {index + 1} failed on its own:\n"
+        f"{done.stdout}{done.stderr}"
     )

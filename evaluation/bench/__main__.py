@@ -2,4 +2,5 @@
 
 from evaluation.bench.study import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # importing the module (the API reference does) runs nothing
+    raise SystemExit(main())

@@ -49,8 +49,8 @@ from methods.dmp import SPDDMP
 from methods.policy_search import DMPParameters, cma_search, evaluate_profiles, pibb
 from spd_envs import MassSpringDamperEnv
 from spd_envs._extras import install_hint
-from spd_envs.forces import ForceProfile, SmoothRandomForce
 from spd_envs.manifold import vec
+from spd_envs.mass_spring_damper.forces import ForceProfile, SmoothRandomForce
 from spd_envs.wrappers import SpectralAction
 
 __all__ = ["AdaptSettings", "DirectionalForce", "adapt", "force_aligned_stiffness", "LEARNERS"]

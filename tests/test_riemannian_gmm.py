@@ -11,7 +11,7 @@ from scipy.stats import multivariate_normal
 from sklearn.mixture import GaussianMixture
 
 from methods import _riemannian_gmm as g
-from spd_envs.demos import rotating_stiffness, rotating_stiffness_profile
+from spd_envs.geometry import kernels
 from spd_envs.manifold import (
     ConvergenceError,
     affine_invariant,
@@ -25,6 +25,7 @@ from spd_envs.manifold import (
     transport,
     vec,
 )
+from spd_envs.mass_spring_damper.demos import rotating_stiffness, rotating_stiffness_profile
 
 
 def _random_params(rng: np.random.Generator, k: int, m: int) -> g.GMMParams:
@@ -58,8 +59,8 @@ def test_private_mandel_matches_manifold(m):
     rng = np.random.default_rng(1)
     s = rng.standard_normal((4, 5, m, m))
     s = s + np.swapaxes(s, -1, -2)
-    np.testing.assert_allclose(g._vec(s), vec(s), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(g._mat(vec(s), m), mat(vec(s)), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kernels.vec(s), vec(s), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kernels.mat(vec(s), m), mat(vec(s)), rtol=0, atol=1e-14)
 
 
 @pytest.mark.parametrize("m", [2, 3])
@@ -442,10 +443,11 @@ def test_three_by_three_profile():
 @pytest.mark.parametrize("m", [2, 3])
 def test_apply_many_matches_manifold_functions(m):
     x = random_spd(m, (4, 3), rng=np.random.default_rng(10), cond=50.0)
-    root, log = g._apply_many(x, (np.sqrt, np.log))
+    root, log = kernels.apply_many(x, (np.sqrt, np.log))
     np.testing.assert_allclose(root, sqrtm(x), rtol=1e-10)
     np.testing.assert_allclose(log, logm(x), atol=1e-12)
-    np.testing.assert_allclose(g._apply_many(np.eye(m)[None], (np.exp,))[0][0], np.e * np.eye(m))
+    (exp,) = kernels.apply_many(np.eye(m)[None], (np.exp,))
+    np.testing.assert_allclose(exp[0], np.e * np.eye(m))
 
 
 def test_empty_component_dropped_mid_em_with_safeguard():

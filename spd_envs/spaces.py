@@ -438,4 +438,5 @@ def _flatdim_spd_batch(space: SPDBatchSpace) -> int:
 
 @space_utils.flatten.register(SPDBatchSpace)
 def _flatten_spd_batch(space: SPDBatchSpace, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.concatenate([_flatten_spd(space.space, k) for k in real_array(x, "x", finite=False, copy=False)])
+    batch = real_array(x, "x", finite=False, copy=False)
+    return np.concatenate([_flatten_spd(space.space, k) for k in batch])

@@ -8,7 +8,10 @@ docstrings of the public modules, and a gallery of examples run at build time.
 import os
 import re
 import sys
+import types
 from pathlib import Path
+
+import numpy as np
 
 import spd_envs
 
@@ -40,7 +43,9 @@ suppress_warnings = ["myst.xref_missing"]
 
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": True, "inherited-members": False, "show-inheritance": True}
+# A package's page lists its modules; each name is documented once, in the module
+# that defines it (the packages' __all__ re-export names for users, not for this page).
+autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_typehints = "none"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
@@ -63,6 +68,7 @@ html_theme = "pydata_sphinx_theme"
 html_title = f"spd-dmp {release}"
 html_theme_options = {
     "navigation_with_keys": False,
+    "header_links_before_dropdown": 4,
     "show_toc_level": 2,
     "secondary_sidebar_items": ["page-toc"],
 }
@@ -124,5 +130,13 @@ def _env_card(app, what, name, obj, options, lines):
         lines[:] = markdown_card_to_rst(list(lines))
 
 
+def _skip(app, what, name, obj, skip, options):
+    # type aliases and numpy ufuncs bound as class attributes have no signature to show
+    if isinstance(obj, (types.GenericAlias, np.ufunc)):
+        return True
+    return None
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _env_card, priority=400)
+    app.connect("autodoc-skip-member", _skip)

@@ -57,7 +57,10 @@ def test_quick_run_writes_everything(tmp_path, capsys, standins):
                  "compare_table_i"):
         assert f"## {name}" in captured.out
     assert "one job at a time" in captured.out
-    assert captured.err == ""  # not a terminal: no progress bar
+    # not a terminal: progress lines only, each saying what runs and how far
+    assert captured.err and all(
+        re.fullmatch(r"(reproduce|goal-switch|compare): \d+/\d+ trials done, .* elapsed.*", line)
+        for line in captured.err.splitlines()), captured.err
     compare = pd.read_csv(out / "compare.csv")
     assert list(compare.columns[:4]) == ["method", "model", "n_states", "seed"]
     assert set(summary_columns()) <= set(compare.columns)

@@ -19,7 +19,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("**/*.md"))]
+BUILT = {"_build", "auto_examples", "generated"}  # what a site build writes under docs/
+PAGES = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").glob("**/*.md")
+                                     if not BUILT & set(p.relative_to(ROOT / "docs").parts))]
 MODULE_FILE = re.compile(r'^"""([\w/]+\.py):')
 
 # Modules of optional dependencies: a block importing one is skipped where it is absent.

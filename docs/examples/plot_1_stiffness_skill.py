@@ -26,19 +26,20 @@ print(f"Log-Euclidean distance to the demonstration: mean {error.mean():.2e}, "
       f"max {error.max():.2e}")
 
 # %%
-# The stiffness ellipses along time: demonstration and reproduction coincide.
-fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), height_ratios=(1.2, 1))
+# The stiffness ellipses along time (each axis proportional to an eigenvalue), and
+# the matrix entries: demonstration (thick, grey) and reproduction coincide.
+fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), height_ratios=(1, 1.2))
 every = slice(0, None, 40)
 centers = np.column_stack([demo.t[every], np.zeros(len(demo.t[every]))])
-draw_ellipses(ax, centers, demo.X[every], scale=0.0008, color="0.6", lw=3, label="demonstration")
-draw_ellipses(ax, centers, K[every], scale=0.0008, color="C0", lw=1.2, label="SPD-DMP")
-ax.set(xlim=(-0.5, 4.5), ylim=(-0.45, 0.45), aspect="equal", xlabel="t (s)", yticks=[])
-ax.legend(loc="upper right", ncols=2, fontsize="small")
-ax.set_title("Stiffness ellipses (axes proportional to the eigenvalues)")
+draw_ellipses(ax, centers, demo.X[every], scale=0.0004, color="0.75", lw=4, label="demonstration")
+draw_ellipses(ax, centers, K[every], scale=0.0004, color="C0", lw=1.2, label="SPD-DMP")
+ax.set(xlim=(-0.3, 4.3), ylim=(-0.25, 0.25), aspect="equal", xlabel="t (s)", yticks=[])
+ax.legend(loc="upper center", ncols=2, fontsize="small", bbox_to_anchor=(0.5, 1.35))
 
-eigenvalues = np.linalg.eigvalsh(K)
-ax2.plot(demo.t, np.linalg.eigvalsh(demo.X), color="0.6", lw=3)
-ax2.plot(demo.t, eigenvalues, color="C0", lw=1.2)
-ax2.set(xlabel="t (s)", ylabel="eigenvalues (N/m)")
+for (i, j), name in [((0, 0), "K_xx"), ((1, 1), "K_yy"), ((0, 1), "K_xy")]:
+    ax2.plot(demo.t, demo.X[:, i, j], color="0.75", lw=4)
+    ax2.plot(demo.t, K[:, i, j], lw=1.2, label=name)
+ax2.set(xlabel="t (s)", ylabel="stiffness (N/m)")
+ax2.legend(fontsize="small", ncols=3)
 fig.tight_layout()
 plt.show()

@@ -30,8 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.cluster import KMeans
-from sklearn.mixture import GaussianMixture
 
 __all__ = ["ConditionalGMM", "fit_joint_gmm", "conditional", "invert"]
 
@@ -128,6 +126,11 @@ def fit_joint_gmm(
     priors (K,), means (K, 2 d), covariances (K, 2 d, 2 d), n_iter, converged
         The pinned component is the last.
     """
+    # scikit-learn is imported here, not with the module: it is the slowest import of
+    # the package, and `spd-eval --help` or a DMP never needs it.
+    from sklearn.cluster import KMeans
+    from sklearn.mixture import GaussianMixture
+
     if n_components > 1:
         km = KMeans(n_components - 1, n_init=1, random_state=random_state).fit(data)
         init = np.vstack([km.cluster_centers_, pinned])

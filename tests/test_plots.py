@@ -30,7 +30,7 @@ def test_ellipse_axes_follow_the_eigenvectors():
 def test_missing_matplotlib_says_what_to_install(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
-    with pytest.raises(MissingExtraError, match=r"spd-dmp\[plot\]"):
+    with pytest.raises(MissingExtraError, match=r'pip install "matplotlib>=3\.7" \(extra "plot"\)'):
         plots.write_figures("compare", {}, tmp_path)
     assert list(tmp_path.iterdir()) == []
 

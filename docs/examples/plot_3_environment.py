@@ -44,11 +44,13 @@ print(wrapped.action_space)
 random_agent, r_random = episode(wrapped, lambda obs: wrapped.action_space.sample())
 print(f"return: imitated SPD-DMP {r_imitated:.1f}, random SpectralAction agent {r_random:.1f}")
 
-fig, ax = plt.subplots(figsize=(5, 5))
-ax.plot(*imitated.T, label=f"SPD-DMP (return {r_imitated:.0f})")
-ax.plot(*random_agent.T, label=f"random agent (return {r_random:.0f})", alpha=0.7)
-ax.plot(0, 0, "k+", ms=12)
-ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="Deflection of the mass")
+# The default reward charges both the deflection and the stiffness spent on it.
+t = 0.01 * np.arange(1, len(imitated) + 1)
+fig, ax = plt.subplots(figsize=(7, 3.5))
+ax.plot(t, 100 * np.linalg.norm(imitated, axis=1), label=f"SPD-DMP (return {r_imitated:.0f})")
+ax.plot(t, 100 * np.linalg.norm(random_agent, axis=1), alpha=0.8,
+        label=f"random agent (return {r_random:.0f})")
+ax.set(xlabel="t (s)", ylabel="deflection (cm)", title="Deflection of the mass from rest")
 ax.legend(fontsize="small")
 fig.tight_layout()
 plt.show()

@@ -50,16 +50,26 @@ class GeodesicPolicy(Policy):
 
 
 methods.register("geodesic", GeodesicPolicy, label="Geodesic, minimum jerk")
+print("registered last:", methods.available()[-2:])
 
+# %%
+# Beside SPD-DMP on the paper's demonstration. The demonstration rotates a diagonal
+# stiffness into another diagonal one; the geodesic between two diagonal matrices
+# stays diagonal (``K_xy = 0``): it trades one axis for the other instead of
+# rotating, which is what the DMP learns from the demonstration and the geodesic
+# cannot.
 demo = rotating_stiffness()
 fig, ax = plt.subplots(figsize=(7, 3.5))
-ax.plot(demo.t, demo.X[:, 0, 1], color="0.6", lw=3, label="demonstration")
-for name in ("geodesic", "spd-dmp"):
-    X = methods.make(name).fit(demo).reproduce()
-    error = manifold.log_euclidean(X, demo.X).mean()
-    ax.plot(demo.t, X[:, 0, 1], label=f"{methods.label(name)} (error {error:.3g})")
-ax.set(xlabel="t (s)", ylabel="K_xy (N/m)", title="A registered method beside SPD-DMP")
+for (i, j), style in [((0, 0), "-"), ((0, 1), "--")]:
+    ax.plot(demo.t, demo.X[:, i, j], style, color="0.75", lw=4)
+    for name, color in [("geodesic", "C1"), ("spd-dmp", "C0")]:
+        X = methods.make(name).fit(demo).reproduce()
+        error = manifold.log_euclidean(X, demo.X).mean()
+        label = f"{methods.label(name)} (error {error:.2g})" if (i, j) == (0, 0) else None
+        ax.plot(demo.t, X[:, i, j], style, color=color, lw=1.2, label=label)
+ax.plot([], [], color="0.75", lw=4, label="demonstration")
+ax.set(xlabel="t (s)", ylabel="K_xx (solid), K_xy (dashed), N/m",
+       title="A registered method beside SPD-DMP")
 ax.legend(fontsize="small")
 fig.tight_layout()
 plt.show()
-print("registered:", methods.available())

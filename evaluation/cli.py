@@ -151,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--backend", choices=("loky", "dask"), default="loky",
         help="loky: processes on this machine (default); dask: a Dask cluster through "
-        "joblib's dask backend (needs spd-dmp[dask])",
+        "joblib's dask backend (needs the extra dask)",
     )
     parser.add_argument(
         "--scheduler", metavar="ADDRESS",
@@ -162,10 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--format", nargs="+", choices=("csv", "markdown", "latex"), default=list(DEFAULT_FORMATS),
         dest="formats", metavar="FORMAT",
         help="formats of the summary tables among csv, markdown, latex (default: csv "
-        "markdown; markdown needs spd-dmp[report]); the tidy tables are always CSV",
+        "markdown; markdown needs the extra report); the tidy tables are always CSV",
     )
     parser.add_argument("--no-plots", action="store_true",
-                        help="do not draw the PNG figures (which need spd-dmp[plot])")
+                        help="do not draw the PNG figures (which need the extra plot)")
     parser.add_argument("--quick", action="store_true",
                         help="few timing repeats and one seed: a few seconds, for tests")
     parser.add_argument("--quiet", action="store_true",

@@ -620,5 +620,5 @@ register_experiment(
     "lasa", lasa, add_arguments=add_arguments, options=options,
     help="LASA handwriting skills (manipulability, stiffness): the four DMPs vs GMR "
     "4/7/10, "
-    "leave-one-out (needs spd-dmp[lasa]; not run by all)",
+    "leave-one-out (needs the extra lasa; not run by all)",
 )

@@ -12,7 +12,7 @@ Backends
     joblib's process pool on this machine; ``n_jobs=1`` runs in-process.
 ``"dask"``
     joblib's Dask backend on a ``dask.distributed`` cluster (the optional
-    extra ``spd-dmp[dask]``): the scheduler at ``scheduler`` when given (a
+    extra ``dask``): the scheduler at ``scheduler`` when given (a
     cluster that spans several machines; ``spd-dmp`` must be installed on its
     workers), else a ``LocalCluster`` with ``n_jobs`` single-threaded worker
     processes on the loopback interface.

@@ -1,6 +1,6 @@
 """The figures of the experiments (the paper's Figs. 1-5, LASA), drawn from their tidy tables.
 
-Matplotlib is an optional extra (``spd-dmp[plot]``), imported only when a
+Matplotlib is an optional extra (``plot``), imported only when a
 figure is drawn; the object-oriented API (:class:`matplotlib.figure.Figure`)
 is used, so no GUI backend and no global pyplot state are involved.
 Every figure is drawn from the CSV tables alone, so it can be redrawn later.

@@ -1,7 +1,7 @@
 """Figures of the ``generalize`` experiment, drawn from its tidy tables.
 
 Registered in :data:`evaluation.plots.FIGURES` under ``"generalize"``;
-matplotlib (``spd-dmp[plot]``) is imported only when a figure is drawn.
+matplotlib (extra ``plot``) is imported only when a figure is drawn.
 """
 
 from __future__ import annotations

@@ -551,7 +551,7 @@ def options(args: argparse.Namespace) -> dict[str, Any]:
 register_experiment(
     "rlasa", rlasa, add_arguments=add_arguments, options=options,
     help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
-    "published errors beside ours (needs spd-dmp[lasa]; not run by all)",
+    "published errors beside ours (needs the extra lasa; not run by all)",
 )
 register_figures("rlasa", [
     ("rlasa_summary", plots_rlasa.figure_rlasa_summary, False),

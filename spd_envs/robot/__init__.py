@@ -1,6 +1,6 @@
 """The Franka Emika Panda in MuJoCo: model, kinematics, impedance control, contact tasks.
 
-Needs the ``robot`` extra (``pip install "spd-dmp[robot]"``, MuJoCo 3.3).
+Needs the ``robot`` extra (``python -m pip install ".[robot]"`` from the clone, MuJoCo 3.3).
 
 - ``assets/panda.xml``: a mesh-free Panda written from MuJoCo Menagerie's
   published kinematic and inertial parameters (Apache-2.0), torque motors.

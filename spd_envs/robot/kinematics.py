@@ -13,7 +13,7 @@ layers:
 Conventions: the 6 x n Jacobian stacks the translational rows over the
 rotational ones, :math:`[\\dot x; \\omega] = J(q) \\dot q`, both in the world
 frame; the tip is a site of the model (``"tip"``, 0.1 m past the flange, in the
-package's Panda). Needs the ``robot`` extra (``pip install "spd-dmp[robot]"``).
+package's Panda). Needs the ``robot`` extra (MuJoCo).
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ from numpy.typing import ArrayLike, NDArray
 try:
     import mujoco
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        'spd_envs.robot needs MuJoCo: pip install "spd-dmp[robot]"'
-    ) from exc
+    from spd_envs._extras import install_hint
+
+    raise ImportError(f"spd_envs.robot needs MuJoCo: {install_hint('robot')}") from exc
 
 __all__ = [
     "N_JOINTS",

@@ -72,6 +72,10 @@ html_theme_options = {
     "show_toc_level": 2,
     "secondary_sidebar_items": ["page-toc"],
 }
+# Pages without sub-pages get no (empty) section navigation on the left.
+html_sidebars = {page: [] for page in (
+    "index", "install", "experiments", "conventions", "baselines", "stable-skills", "rlasa",
+    "learning", "robot", "adding-a-method", "changelog")}
 html_static_path = ["_static"]
 html_css_files = ["custom.css"]
 

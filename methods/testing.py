@@ -65,8 +65,8 @@ from numpy.typing import NDArray
 
 from methods.base import GoalSwitchingNotSupported, NotFittedError, Policy
 from spd_envs import Demonstration
-from spd_envs.demos import rotating_stiffness_profile
 from spd_envs.manifold import distance, is_spd
+from spd_envs.mass_spring_damper.demos import rotating_stiffness_profile
 
 __all__ = ["check_policy", "contract_demonstrations", "policy_checks"]
 

@@ -420,7 +420,8 @@ def _batch_spd(space: SPDSpace, n: int = 1) -> SPDBatchSpace:
 
 @vector_utils.iterate.register(SPDBatchSpace)
 def _iterate_spd(space: SPDBatchSpace, items: Any) -> Any:
-    return iter(np.asarray(items, dtype=np.float64))
+    # no dtype: a complex or string batch reaches each env as it is, to be refused there
+    return iter(np.asarray(items))
 
 
 @vector_utils.concatenate.register(SPDSpace)

@@ -676,6 +676,8 @@ def rollout(
     alpha_z: float,
     beta_z: float,
     z0: NDArray[np.float64] | None = None,
+    *,
+    root: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Integrate the transformation system over a time grid, in the base frame.
 
@@ -698,6 +700,10 @@ def rollout(
         Gains.
     z0 : ndarray, shape (..., n), optional
         Start scaled velocity; zero (at rest) by default.
+    root : ndarray, shape (m, m), optional
+        :math:`X_1^{1/2}`: return the states mapped back from the base frame
+        (:func:`from_frame`), for a batch of 2x2 states in one product with
+        the Pauli coordinates (:func:`_from_pauli_frame`).
 
     Returns
     -------
@@ -711,6 +717,44 @@ def rollout(
     ValueError
         If the integration overflows (a time step far too large for the gains).
     """
+    y, z = _rollout_any(y0, goals, forcing, s, alpha_z, beta_z, z0, root=root)
+    if root is not None and not (y0.shape[-1] == 2 and _batched_2x2(y0, goals, z0)):
+        y = from_frame(y, root)
+    return y, z
+
+
+def _batched_2x2(y0: NDArray, goals: NDArray, z0: NDArray | None) -> bool:
+    """Whether :func:`rollout` takes its vectorized 2x2 branch (a batch of two or more)."""
+    batch = np.broadcast_shapes(y0.shape[:-2], goals.shape[1:-2])
+    if z0 is not None:
+        batch = np.broadcast_shapes(batch, z0.shape[:-1])
+    return batch != () and math.prod(batch) != 1
+
+
+def _from_pauli_frame(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`from_frame` of the matrices of Pauli coordinates ``y`` (..., 3), one product.
+
+    :math:`R (c_0 I + c_z \\sigma_z + c_x \\sigma_x) R^T` is linear in the
+    coordinates: the images of ``I``, ``sz``, ``sx`` give the entries directly.
+    """
+    basis = spd2.from_pauli(np.eye(3))
+    images = congruence(np.broadcast_to(root, (3, 2, 2)), basis).reshape(3, 4)
+    flat = y.reshape(-1, 3)
+    return blocked_matmul(flat, images).reshape(y.shape[:-1] + (2, 2))
+
+
+def _rollout_any(
+    y0: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    forcing: NDArray[np.float64],
+    s: NDArray[np.float64],
+    alpha_z: float,
+    beta_z: float,
+    z0: NDArray[np.float64] | None = None,
+    *,
+    root: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`rollout`; with ``root``, the batched 2x2 branch maps back itself."""
     m = y0.shape[-1]
     n = m * (m + 1) // 2
     batch = np.broadcast_shapes(y0.shape[:-2], goals.shape[1:-2])
@@ -744,7 +788,10 @@ def rollout(
                 beta_z,
                 np.broadcast_to(z0, batch + (n,)).reshape(size, n) @ spd2.MANDEL_TO_PAULI.T,
             )
-        out = spd2.from_pauli(y).reshape(batch + (k + 1, 2, 2))
+        if root is None:
+            out = spd2.from_pauli(y).reshape(batch + (k + 1, 2, 2))
+        else:
+            out = _from_pauli_frame(y, root).reshape(batch + (k + 1, 2, 2))
         if not np.all(np.isfinite(out[..., -1, :, :])):
             raise _diverged()
         return out, (z @ spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))

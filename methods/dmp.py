@@ -411,10 +411,10 @@ class SPDDMP(Policy):
                 goals[k + 1 :] = geodesic_at(factors, u.reshape((-1,) + (1,) * len(batch)))
         y0 = nx.to_frame(start_x, md.inv_root)
         try:
-            y, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z)
+            x, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z, root=md.root)
         except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
             raise nx._diverged() from None
-        return nx.spd_or_diverged(nx.from_frame(y, md.root))
+        return nx.spd_or_diverged(x)
 
     # ------------------------------------------------------------------ online
 

@@ -7,6 +7,7 @@
 ``adapt/``                    policy search adapts the imitated SPD-DMP
 ``generalize/``               new goals, new starts, mid-movement switches
 ``rlasa/``                    the R-LASA SPD benchmark, its protocols and dataset
+``manipulability/``           the Panda-LASA benchmark learned, and tracked by the arm
 ============================  =====================================================
 
 Each folder holds its runner (``runner.py``), its figures (``figures.py``) and its
@@ -18,7 +19,8 @@ here too, as before the folders (``from evaluation.experiments import demonstrat
 """
 
 # isort: off
-from evaluation.experiments import paper, lasa, adapt, generalize, rlasa  # noqa: F401
+from evaluation.experiments import paper, lasa, adapt, generalize, rlasa, contact  # noqa: F401
+from evaluation.experiments import manipulability  # noqa: F401
 # isort: on
 from evaluation.experiments.paper.runner import (
     compare,

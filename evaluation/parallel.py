@@ -12,7 +12,7 @@ Backends
     joblib's process pool on this machine; ``n_jobs=1`` runs in-process.
 ``"dask"``
     joblib's Dask backend on a ``dask.distributed`` cluster (the optional
-    extra ``spd-dmp[dask]``): the scheduler at ``scheduler`` when given (a
+    extra ``dask``): the scheduler at ``scheduler`` when given (a
     cluster that spans several machines; ``spd-dmp`` must be installed on its
     workers), else a ``LocalCluster`` with ``n_jobs`` single-threaded worker
     processes on the loopback interface.
@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from spd_envs._extras import install_hint
 from spd_envs._validation import positive_int
 
 __all__ = [
@@ -105,7 +106,7 @@ def check_backend(backend: str, scheduler: str | None = None) -> None:
         except ImportError:
             raise MissingExtraError(
                 "the dask backend needs dask.distributed; install it with "
-                "pip install 'spd-dmp[dask]'"
+                + install_hint("dask")
             ) from None
         if scheduler is not None:
             check_scheduler(scheduler)

@@ -1,7 +1,7 @@
 """What the figures of every experiment share: matplotlib on demand, colors, line
 styles, labels and stiffness ellipses.
 
-Matplotlib is an optional extra (``spd-dmp[plot]``), imported only when a
+Matplotlib is an optional extra (``plot``), imported only when a
 figure is drawn; the object-oriented API (:class:`matplotlib.figure.Figure`)
 is used, so no GUI backend and no global pyplot state are involved.
 Every figure is drawn from the CSV tables alone, so it can be redrawn later.
@@ -26,6 +26,7 @@ from evaluation.episode import stiffness_columns
 from evaluation.parallel import MissingExtraError
 from methods import registry as method_registry
 from spd_envs import manifold
+from spd_envs._extras import install_hint
 
 __all__ = [
     "COLORS",
@@ -57,13 +58,13 @@ def require_matplotlib() -> Any:
     Raises
     ------
     MissingExtraError
-        When matplotlib is not installed (``pip install 'spd-dmp[plot]'``).
+        When matplotlib is not installed (extra ``plot``).
     """
     try:
         from matplotlib.figure import Figure
     except ImportError:
         raise MissingExtraError(
-            "figures need matplotlib; install it with pip install 'spd-dmp[plot]' "
+            f"figures need matplotlib; install it with {install_hint('plot')} "
             "(the CSV tables were written anyway)"
         ) from None
     return Figure

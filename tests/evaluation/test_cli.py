@@ -58,7 +58,10 @@ def test_quick_run_writes_everything(tmp_path, capsys, standins):
                  "compare_table_i"):
         assert f"## {name}" in captured.out
     assert "one job at a time" in captured.out
-    assert captured.err == ""  # not a terminal: no progress bar
+    # not a terminal: progress lines only, each saying what runs and how far
+    assert captured.err and all(
+        re.fullmatch(r"(reproduce|goal-switch|compare): \d+/\d+ trials done, .* elapsed.*", line)
+        for line in captured.err.splitlines()), captured.err
     compare = pd.read_csv(out / "compare.csv")
     assert list(compare.columns[:4]) == ["method", "model", "n_states", "seed"]
     assert set(summary_columns()) <= set(compare.columns)
@@ -194,24 +197,6 @@ def test_quick_run_meets_the_spd_dmp_targets(tmp_path, capsys):
     assert cmp.loc["spd-dmp", "log_euclidean_distance_mean"] <= 1e-4
     assert cmp.loc["gmr-10", "log_euclidean_distance_mean"] < cmp.loc[
         "gmr-1", "log_euclidean_distance_mean"]
-
-
-def test_progress_bar_only_on_a_terminal():
-    import io
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty, pipe = Terminal(), io.StringIO()
-    for stream in (tty, pipe):
-        bar = cli.Progress(stream)
-        bar.label = "compare"
-        for done in range(3):
-            bar(done, 2)
-    assert pipe.getvalue() == ""
-    assert "compare" in tty.getvalue() and "2/2" in tty.getvalue()
-    assert tty.getvalue().endswith("\n")
 
 
 def test_dask_scheduler_gives_the_loky_tables(tmp_path, standins, capsys):

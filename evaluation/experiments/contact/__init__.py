@@ -11,6 +11,6 @@ register_experiment(
     "contact", contact, add_arguments=add_arguments, options=options,
     default_methods=default_methods,
     help="learned stiffness on a simulated Franka Panda in contact (surface slide; needs "
-    "spd-dmp[robot]; not run by all)",
+    "the extra robot; not run by all)",
     figures=[("contact_forces", figures.figure_contact_forces, False)],
 )

@@ -333,10 +333,9 @@ def contact(
         import mujoco  # noqa: F401
     except ImportError:
         from evaluation.parallel import MissingExtraError
+        from spd_envs._extras import install_hint
 
-        raise MissingExtraError(
-            'spd-eval contact needs MuJoCo: pip install "spd-dmp[robot]"'
-        ) from None
+        raise MissingExtraError(f"spd-eval contact needs MuJoCo: {install_hint('robot')}") from None
     settings = Settings.default() if settings is None else settings
     default = ["spd-dmp", "euclidean-dmp"] if quick else default_methods()
     specs = check_methods(methods, default)

@@ -12,7 +12,7 @@ register_experiment(
     "lasa", lasa, add_arguments=add_arguments, options=options,
     default_methods=default_methods,
     help="LASA handwriting skills (manipulability, stiffness): the four DMPs vs GMR "
-    "4/7/10, leave-one-out (needs spd-dmp[lasa]; not run by all)",
+    "4/7/10, leave-one-out (needs the extra lasa; not run by all)",
     figures=[("lasa_ellipses", figures.figure_lasa_ellipses, False),
              ("lasa_errors", figures.figure_lasa_errors, False)],
 )

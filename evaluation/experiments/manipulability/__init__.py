@@ -18,7 +18,7 @@ register_experiment(
     default_methods=default_methods,
     help="Panda-LASA 3x3 manipulability: curvature beside R-LASA, every method held out "
     "and fitted, geometry-aware tracking vs Euclidean and posture-only, end to end (needs "
-    "spd-dmp[lasa,robot]; not run by all)",
+    "the extras lasa and robot; not run by all)",
     figures=[("manipulability_ellipses", figures.figure_manipulability_ellipses, False),
              ("manipulability_distances", figures.figure_manipulability_distances, False)],
 )

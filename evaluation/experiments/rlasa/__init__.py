@@ -12,7 +12,7 @@ register_experiment(
     "rlasa", rlasa, add_arguments=add_arguments, options=options,
     default_methods=default_methods,
     help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
-    "published errors beside ours (needs spd-dmp[lasa]; not run by all)",
+    "published errors beside ours (needs the extra lasa; not run by all)",
     figures=[("rlasa_summary", figures.figure_rlasa_summary, False),
              ("rlasa_shapes", figures.figure_rlasa_shapes, False)],
 )

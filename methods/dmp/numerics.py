@@ -668,6 +668,18 @@ def spd_or_diverged(out: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _from_pauli_frame(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`from_frame` of the matrices of Pauli coordinates ``y`` (..., 3), one product.
+
+    :math:`R (c_0 I + c_z \\sigma_z + c_x \\sigma_x) R^T` is linear in the
+    coordinates: the images of ``I``, ``sz``, ``sx`` give the entries directly.
+    """
+    basis = spd2.from_pauli(np.eye(3))
+    images = congruence(np.broadcast_to(root, (3, 2, 2)), basis).reshape(3, 4)
+    flat = y.reshape(-1, 3)
+    return blocked_matmul(flat, images).reshape(y.shape[:-1] + (2, 2))
+
+
 def rollout(
     y0: NDArray[np.float64],
     goals: NDArray[np.float64],
@@ -717,44 +729,6 @@ def rollout(
     ValueError
         If the integration overflows (a time step far too large for the gains).
     """
-    y, z = _rollout_any(y0, goals, forcing, s, alpha_z, beta_z, z0, root=root)
-    if root is not None and not (y0.shape[-1] == 2 and _batched_2x2(y0, goals, z0)):
-        y = from_frame(y, root)
-    return y, z
-
-
-def _batched_2x2(y0: NDArray, goals: NDArray, z0: NDArray | None) -> bool:
-    """Whether :func:`rollout` takes its vectorized 2x2 branch (a batch of two or more)."""
-    batch = np.broadcast_shapes(y0.shape[:-2], goals.shape[1:-2])
-    if z0 is not None:
-        batch = np.broadcast_shapes(batch, z0.shape[:-1])
-    return batch != () and math.prod(batch) != 1
-
-
-def _from_pauli_frame(y: NDArray[np.float64], root: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`from_frame` of the matrices of Pauli coordinates ``y`` (..., 3), one product.
-
-    :math:`R (c_0 I + c_z \\sigma_z + c_x \\sigma_x) R^T` is linear in the
-    coordinates: the images of ``I``, ``sz``, ``sx`` give the entries directly.
-    """
-    basis = spd2.from_pauli(np.eye(3))
-    images = congruence(np.broadcast_to(root, (3, 2, 2)), basis).reshape(3, 4)
-    flat = y.reshape(-1, 3)
-    return blocked_matmul(flat, images).reshape(y.shape[:-1] + (2, 2))
-
-
-def _rollout_any(
-    y0: NDArray[np.float64],
-    goals: NDArray[np.float64],
-    forcing: NDArray[np.float64],
-    s: NDArray[np.float64],
-    alpha_z: float,
-    beta_z: float,
-    z0: NDArray[np.float64] | None = None,
-    *,
-    root: NDArray[np.float64] | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`rollout`; with ``root``, the batched 2x2 branch maps back itself."""
     m = y0.shape[-1]
     n = m * (m + 1) // 2
     batch = np.broadcast_shapes(y0.shape[:-2], goals.shape[1:-2])
@@ -773,6 +747,7 @@ def _rollout_any(
             alpha_z,
             beta_z,
             np.broadcast_to(z0, batch + (n,)).reshape(n),
+            root=root,
         )
         return y.reshape(batch + y.shape), z.reshape(batch + (n,))
     if m == 2 and batch != ():
@@ -815,7 +790,7 @@ def _rollout_any(
         out = spd2.from_pauli(np.array(states))
         if not np.all(np.isfinite(out[-1])):
             raise _diverged()
-        return out, np.array(z_end) @ spd2.PAULI_TO_MANDEL.T
+        return _mapped_back(out, root), np.array(z_end) @ spd2.PAULI_TO_MANDEL.T
     out = np.empty(batch + (k + 1, m, m))
     y = np.broadcast_to(y0, batch + (m, m))
     z = np.broadcast_to(z0, batch + (n,))
@@ -833,7 +808,12 @@ def _rollout_any(
             raise _diverged() from None
     if not np.all(np.isfinite(y)):
         raise _diverged()
-    return out, z
+    return _mapped_back(out, root), z
+
+
+def _mapped_back(y: NDArray[np.float64], root: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """``y`` mapped back from the base frame (:func:`from_frame`) where ``root`` is given."""
+    return y if root is None else from_frame(y, root)
 
 
 # ---------------------------------------------------------------------------

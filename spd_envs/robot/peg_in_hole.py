@@ -6,12 +6,12 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from spd_envs.robot._task_env import PandaTaskEnv, _range, min_jerk, rotation_between
 from spd_envs.robot.kinematics import mujoco
 
-__all__ = ["PandaPegInHoleEnv", "hole_frame"]
+__all__ = ["PandaPegInHoleEnv", "hole_frame", "insertion_path"]
 
 #: Peg: a capsule of this radius (m) and cylinder length (m), its lower end
 #: PEG_RADIUS past the tip site.
@@ -41,23 +41,92 @@ def hole_frame(tilt: float, azimuth: float = TILT_AZIMUTH) -> NDArray[np.float64
     return rot
 
 
+def insertion_path(
+    times: NDArray[np.float64], entrance: ArrayLike, axis: ArrayLike, pace: float = 1.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The insertion's reference for the tip site (the centre of the peg's rounded end).
+
+    Minimum jerk from 3 cm above ``entrance`` along ``axis`` (out of the hole) to
+    0.5 cm above it over ``[0, 0.5]`` s, then to 3 cm deep over ``[0.5, 0.5 + 1.5
+    pace]`` s, held after; positions and velocities at ``times`` (s), ``(T, 3)``.
+    """
+    entrance = np.asarray(entrance, float)
+    a = np.asarray(axis, float)
+    start = entrance + (0.03 + PEG_RADIUS) * a
+    above = entrance + (0.005 + PEG_RADIUS) * a
+    inserted = entrance - (REFERENCE_DEPTH - PEG_RADIUS) * a
+    insert = (INSERT_END - APPROACH_END) * pace
+    s1, ds1 = min_jerk(times / APPROACH_END)
+    s2, ds2 = min_jerk((times - APPROACH_END) / insert)
+    position = start + s1[:, None] * (above - start) + s2[:, None] * (inserted - above)
+    velocity = ((ds1 / APPROACH_END)[:, None] * (above - start)
+                + (ds2 / insert)[:, None] * (inserted - above))
+    return position, velocity
+
+
+def _hole_boxes(
+    half_width: float, chamfer: float, depth: float = HOLE_DEPTH, side: float = 0.03
+) -> list[tuple[str, list[float], list[float], list[float]]]:
+    """The hole as boxes ``(name, pos, half sizes, quat)`` in the hole's frame (z out of it).
+
+    A square hole of half-width ``half_width`` whose four walls each have a 45 degree
+    chamfer of width ``chamfer`` at the entrance; the union of three boxes per wall is
+    exactly the chamfered wall (the straight part below the chamfer, the part beside
+    it, and a box whose face is the chamfer, the rest of it buried in the other two).
+    """
+    w, c, span = half_width, chamfer, half_width + chamfer + 2 * side
+    boxes = []
+    for k, label in enumerate(("u+", "v+", "u-", "v-")):
+        turn = np.array([[math.cos(k * math.pi / 2), -math.sin(k * math.pi / 2), 0.0],
+                         [math.sin(k * math.pi / 2), math.cos(k * math.pi / 2), 0.0],
+                         [0.0, 0.0, 1.0]])
+        # the wall on the +x side, in the (x, z) plane, spanning y in [-span, span]
+        parts = [(f"wall_{label}", [w + side, 0.0, -(depth + c) / 2],
+                  [side, span, (depth - c) / 2], np.eye(3))]
+        if c > 0:
+            parts.append((f"wall_{label}_top", [w + side + c / 2, 0.0, -c / 2],
+                          [side - c / 2, span, c / 2], np.eye(3)))
+            face = np.array([1.0, 0.0, 1.0]) / math.sqrt(2.0)
+            inward = np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0)
+            centre = np.array([w + c / 2, 0.0, -c / 2]) + (c / (2 * math.sqrt(2.0))) * inward
+            axes = np.column_stack([face, [0.0, 1.0, 0.0], np.cross(face, [0.0, 1.0, 0.0])])
+            parts.append((f"chamfer_{label}", centre.tolist(),
+                          [c / math.sqrt(2.0), span, c / (2 * math.sqrt(2.0))], axes))
+        for name, pos, size, axes in parts:
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, (turn @ axes).reshape(9))
+            boxes.append((name, (turn @ np.asarray(pos)).tolist(), list(size), quat.tolist()))
+    boxes.append(("hole_bottom", [0.0, 0.0, -depth - 0.01], [span, span, 0.01], [1.0, 0, 0, 0]))
+    return boxes
+
+
 class PandaPegInHoleEnv(PandaTaskEnv):
     """
     ## Description
 
     A Franka Panda (7 joints, torque-controlled at 1 kHz by
     `spd_envs.robot.impedance.CartesianImpedance`) holds a peg (a capsule of
-    radius 1 cm, its rounded end a natural chamfer) and inserts it into a square
-    hole of depth 4 cm whose axis is tilted by `tilt` (20 degrees by default) from
-    vertical about a horizontal axis at 30 degrees azimuth: off the base axes. The
-    hole's half-width is the peg radius plus `clearance` (1 mm), and the hole is
-    displaced laterally from its nominal position by an unknown `misalignment`
-    (drawn per episode uniformly in a disc of radius 4 mm). The reference is
-    planned on the nominal hole: the peg aligned with the nominal axis (held by
-    the rotational stiffness, 50 N m/rad), approach 0-0.5 s from 3 cm above the
-    entrance to 0.5 cm above it, insertion 0.5-2 s to a depth of 3 cm (minimum
-    jerk), hold 2-3 s. The action is the translational stiffness `K`: compliant
-    across the hole axis lets the peg slide onto it, stiff along it pushes it in.
+    radius 1 cm) and inserts it into a square hole of depth 4 cm whose axis is
+    tilted by `tilt` (20 degrees by default) from vertical about a horizontal
+    axis at 30 degrees azimuth: off the base axes. The hole's half-width is the
+    peg radius plus `clearance` (1 mm); its entrance has a 45 degree chamfer
+    `chamfer` (6 mm) wide; peg and hole have Coulomb friction `friction` (0.6,
+    dry metal on metal). The hole is displaced laterally from its nominal
+    position by an unknown `misalignment`, drawn per episode uniformly over the
+    annulus of radii 8 to 10 mm (any direction). The reference is planned on the
+    nominal hole (:func:`insertion_path`): the peg aligned with the nominal axis
+    (held by the rotational stiffness, 50 N m/rad), approach 0-0.5 s from 3 cm
+    above the entrance to 0.5 cm above it, insertion 0.5-2 s to a depth of 3 cm
+    (minimum jerk), hold 2-3 s. The action is the translational stiffness `K`.
+
+    Why the stiffness decides: once the chamfer has guided the peg into the
+    hole, the Cartesian spring is deflected by the misalignment `e` across the
+    axis and presses the peg on the wall with about `k_lat e`; friction then
+    resists insertion with `mu k_lat e`, which the axial spring must beat with
+    the reference's 5 mm past the required depth, `k_ax * 5 mm`. An isotropic
+    `k I` falls about `mu e` short whatever `k` (5 mm or more at `e >= 9` mm),
+    and a stiff one also presses hard on the chamfer (the 25 N limit); a
+    stiffness compliant across the actual hole axis and stiff along it inserts.
 
     ## Action Space
 
@@ -104,8 +173,9 @@ class PandaPegInHoleEnv(PandaTaskEnv):
     ## Arguments
 
     - `tilt=math.radians(20)`: hole tilt (rad), a number or a `(low, high)` range.
-    - `misalignment=0.004`: radius (m) of the disc the lateral offset is drawn from.
-    - `clearance=0.001` (m), `friction=0.3`.
+    - `misalignment=(0.008, 0.010)`: radii (m) of the annulus the lateral offset is
+      drawn from; one number `r` draws from the disc of radius `r`.
+    - `clearance=0.001` (m), `friction=0.6`, `chamfer=0.006` (m; 0 for a sharp edge).
     - `min_stiffness`, `max_stiffness`, `policy_dt`, `rotational_stiffness`,
       `damping_ratio`, `model_xml`, `tip_site`, `render_mode`: as `PandaSurfaceSlide-v0`.
 
@@ -115,34 +185,42 @@ class PandaPegInHoleEnv(PandaTaskEnv):
     """
 
     duration = 3.0
+    #: Radii (m) of the annulus the lateral misalignment is drawn from.
+    DEFAULT_MISALIGNMENT = (0.008, 0.010)
     _tool_geoms = ("peg",)
     _option_keys = ("tilt", "misalignment")
-    _walls = ("wall_u+", "wall_u-", "wall_v+", "wall_v-", "hole_bottom")
-
     def __init__(
         self,
         tilt: float | tuple[float, float] = math.radians(20.0),
-        misalignment: float = 0.004,
+        misalignment: float | tuple[float, float] = DEFAULT_MISALIGNMENT,
         clearance: float = 0.001,
-        friction: float = 0.3,
+        friction: float = 0.6,
+        chamfer: float = 0.006,
         **kwargs: Any,
     ) -> None:
         self.tilt_range = _range(tilt, "tilt", "rad")
         if not all(0.0 <= a <= math.radians(45) for a in self.tilt_range):
             raise ValueError(f"tilt must lie in [0, 45] degrees; found {tilt!r}")
+        if np.isscalar(misalignment) and not isinstance(misalignment, bool):
+            radii = (0.0, misalignment)
+        else:
+            radii = _range(misalignment, "misalignment", "m")
         for name, value, top in (
-            ("misalignment", misalignment, 0.02), ("clearance", clearance, 0.01),
-            ("friction", friction, 5.0),
+            ("misalignment", radii[0], 0.02), ("misalignment", radii[1], 0.02),
+            ("clearance", clearance, 0.01), ("friction", friction, 5.0),
+            ("chamfer", chamfer, 0.02),
         ):
             if isinstance(value, bool) or not np.isscalar(value) or not 0 <= value <= top:
-                raise ValueError(f"{name} must be a number in [0, {top}]; found {value!r}")
-        self.misalignment = float(misalignment)
+                raise ValueError(
+                    f"{name} must be a number (m for lengths) in [0, {top}]; found {value!r}"
+                )
+        self.misalignment = (float(radii[0]), float(radii[1]))
         self.clearance = float(clearance)
         self.friction = float(friction)
+        self.chamfer = float(chamfer)
         super().__init__(**kwargs)
-        for g in self._tool | {
-            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, w) for w in self._walls
-        }:
+        task = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "task")
+        for g in self._tool | set(np.flatnonzero(self.model.geom_bodyid == task).tolist()):
             self.model.geom_friction[g, 0] = self.friction
 
     def _add_task(self, spec: mujoco.MjSpec) -> None:
@@ -151,18 +229,9 @@ class PandaPegInHoleEnv(PandaTaskEnv):
             fromto=self._tool_frame([0, 0, -PEG_LENGTH]) + self._tool_frame([0, 0, 0]),
             rgba=[0.9, 0.4, 0.1, 1.0], contype=1, conaffinity=1, solref=[0.004, 1.0],
         )
-        w = PEG_RADIUS + self.clearance
-        side, depth = 0.03, HOLE_DEPTH
-        boxes = {
-            "wall_u+": ([w + side, 0, -depth / 2], [side, w + 2 * side, depth / 2]),
-            "wall_u-": ([-w - side, 0, -depth / 2], [side, w + 2 * side, depth / 2]),
-            "wall_v+": ([0, w + side, -depth / 2], [w, side, depth / 2]),
-            "wall_v-": ([0, -w - side, -depth / 2], [w, side, depth / 2]),
-            "hole_bottom": ([0, 0, -depth - 0.01], [w + 2 * side, w + 2 * side, 0.01]),
-        }
-        for name, (pos, size) in boxes.items():
+        for name, pos, size, quat in _hole_boxes(PEG_RADIUS + self.clearance, self.chamfer):
             self._task_body.add_geom(
-                name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size,
+                name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=size, quat=quat,
                 rgba=[0.45, 0.5, 0.6, 1.0], contype=1, conaffinity=1, solref=[0.004, 1.0],
             )
 
@@ -177,38 +246,29 @@ class PandaPegInHoleEnv(PandaTaskEnv):
                     f"found {options['misalignment']!r}"
                 )
         else:
-            radius = self.misalignment * math.sqrt(rng.uniform())
+            low, high = self.misalignment
+            # uniform over the annulus low <= r <= high
+            radius = math.sqrt(rng.uniform(low * low, high * high))
             phi = rng.uniform(0.0, 2.0 * math.pi)
             offset = radius * np.array([math.cos(phi), math.sin(phi)])
         if not math.isfinite(tilt):
             raise ValueError(f"options['tilt'] must be a finite number; found {tilt!r}")
         frame = hole_frame(tilt)
         u, v, a = frame[:, 0], frame[:, 1], frame[:, 2]
-        nominal = np.array(HOLE_ENTRANCE)
-        actual = nominal + offset[0] * u + offset[1] * v
+        actual = np.array(HOLE_ENTRANCE) + offset[0] * u + offset[1] * v
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, frame.reshape(9))
         self.task_position, self.task_quaternion = actual, quat
         self.axis, self.entrance = a, actual
         self.conditions = {
             "tilt": tilt, "misalignment": offset.tolist(), "friction": self.friction,
-            "clearance": self.clearance,
+            "clearance": self.clearance, "chamfer": self.chamfer,
         }
 
         times = self.dt * np.arange(1, self.n_control + 1)
-        # the tip site is the centre of the peg's rounded end
-        start = nominal + (0.03 + PEG_RADIUS) * a
-        above = nominal + (0.005 + PEG_RADIUS) * a
-        inserted = nominal - (REFERENCE_DEPTH - PEG_RADIUS) * a
-        s1, ds1 = min_jerk(times / APPROACH_END)
-        s2, ds2 = min_jerk((times - APPROACH_END) / (INSERT_END - APPROACH_END))
-        self.reference_position = (
-            start + s1[:, None] * (above - start) + s2[:, None] * (inserted - above)
-        )
-        self.reference_velocity = (
-            (ds1 / APPROACH_END)[:, None] * (above - start)
-            + (ds2 / (INSERT_END - APPROACH_END))[:, None] * (inserted - above)
-        )
+        nominal = np.array(HOLE_ENTRANCE)
+        self.reference_position, self.reference_velocity = insertion_path(times, nominal, a)
+        start = insertion_path(np.zeros(1), nominal, a)[0][0]
         data = mujoco.MjData(self.model)
         data.qpos[:7] = self.q_home
         mujoco.mj_kinematics(self.model, data)

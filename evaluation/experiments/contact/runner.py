@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evaluation.experiments.contact import peg
 from evaluation.harness import check_methods, make_policy
 from evaluation.parallel import Trial, run_trials
 from evaluation.registry import ExperimentResult
@@ -183,10 +184,16 @@ def _conditions(quick: bool) -> list[tuple[str, float, float]]:
     return out
 
 
-def run_profile(env: Any, profile: np.ndarray, angle: float, offset: float,
-                trace: bool = False) -> dict[str, Any]:
-    """One episode of a stiffness profile ``(T, 3, 3)``: the task metrics, refusals, traces."""
-    env.reset(seed=0, options={"angle": angle, "offset": offset})
+SLIDE_MEASURES = ("success", "in_band_fraction", "tangential_rmse", "mean_normal_force",
+                  "peak_normal_force", "energy_injected", "torque_saturated_steps", "fault")
+
+
+def run_episode(env: Any, profile: np.ndarray, options: dict[str, Any], measures: Sequence[str],
+                force_key: str, trace: bool = False, seed: int = 0) -> dict[str, Any]:
+    """One episode of a stiffness profile ``(T, 3, 3)``: the task ``measures`` from the
+    final ``info``, the refused actions (the last accepted one held instead), and with
+    ``trace`` the force ``info[force_key]``, the stiffness and the tip path per step."""
+    env.reset(seed=seed, options=options)
     refused = 0
     held = None
     forces, stiffness, path = [], [], []
@@ -202,18 +209,23 @@ def run_profile(env: Any, profile: np.ndarray, angle: float, offset: float,
                 return {"success": False, "refused": refused, "first_refused": True}
             _, _, terminated, truncated, info = env.step(held)
         if trace:
-            forces.append(info["normal_force"])
+            forces.append(info[force_key])
             stiffness.append(env.stiffness)
             path.append(env.data.site_xpos[env.site].copy())
         if terminated or truncated:
             break
-    out = {k: info[k] for k in ("success", "in_band_fraction", "tangential_rmse",
-                                "mean_normal_force", "peak_normal_force", "energy_injected",
-                                "torque_saturated_steps", "fault")}
+    out = {k: info[k] for k in measures}
     out["refused"] = refused
     if trace:
         out["trace"] = (np.array(forces), np.array(stiffness), np.array(path))
     return out
+
+
+def run_profile(env: Any, profile: np.ndarray, angle: float, offset: float,
+                trace: bool = False) -> dict[str, Any]:
+    """One slide episode of a stiffness profile ``(T, 3, 3)`` (:func:`run_episode`)."""
+    return run_episode(env, profile, {"angle": angle, "offset": offset}, SLIDE_MEASURES,
+                       "normal_force", trace)
 
 
 def _episode_rows(env: Any, policy_name: str, kind: str, profiles: dict, seed: int,
@@ -271,7 +283,7 @@ def _method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
             profiles[key] = (profiles[("demonstrated", round(DEMO_ANGLE, 6))][0], False)
     rows, traces = _episode_rows(env, spec, "method", profiles, seed, conditions)
     env.close()
-    return rows, traces, {"method": spec, "seed": seed, "fit_s": fit_s}
+    return rows, traces, {"task": "slide", "method": spec, "seed": seed, "fit_s": fit_s}
 
 
 def _constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, seed: int,
@@ -286,7 +298,7 @@ def _constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, s
                                                stiffness is None)
     rows, traces = _episode_rows(env, name, "reference", profiles, seed, conditions)
     env.close()
-    return rows, traces, {"method": name, "seed": seed, "fit_s": 0.0}
+    return rows, traces, {"task": "slide", "method": name, "seed": seed, "fit_s": 0.0}
 
 
 def _tuning_trial(seed_seq: Any, *, stiffness: np.ndarray, offsets: Sequence[float]) -> dict:
@@ -351,10 +363,14 @@ def contact(
     tuning = [Trial(f"contact/tune/{i}", 0, _tuning_trial,
                     {"stiffness": k, "offsets": tune_offsets})
               for i, k in enumerate(constants + diagonals)]
-    scores = run_trials(tuning, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
-                        progress=progress)
+    peg_constants, peg_diagonals, peg_tuning = peg.tuning_trials(constant_grid, axis_grid, quick)
+    scores = run_trials(tuning + peg_tuning, n_jobs=n_jobs, backend=backend,
+                        scheduler=scheduler, progress=progress)
+    peg_scores = scores[len(tuning):]
     best_constant, constant_score = _best(constants, scores[: len(constants)])
-    best_diagonal, diagonal_score = _best(diagonals, scores[len(constants):])
+    best_diagonal, diagonal_score = _best(diagonals, scores[len(constants): len(tuning)])
+    peg_constant, peg_constant_score = peg.best(peg_constants, peg_scores[: len(peg_constants)])
+    peg_diagonal, peg_diagonal_score = peg.best(peg_diagonals, peg_scores[len(peg_constants):])
     tuned_s = time.perf_counter() - tic
 
     references = {
@@ -370,18 +386,35 @@ def contact(
     trials += [Trial(f"contact/{name}", s, _constant_trial,
                      {"name": name, "stiffness": k, "seed": s, "conditions": conditions})
                for name, k in references.items() for s in seeds]
+    n_slide = len(trials)
+    peg_conditions = {s: peg.peg_conditions(s, quick) for s in seeds}
+    trials += [Trial(f"contact/peg/{spec}", s, peg.method_trial,
+                     {"spec": spec, "seed": s, "settings": settings,
+                      "conditions": peg_conditions[s]})
+               for spec in specs for s in seeds]
+    trials += [Trial(f"contact/peg/{name}", s, peg.constant_trial,
+                     {"name": name, "seed": s, "conditions": peg_conditions[s],
+                      "stiffness": peg.stiffness_of(name, peg_constant, peg_diagonal)})
+               for name in REFERENCES for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
-    rows = [r for res in results for r in res[0]]
-    traces = [r for res in results for r in res[1]]
+    slide_results, peg_results = results[:n_slide], results[n_slide:]
+    rows = [r for res in slide_results for r in res[0]]
+    traces = [r for res in slide_results for r in res[1]]
     fits = pd.DataFrame([res[2] for res in results])
     episodes = pd.DataFrame(rows)
     summary = _summary(episodes, list(specs) + list(references))
+    peg_episodes = pd.DataFrame([r for res in peg_results for r in res[0]])
+    peg_summary = peg.summary(peg_episodes, list(specs) + list(REFERENCES))
     tuning_table = pd.DataFrame([
-        {"reference": "best constant", "stiffness_diag": np.diag(best_constant).tolist(),
-         **constant_score},
-        {"reference": "best diagonal", "stiffness_diag": np.diag(best_diagonal).tolist(),
-         **diagonal_score},
+        {"task": "slide", "reference": "best constant",
+         "stiffness_diag": np.diag(best_constant).tolist(), **constant_score},
+        {"task": "slide", "reference": "best diagonal",
+         "stiffness_diag": np.diag(best_diagonal).tolist(), **diagonal_score},
+        {"task": "peg", "reference": "best constant",
+         "stiffness_diag": np.diag(peg_constant).tolist(), **peg_constant_score},
+        {"task": "peg", "reference": "best diagonal",
+         "stiffness_diag": np.diag(peg_diagonal).tolist(), **peg_diagonal_score},
     ])
     elapsed = time.perf_counter() - tic
     note = (
@@ -391,15 +424,29 @@ def contact(
         f"environment refused (not SPD or out of [50, 3000] N/m). Grid searches on the "
         f"demonstrated setting: best constant {np.diag(best_constant)[0]:g} I, best "
         f"diagonal diag({', '.join(f'{v:g}' for v in np.diag(best_diagonal))}) N/m "
-        f"({tuned_s:.0f} s). "
+        f"({tuned_s:.0f} s for both tasks' searches). "
         f"Total {elapsed:.0f} s."
+    )
+    n_mis = len({c[2] for c in peg_conditions[seeds[0]]}) if seeds else 0
+    peg_note = (
+        f"peg in hole on the Panda (hole tilted 20 deg demonstrated, "
+        f"{', '.join(f'{math.degrees(t):g}' for t in peg.NEW_TILTS)} deg new; misalignment "
+        f"8-10 mm, friction 0.6), success rate over {len(seeds)} seed(s) x {n_mis} "
+        f"misalignment(s) drawn per seed x tilts; success = 2.5 cm deep within 3 s with "
+        f"peak filtered force <= 25 N; depth_mm = deepest point reached (mean), "
+        f"peak_force the maximum over episodes (N). Grid searches on the demonstrated "
+        f"hole: best constant {np.diag(peg_constant)[0]:g} I, best diagonal "
+        f"diag({', '.join(f'{v:g}' for v in np.diag(peg_diagonal))}) N/m."
     )
     return ExperimentResult(
         name="contact",
         tables={"contact_episodes": episodes, "contact_traces": pd.DataFrame(traces),
+                "contact_peg_episodes": peg_episodes,
+                "contact_peg_traces": pd.DataFrame(
+                    [r for res in peg_results for r in res[1]]),
                 "contact_tuning": tuning_table, "contact_fit_times": fits},
-        summary={"contact": summary},
-        notes={"contact": note},
+        summary={"contact": summary, "contact_peg": peg_summary},
+        notes={"contact": note, "contact_peg": peg_note},
     )
 
 

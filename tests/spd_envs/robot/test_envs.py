@@ -118,14 +118,52 @@ def test_slide_success_needs_the_surface_aligned_stiffness(slide):
     assert not soft["success"] and soft["tangential_rmse"] > 0.005
 
 
-def test_peg_is_inserted_with_the_hole_aligned_stiffness():
-    env = PandaPegInHoleEnv()
+@pytest.fixture(scope="module")
+def peg():
+    return PandaPegInHoleEnv()
+
+
+def test_peg_success_needs_the_hole_aligned_stiffness(peg):
+    """The measured separation (docs/robot.md): at 9.5 mm the aligned stiffness inserts,
+    a stiff isotropic one exceeds the force limit, a soft one stops short (friction)."""
     frame = hole_frame(math.radians(20))
-    info = _run(env, frame @ np.diag([300.0, 300.0, 2000.0]) @ frame.T, seed=0,
-                options={"misalignment": (0.004, 0.0)})
-    assert info["success"], info
-    assert info["max_depth"] >= 0.025 and 0.5 < info["time_to_insert"] < 3.0
-    assert 0.0 < info["peak_force"] <= 25.0
+    options = {"misalignment": (0.0095 * math.cos(0.5), 0.0095 * math.sin(0.5))}
+    good = _run(peg, frame @ np.diag([300.0, 300.0, 2000.0]) @ frame.T, seed=0,
+                options=options)
+    assert good["success"], good
+    assert good["max_depth"] >= 0.025 and 0.5 < good["time_to_insert"] < 3.0
+    assert 0.0 < good["peak_force"] <= 25.0 and good["lateral_error"] < 0.002
+    stiff = _run(peg, 2000.0 * np.eye(3), seed=0, options=options)
+    assert not stiff["success"] and stiff["peak_force"] > 25.0
+    soft = _run(peg, 300.0 * np.eye(3), seed=0, options=options)
+    assert not soft["success"] and soft["max_depth"] < 0.025 and soft["peak_force"] < 25.0
+
+
+def test_hole_has_a_45_degree_chamfer_and_draws_the_annulus(peg):
+    """Rays along the hole axis meet the chamfer at depth (x - w) - c, the wall at 0,
+    nothing inside; misalignments fall in the 8-10 mm annulus."""
+    from spd_envs.robot.peg_in_hole import PEG_RADIUS
+
+    peg.reset(seed=0, options={"tilt": 0.3, "misalignment": (0.0, 0.0)})
+    mujoco.mj_forward(peg.model, peg.data)
+    frame, entrance = hole_frame(0.3), peg.entrance
+    w, c = PEG_RADIUS + peg.clearance, peg.chamfer
+    geomid = np.array([-1], dtype=np.int32)
+    peg_body = peg.model.geom_bodyid[next(iter(peg._tool))]
+    for x, expected in ((w + 0.25 * c, -0.75 * c), (w + 0.5 * c, -0.5 * c),
+                        (w + 1.5 * c, 0.0), (0.5 * w, -0.04)):
+        for turn in range(4):
+            phi = turn * math.pi / 2
+            lateral = x * (math.cos(phi) * frame[:, 0] + math.sin(phi) * frame[:, 1])
+            origin = entrance + lateral + 0.05 * frame[:, 2]
+            dist = mujoco.mj_ray(peg.model, peg.data, origin, -frame[:, 2], None, 1,
+                                 peg_body, geomid)
+            assert 0.05 - dist == pytest.approx(expected, abs=1e-9), (x, turn)
+    radii = []
+    for seed in range(40):
+        _, info = peg.reset(seed=seed)
+        radii.append(math.hypot(*info["misalignment"]))
+    assert 0.008 <= min(radii) and max(radii) <= 0.010 and max(radii) - min(radii) > 0.0015
 
 
 def test_wrappers_work_unchanged(slide):
@@ -154,6 +192,10 @@ def test_arguments_and_model_errors(tmp_path):
         PandaSurfaceSlideEnv(friction=-1)
     with pytest.raises(ValueError, match="misalignment"):
         PandaPegInHoleEnv(misalignment=0.5)
+    with pytest.raises(ValueError, match="misalignment"):
+        PandaPegInHoleEnv(misalignment=(0.01, 0.005))
+    with pytest.raises(ValueError, match="chamfer"):
+        PandaPegInHoleEnv(chamfer=-0.001)
     with pytest.raises(ValueError, match=r"nothere\.xml.*no such file"):
         PandaSurfaceSlideEnv(model_xml=tmp_path / "nothere.xml")
     env = PandaSurfaceSlideEnv()

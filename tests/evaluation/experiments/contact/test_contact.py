@@ -68,8 +68,38 @@ def test_reduced_run_gives_every_row_and_the_figure(monkeypatch, tmp_path):
     matplotlib.use("Agg")
     from evaluation.plots import write_figures
 
+    peg_summary = result.summary["contact_peg"].set_index("method")
+    assert list(peg_summary.index) == ["spd-dmp", *ce.REFERENCES]
+    peg_episodes = result.tables["contact_peg_episodes"]
+    assert set(peg_episodes["setting"]) == {"demonstrated", "new angle"}
+    assert peg_episodes["misalignment_mm"].between(8.0, 10.0).all()
+    # as measured on the environment: the hole-aligned stiffness inserts, 2000 I and
+    # 300 I do not; the learned profile inserts in the demonstrated setting
+    assert peg_summary.loc["task-aligned", "success demonstrated"] == 1.0
+    assert peg_summary.loc["constant stiff", "success demonstrated"] == 0.0
+    assert peg_summary.loc["constant soft", "success demonstrated"] == 0.0
+    assert peg_summary.loc["spd-dmp", "success demonstrated"] == 1.0
     files = write_figures("contact", result.tables, tmp_path)
-    assert [p.name for p in files] == ["contact_forces.png"] and files[0].stat().st_size > 0
+    assert [p.name for p in files] == ["contact_forces.png", "contact_peg.png"]
+    assert all(p.stat().st_size > 0 for p in files)
+
+
+def test_peg_demonstrations_are_compliant_across_the_hole_and_stiff_along_it():
+    from evaluation.experiments.contact import peg
+    from spd_envs.robot.peg_in_hole import hole_frame
+
+    times = 0.04 * np.arange(75)
+    demos = peg.peg_demonstrations(0, times)
+    assert len(demos) == 6 and all(d.X.shape == (75, 3, 3) for d in demos)
+    u, v, a = hole_frame(peg.DEMO_TILT).T
+    for k in (0, 40, 74):
+        x = demos[2].X[k]
+        assert a @ x @ a > 1900.0
+        assert 300.0 < u @ x @ u < 400.0 and 300.0 < v @ x @ v < 400.0
+    np.testing.assert_array_equal(peg.peg_demonstrations(0, times)[1].X, demos[1].X)
+    assert not np.array_equal(peg.peg_demonstrations(1, times)[1].X, demos[1].X)
+    offsets = peg.peg_misalignments(0, 3)
+    assert offsets == peg.peg_misalignments(0, 3) != peg.peg_misalignments(0, 3, stream=1)
 
 
 def test_goal_switch_runs_only_where_the_method_supports_it():

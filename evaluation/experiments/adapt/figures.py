@@ -23,6 +23,8 @@ _STYLE = {
     "imitated": ("0.4", "imitated SPD-DMP"),
     "constant": ("tab:orange", "best constant"),
     "force-aligned": ("tab:red", "force-aligned"),
+    "task-aligned": ("tab:red", "task-aligned"),
+    "imitated (friction 0.3)": ("0.7", "imitated, demonstrated friction"),
 }
 
 
@@ -39,13 +41,19 @@ def figure_adapt_learning_curves(tables: dict[str, pd.DataFrame]) -> Any:
         ax.fill_between(stats.index, stats["min"], stats["max"], color=color, alpha=0.2)
         final = rows.loc[rows["method"] == method, "return"].mean()
         ax.plot(stats.index[-1], final, "o", color=color, label=f"{label} (held-out, final)")
-    for method in ("imitated", "constant", "force-aligned"):
+    arm = "success_rate" in rows.columns
+    for method in ("imitated", "constant", "force-aligned", "task-aligned",
+                   "imitated (friction 0.3)"):
+        if method not in set(rows["method"]):
+            continue
         value = rows.loc[rows["method"] == method, "return"].mean()
         color, label = _STYLE[method]
         ax.axhline(value, color=color, ls="--", lw=1.0, label=f"{label} (held-out)")
     ax.set_xlabel("iteration")
     ax.set_ylabel("episode return")
-    ax.set_title("Adapting the imitated stiffness to a stronger disturbance along x", fontsize=10)
+    ax.set_title("Adapting the imitated slide on the Panda to friction 0.6" if arm else
+                 "Adapting the imitated stiffness to a stronger disturbance along x",
+                 fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     return fig
 
@@ -63,7 +71,7 @@ def figure_adapt_ellipses(tables: dict[str, pd.DataFrame], every: int = 40) -> A
     seed = profiles["seed"].min()
     profiles = profiles[profiles["seed"] == seed]
     methods = [m for m in ("imitated", "pibb", "cma", "ppo (seed 0 episode)", "constant",
-                           "force-aligned") if m in set(profiles["method"])]
+                           "force-aligned", "task-aligned") if m in set(profiles["method"])]
     fig = Figure(figsize=(10, 0.9 + 0.42 * len(methods)), layout="constrained")
     ax = fig.subplots()
     biggest = max(float(np.linalg.eigvalsh(_matrices(profiles)[:, :2, :2]).max()), 1.0)

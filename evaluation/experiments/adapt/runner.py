@@ -39,6 +39,7 @@ import pandas as pd
 
 import spd_envs
 from evaluation.episode import stiffness_columns
+from evaluation.experiments.adapt.arm import ENVS, ArmSettings, adapt_arm
 from evaluation.harness import demonstration
 from evaluation.parallel import MissingExtraError, Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult
@@ -415,9 +416,11 @@ def adapt(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     quick: bool = False,
-    iterations: int = 100,
+    iterations: int | None = None,
     learners: Sequence[str] | None = None,
     adapt_settings: AdaptSettings | None = None,
+    env: str = "msd",
+    arm_settings: ArmSettings | None = None,
 ) -> ExperimentResult:
     """Adapt the imitated SPD-DMP to a stronger disturbance along x by policy search.
 
@@ -441,10 +444,18 @@ def adapt(
         As for the other experiments (:func:`evaluation.parallel.run_trials`).
     quick : bool
         :meth:`AdaptSettings.quick` (seconds).
-    iterations : int
-        Policy-search iterations (overrides the settings' value unless quick).
+    iterations : int, optional
+        Policy-search iterations (overrides the settings' value unless quick;
+        100 on the mass-spring-damper, 8 on the arm by default).
     adapt_settings : AdaptSettings, optional
         The situation and budgets; :class:`AdaptSettings` defaults otherwise.
+    env : {"msd", "panda-slide"}
+        ``"msd"``: the mass-spring-damper (the default, this docstring);
+        ``"panda-slide"``: the Franka Panda's surface slide at another friction
+        (:mod:`evaluation.experiments.adapt.arm`, the ``robot`` extra; learners
+        ``pibb`` and ``cma``).
+    arm_settings : ArmSettings, optional
+        The arm's condition and budgets (:class:`~evaluation.experiments.adapt.arm.ArmSettings`).
 
     Returns
     -------
@@ -456,11 +467,15 @@ def adapt(
         ``adapt_summary``.
     """
     settings = settings or Settings.default()
+    if env not in ENVS:
+        raise ValueError(f"env must be one of {list(ENVS)}; found {env!r}")
     a = adapt_settings or (AdaptSettings.quick() if quick else AdaptSettings())
-    if not quick:
+    arm = arm_settings or (ArmSettings.quick() if quick else ArmSettings())
+    if not quick and iterations is not None:
         if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1; found {iterations!r}")
         a = replace(a, iterations=int(iterations))
+        arm = replace(arm, iterations=int(iterations))
     if methods is not None and list(methods) != ["spd-dmp"]:
         raise ValueError(
             f"methods of the adapt experiment must be ['spd-dmp'] (the imitated skill whose "
@@ -475,6 +490,10 @@ def adapt(
                          f"found {methods}")
     if "cma" in methods and not _cma_available():
         raise MissingExtraError("the cma method needs the cma package: " + install_hint("cma"))
+    if env == "panda-slide":
+        return adapt_arm(settings, learners=methods, seeds=seeds, n_jobs=n_jobs,
+                         backend=backend, scheduler=scheduler, progress=progress, quick=quick,
+                         arm=arm)
     if "ppo" in methods and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
     common = {"settings": settings, "adapt_settings": a}
@@ -515,19 +534,24 @@ def adapt(
 
 
 def add_arguments(group: Any) -> None:
-    """``spd-eval adapt`` options: ``--learners``, ``--iterations``."""
+    """``spd-eval adapt`` options: ``--learners``, ``--iterations``, ``--env``."""
     group.add_argument("--learners", nargs="+", choices=LEARNERS, metavar="LEARNER",
                        help="adapt: pibb, cma (cma extra), ppo (rl extra; ~25 min a seed); "
                        "default pibb and cma when installed")
-    group.add_argument("--iterations", type=int, default=100,
-                       help="adapt: policy-search iterations (default 100)")
+    group.add_argument("--iterations", type=int, default=None,
+                       help="adapt: policy-search iterations (default 100; 8 with "
+                       "--env panda-slide)")
+    group.add_argument("--env", choices=ENVS, default="msd",
+                       help="adapt: msd (the mass-spring-damper, default) or panda-slide "
+                       "(the Franka Panda's surface slide at friction 0.6; robot extra; "
+                       "pibb and cma only)")
 
 
 def options(args: Any) -> dict[str, Any]:
     """Parsed arguments -> :func:`adapt` options."""
     learners = getattr(args, "learners", None)
-    iterations = getattr(args, "iterations", 100)
-    if iterations is None or iterations < 1:
+    iterations = getattr(args, "iterations", None)
+    if iterations is not None and iterations < 1:
         raise ValueError(f"--iterations must be >= 1; found {iterations}")
     if learners and len(set(learners)) != len(learners):
         raise ValueError(f"--learners must be distinct; found {learners}")
@@ -536,4 +560,5 @@ def options(args: Any) -> dict[str, Any]:
                                 + install_hint("cma"))
     if learners and "ppo" in learners and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
-    return {"learners": learners, "iterations": iterations, "quick": bool(args.quick)}
+    return {"learners": learners, "iterations": iterations, "quick": bool(args.quick),
+            "env": getattr(args, "env", "msd")}

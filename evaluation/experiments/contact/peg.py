@@ -54,7 +54,7 @@ ALIGNED = (300.0, 300.0, 2000.0)
 #: which demonstrations agree.
 AGREEMENT = 0.001
 #: Misalignments per setting and seed (default, ``quick``), and for the grid searches.
-N_MISALIGNMENTS, N_QUICK, N_TUNE = 3, 1, 2
+N_MISALIGNMENTS, N_QUICK, N_TUNE = 2, 1, 2
 MEASURES = ("success", "max_depth", "time_to_insert", "peak_force", "mean_force",
             "lateral_error", "energy_injected", "torque_saturated_steps", "fault")
 

@@ -1,5 +1,9 @@
 """The runner of ``spd-eval contact``: learned stiffness profiles in contact on the simulated Panda.
 
+Two tasks, run side by side in one pool of trials: the surface slide (this
+module) and the peg in hole (:mod:`evaluation.experiments.contact.peg`, its
+demonstrations, settings and references built the same way).
+
 The surface slide of :class:`spd_envs.robot.surface_slide.PandaSurfaceSlideEnv`
 (10 cm up a tilted surface whose height along its normal is unknown by +-1 cm,
 pressing with about 10 N, friction 0.3), its success fixed in the environment
@@ -339,7 +343,8 @@ def contact(
 
     ``quick``: SPD-DMP and the Euclidean DMP, the first seed, the +1 cm offset,
     the 60 degree surface, no goal switch, and the grid searches on
-    {300, 2000} N/m (a smoke run).
+    {300, 2000} N/m (a smoke run); for the peg, one misalignment, the 40 degree
+    hole, no goal switch, the same grids on one misalignment.
     """
     try:
         import mujoco  # noqa: F401

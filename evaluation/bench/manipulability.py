@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     jm_now = mm.manipulability_jacobian(jac)
     parts = {
         "kinematics (MuJoCo)": lambda: panda.tip_kinematics(q),
-        "manipulability Jacobian": lambda: mm._translation_manipulability_jacobian(jac, None),
+        "ellipsoid and J_m": lambda: mm._translation_ellipsoid(jac, None),
         "logarithm Log_M(M_d)": lambda: mm._log_map(m_now, desired),
         "damped solve with J_m": lambda: mm._dls(jm_now, np.ones(6), 1e-3),
     }

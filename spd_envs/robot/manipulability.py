@@ -276,17 +276,6 @@ def _manipulability_jacobian(
     return np.swapaxes(kernels.vec(dm), -1, -2)
 
 
-def _skew_basis(sign: float) -> NDArray[np.float64]:
-    """(3, 9): ``a @ basis`` is the row-major flattening of ``sign * [a]_x``."""
-    out = np.zeros((3, 9))
-    out[2, 1], out[1, 2], out[2, 3], out[0, 5], out[1, 6], out[0, 7] = -1, 1, 1, -1, -1, 1
-    return sign * out
-
-
-#: ``(v, w) @ _CROSS_PAIR`` flattens the (3, 6) block ``[[w]_x, -[v]_x]``.
-_CROSS_PAIR = np.zeros((6, 18))
-_CROSS_PAIR[3:].reshape(3, 3, 6)[:, :, :3] = _skew_basis(1.0).reshape(3, 3, 3)
-_CROSS_PAIR[:3].reshape(3, 3, 6)[:, :, 3:] = _skew_basis(-1.0).reshape(3, 3, 3)
 #: ``S.reshape(9) @ _MANDEL3`` is the Mandel vector of a symmetric 3 x 3 ``S``.
 _MANDEL3 = np.zeros((9, 6))
 for _k, (_i, _j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]):
@@ -294,10 +283,47 @@ for _k, (_i, _j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]):
 del _k, _i, _j
 
 
-def _translation_manipulability_jacobian(
+def _product_rule_tensor() -> NDArray[np.float64]:
+    """(108, 6): ``(c_j[:, None] * s_j.reshape(1, 18)).reshape(108) @ T = vec(dM/dq_j)``.
+
+    ``c_j = (v_j, omega_j)`` is a column of the geometric Jacobian and ``s_j`` stacks
+    :math:`S_j` over :math:`P_j` (:func:`_translation_ellipsoid`); the entries of
+    :math:`[\\omega_j]_\\times S_j - [v_j]_\\times P_j` plus its transpose are bilinear
+    in the two, :math:`[u]_\\times[a, b] = \\sum_k \\epsilon_{akb} u_k`.
+    """
+    eps = np.zeros((3, 3, 3))
+    for a, b, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        eps[a, b, c], eps[a, c, b] = 1.0, -1.0
+    half = np.zeros((6, 6, 3, 3, 3))  # (component of c_j, row of s_j, column, a, column)
+    for a in range(3):
+        for k in range(3):
+            for b in range(3):
+                for col in range(3):
+                    half[3 + k, b, col, a, col] += eps[a, k, b]
+                    half[k, 3 + b, col, a, col] -= eps[a, k, b]
+    dm = half + np.swapaxes(half, -1, -2)
+    return (dm.reshape(108, 9) @ _MANDEL3)
+
+
+_PRODUCT_RULE = _product_rule_tensor()
+_SUM_MASKS: dict[int, NDArray[np.float64]] = {}
+
+
+def _sum_mask(n: int) -> NDArray[np.float64]:
+    """(n, 6, n): row j sums joints i >= j for the linear rows, i < j for the angular ones."""
+    if n not in _SUM_MASKS:
+        after = np.triu(np.ones((n, n)))
+        mask = np.empty((n, 6, n))
+        mask[:, :3] = after[:, None, :]
+        mask[:, 3:] = (1.0 - after)[:, None, :]
+        _SUM_MASKS[n] = mask
+    return _SUM_MASKS[n]
+
+
+def _translation_ellipsoid(
     jac: NDArray[np.float64], ww: NDArray[np.float64] | None
-) -> NDArray[np.float64]:
-    """:math:`J_m` of the translation ellipsoid of one (6, n) Jacobian, without the tensor.
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The translation ellipsoid of one (6, n) Jacobian and :math:`J_m^T`, without the tensor.
 
     Summing the product rule over the columns of :func:`jacobian_derivative`,
 
@@ -306,16 +332,22 @@ def _translation_manipulability_jacobian(
               S_j = \\sum_{i \\ge j} w_i^2 v_i v_i^T, \\quad
               P_j = \\sum_{i < j} w_i^2 \\omega_i v_i^T
 
-    plus its transpose (:math:`w_i` the weights), with :math:`S` and :math:`P`
-    running sums: a dozen array operations for the control loop.
+    plus its transpose (:math:`w_i` the weights), all :math:`S_j, P_j` in one product
+    with a fixed mask and the bilinear map to Mandel coordinates in another; the
+    ellipsoid is :math:`M = S_1`. Returns ``M`` (3, 3) and :math:`J_m^T` (n, 6): the
+    handful of array operations a 1 kHz control loop can afford.
     """
     n = jac.shape[1]
+    mask = _SUM_MASKS.get(n)
+    if mask is None:
+        mask = _sum_mask(n)
     right = jac[:3].T if ww is None else jac[:3].T * ww[:, None]
-    outer = jac.T[:, :, None] * right[:, None, :]  # (n, 6, 3): v_i r_i^T over w_i r_i^T
-    before = np.cumsum(outer, axis=0) - outer  # sums over i < j
-    before[:, :3] = before[-1, :3] + outer[-1, :3] - before[:, :3]  # S_j: sums over i >= j
-    half = (jac.T @ _CROSS_PAIR).reshape(n, 3, 6) @ before
-    return ((half + np.swapaxes(half, -1, -2)).reshape(n, 9) @ _MANDEL3).T
+    sums = (mask * jac) @ right  # (n, 6, 3): S_j over P_j
+    m = sums[0, :3]
+    jm_t = (jac.T[:, :, None] * sums.reshape(n, 1, 18)).reshape(n, 108) @ _PRODUCT_RULE
+    m = m + m.T
+    m *= 0.5
+    return m, jm_t
 
 
 # --------------------------------------------------------------------------- inverses
@@ -365,24 +397,24 @@ def tracking_error(
 
 
 def _log_map(base: NDArray[np.float64], point: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:math:`\\mathrm{Log}_M(M_d) = L \\log(L^{-1} M_d L^{-T}) L^T` with :math:`M = L L^T`.
+    """:math:`\\mathrm{Log}_M(M_d) = (M V) \\log\\Lambda\\, (M V)^T`, :math:`M_d V = M V \\Lambda`.
 
-    The affine-invariant logarithm of :func:`spd_envs.manifold.log_map`, by its
-    congruence invariance from a Cholesky factor: one factorization and one
-    eigendecomposition, by LAPACK directly, without the validation and rescaling of
-    the public function (whose cost would dominate a 1 kHz control step).
+    The affine-invariant logarithm of :func:`spd_envs.manifold.log_map` from the
+    generalized eigenproblem of the pencil :math:`(M_d, M)` with :math:`V^T M V = I`
+    (LAPACK ``dsygv``): :math:`M^{-1} M_d = V \\Lambda V^{-1}` and :math:`V^{-1} = V^T M`,
+    so :math:`M \\log(M^{-1} M_d) = M V \\log\\Lambda\\, V^T M`. One LAPACK call and two
+    products, without the validation and rescaling of the public function (whose cost
+    would dominate a 1 kHz control step). Reads the lower triangles only.
     """
-    low, info = lapack.dpotrf(base, lower=1, clean=1)
-    if info:
-        raise ValueError(f"the current ellipsoid is not positive definite (LAPACK dpotrf "
+    w, v, info = lapack.dsygv(point, base)
+    if info > w.shape[0]:
+        raise ValueError(f"the current ellipsoid is not positive definite (LAPACK dsygv "
                          f"info {info}): the arm is at a singular configuration")
-    inv, _ = lapack.dtrtri(low, lower=1)
-    w, u, info = lapack.dsyev(inv @ point @ inv.T)
     if info or w[0] <= 0:
         raise ValueError("the desired ellipsoid must be positive definite; found eigenvalues "
                          f"{w} of its whitened form")
-    lu = low @ u
-    return (lu * np.log(w)) @ lu.T
+    mv = base @ v
+    return (mv * np.log(w)) @ mv.T
 
 
 @dataclass(frozen=True)
@@ -437,6 +469,10 @@ class ManipulabilityController:
     upper: ArrayLike | None = None
     _rows: tuple[int, ...] = field(init=False, repr=False)
     _tip_rows: tuple[int, ...] = field(init=False, repr=False)
+    _tip_index: slice | list[int] = field(init=False, repr=False)
+    _ww: NDArray[np.float64] | None = field(init=False, repr=False, default=None)
+    _mandel_gain: NDArray[np.float64] = field(init=False, repr=False)
+    _translation: bool = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         one_of(self.mode, "mode", MODES)
@@ -453,6 +489,12 @@ class ManipulabilityController:
         if max(tip) > 2:
             raise ValueError(f"tip_task must select position rows 0-2; found {list(tip)}")
         object.__setattr__(self, "_tip_rows", tip)
+        contiguous = tip == tuple(range(len(tip)))
+        object.__setattr__(self, "_tip_index", slice(0, len(tip)) if contiguous else list(tip))
+        if self.weights is not None:
+            object.__setattr__(self, "_ww", _weights(self.weights, np.size(self.weights)))
+        object.__setattr__(self, "_mandel_gain", self.gain * _MANDEL3)
+        object.__setattr__(self, "_translation", self._rows == TASKS["translation"])
         if (self.lower is None) != (self.upper is None):
             raise ValueError("lower and upper must be given together (joint limits, "
                              "radians); found only one")
@@ -501,53 +543,64 @@ class ManipulabilityController:
         current : ndarray, shape (r, r), optional
             :math:`M(q)` if the caller has it already.
         """
+        return self._step(q, jacobian, desired, position, target, target_velocity, dt,
+                          current)[0]
+
+    def _step(self, q, jacobian, desired, position, target, target_velocity, dt,
+              current) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`velocity` and the ellipsoid :math:`M(q)` (``current`` if given)."""
         parts = self._parts(q, jacobian, desired, position, target, target_velocity, current)
         qdot = self._solve(parts, None, None)
         if self.lower is None or dt is None:
-            return qdot
+            return qdot, parts["M"]
         nxt = q + qdot * dt
-        if not ((nxt > self.upper).any() or (nxt < self.lower).any()):
-            return qdot
+        if not (np.count_nonzero(nxt > self.upper) or np.count_nonzero(nxt < self.lower)):
+            return qdot, parts["M"]
         n = q.shape[0]
         active = np.ones(n, dtype=bool)
         fixed = np.zeros(n)
         for _ in range(n):
             over = active & ((nxt > self.upper) | (nxt < self.lower))
             if not over.any():
-                return qdot
+                return qdot, parts["M"]
             fixed[over] = (np.clip(nxt[over], self.lower[over], self.upper[over]) - q[over]) / dt
             active &= ~over
             if not active.any():
-                return fixed
+                return fixed, parts["M"]
             qdot = fixed.copy()
             qdot[active] = self._solve(parts, active, fixed)
             nxt = q + qdot * dt
-        return qdot
+        return qdot, parts["M"]
 
     def _parts(self, q, jacobian, desired, position, target, target_velocity,
                current) -> dict:
         parts: dict = {"q": q}
         if self.mode != "main":
-            rows = list(self._tip_rows)
+            rows = self._tip_index
             xr = self.position_gain * (target[rows] - position[rows])
             if target_velocity is not None:
                 xr = xr + target_velocity[rows]
             parts["J"] = jacobian[rows]
             parts["xr"] = xr
-        if self.mode != "posture":
-            ww = None if self.weights is None else np.asarray(self.weights) ** 2
-            if self._rows == TASKS["translation"]:
-                M = _manipulability(jacobian[:3], ww) if current is None else current
-                parts["Jm"] = _translation_manipulability_jacobian(jacobian, ww)
-                diff = _log_map(M, desired) if self.error == "geometric" else desired - M
-                parts["em"] = self.gain * (diff.reshape(9) @ _MANDEL3)
-            else:
-                jt = jacobian[self._rows, :]
-                M = _manipulability(jt, ww) if current is None else current
-                parts["Jm"] = _manipulability_jacobian(
-                    jt, _jacobian_derivative(jacobian)[self._rows, :, :], ww)
-                diff = _log_map(M, desired) if self.error == "geometric" else desired - M
-                parts["em"] = self.gain * kernels.vec(diff)
+        ww = self._ww
+        if self.mode == "posture":
+            parts["M"] = (_manipulability(jacobian[self._rows, :], ww) if current is None
+                          else current)
+            return parts
+        if self._translation:
+            M, jm_t = _translation_ellipsoid(jacobian, ww)
+            M = M if current is None else current
+            parts["Jm"] = jm_t.T
+            diff = _log_map(M, desired) if self.error == "geometric" else desired - M
+            parts["em"] = diff.reshape(9) @ self._mandel_gain
+        else:
+            jt = jacobian[self._rows, :]
+            M = _manipulability(jt, ww) if current is None else current
+            parts["Jm"] = _manipulability_jacobian(
+                jt, _jacobian_derivative(jacobian)[self._rows, :, :], ww)
+            diff = _log_map(M, desired) if self.error == "geometric" else desired - M
+            parts["em"] = self.gain * kernels.vec(diff)
+        parts["M"] = M
         return parts
 
     def _solve(self, parts: dict, active: NDArray[np.bool_] | None,
@@ -561,9 +614,7 @@ class ManipulabilityController:
 
         if self.mode == "main":
             return _dls(cols(parts["Jm"]), rhs("em", "Jm"), self.damping)
-        j = cols(parts["J"])
-        qdot = _dls(j, rhs("xr", "J"), self.position_damping)
-        proj = _nullspace_projector(j)
+        qdot, proj = _tip_task(cols(parts["J"]), rhs("xr", "J"), self.position_damping)
         if self.mode == "posture":
             q = parts["q"] if active is None else parts["q"][active]
             rest = self.rest_posture if active is None else self.rest_posture[active]
@@ -574,6 +625,23 @@ class ManipulabilityController:
             # the published law: the gain K_m applies to J_m^+ vec(Log), inside em here
             return qdot + proj @ _dls(jm, em, self.damping)
         return qdot + _dls(jm @ proj, em - jm @ qdot, self.damping)
+
+
+def _tip_task(j: NDArray[np.float64], xr: NDArray[np.float64],
+              lam: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_dls` of the tip task and its :func:`_nullspace_projector`, one Gram matrix."""
+    gram = j @ j.T
+    if lam == 0:
+        qdot = np.linalg.pinv(j) @ xr
+    else:
+        damped = gram.copy()
+        damped.flat[:: gram.shape[0] + 1] += lam * lam
+        _, x, info = lapack.dposv(damped, xr)
+        qdot = np.linalg.pinv(j) @ xr if info else j.T @ x
+    _, y, info = lapack.dposv(gram, j)
+    if info:
+        return qdot, np.eye(j.shape[1]) - np.linalg.pinv(j) @ j
+    return qdot, np.eye(j.shape[1]) - j.T @ y
 
 
 def _nullspace_projector(j: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -698,18 +766,17 @@ def track(
     if controller.lower is not None and controller.lower.shape != q.shape:
         raise ValueError(f"the controller's joint limits are for {controller.lower.shape[0]} "
                          f"joints; q0 has {q.shape[0]}")
-    ww = None if controller.weights is None else np.asarray(controller.weights) ** 2
     qs = np.empty((n_steps, q.size))
     xs = np.empty((n_steps, 3))
     ms = np.empty((n_steps, r, r))
+    step = controller._step
     for k in range(n_steps):
         x, jac = kinematics(q)
-        qs[k], xs[k] = q, x
-        ms[k] = _manipulability(jac[controller._rows, :], ww)
-        qdot = controller.velocity(
-            q, jac, None if des is None else des[k],
-            position=x, target=None if tgt is None else tgt[k],
-            target_velocity=None if vel is None else vel[k], dt=dt, current=ms[k])
+        qs[k] = q
+        xs[k] = x
+        qdot, ms[k] = step(q, jac, None if des is None else des[k], x,
+                           None if tgt is None else tgt[k], None if vel is None else vel[k],
+                           dt, None)
         q = q + qdot * dt
     dist = (manifold.affine_invariant(des, ms) if des is not None
             else np.full(n_steps, np.nan))

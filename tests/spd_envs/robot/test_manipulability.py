@@ -249,9 +249,10 @@ def test_running_sum_form_of_the_translation_jacobian_is_the_product_rule(weight
     arm = SpatialChain(7, seed=13)
     jac = arm.kinematics(np.random.default_rng(14).uniform(-1, 1, 7))[1]
     w = np.linspace(0.5, 2.0, 7) if weighted else None
-    np.testing.assert_allclose(
-        mm._translation_manipulability_jacobian(jac, None if w is None else w**2),
-        mm.manipulability_jacobian(jac, weights=w), atol=1e-12)
+    m, jm_t = mm._translation_ellipsoid(jac, None if w is None else w**2)
+    np.testing.assert_allclose(jm_t.T, mm.manipulability_jacobian(jac, weights=w), atol=1e-12)
+    np.testing.assert_allclose(m, mm.manipulability(jac, weights=w), atol=1e-15)
+    np.testing.assert_array_equal(m, m.T)
 
 
 def test_loop_log_map_is_the_package_log_map():

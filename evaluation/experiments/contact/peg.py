@@ -39,7 +39,6 @@ import pandas as pd
 from evaluation.harness import make_policy
 from evaluation.parallel import Trial
 from evaluation.settings import Settings
-from methods.base import GoalSwitchingNotSupported
 from spd_envs import Demonstration
 
 __all__ = ["peg_demonstrations", "peg_misalignments", "run_peg", "peg_conditions"]
@@ -169,6 +168,8 @@ def _rows(env: Any, name: str, kind: str, profiles: dict, seed: int,
 def method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
                  conditions: list) -> tuple[list, list, dict]:
     """Fit ``spec`` on the peg demonstrations of ``seed`` and run it in every condition."""
+    from evaluation.experiments.contact.runner import learned_profiles
+
     env = _env()
     times = env.policy_dt * np.arange(env.horizon)
     demos = peg_demonstrations(seed, times)
@@ -176,26 +177,7 @@ def method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
     tic = time.perf_counter()
     policy = make_policy(spec, settings, random_state=random_state).fit(demos)
     fit_s = time.perf_counter() - tic
-    goal = np.mean([d.X[-1] for d in demos], axis=0)
-    demo_key = ("demonstrated", round(DEMO_TILT, 6))
-    profiles: dict = {demo_key: (policy.reproduce(times), True)}
-    for setting, tilt, _ in conditions:
-        key = (setting, round(tilt, 6))
-        if key in profiles:
-            continue
-        rot = rotation(tilt)
-        new_goal = rot @ goal @ rot.T
-        if setting == "goal switch":
-            if type(policy).supports_goal_switching:
-                from evaluation.experiments.contact.runner import SWITCH_TIME
-
-                profiles[key] = (policy.reproduce(times, goal_switch=(SWITCH_TIME, new_goal)),
-                                 True)
-            continue
-        try:
-            profiles[key] = (policy.reproduce(times, goal=new_goal), True)
-        except GoalSwitchingNotSupported:
-            profiles[key] = (profiles[demo_key][0], False)
+    profiles = learned_profiles(policy, times, demos, DEMO_TILT, conditions, rotation)
     rows, traces = _rows(env, spec, "method", profiles, seed, conditions)
     env.close()
     return rows, traces, {"task": "peg", "method": spec, "seed": seed, "fit_s": fit_s}
@@ -204,12 +186,10 @@ def method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
 def constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, seed: int,
                    conditions: list) -> tuple[list, list, dict]:
     """A constant reference (``stiffness``), or the task-aligned one when None."""
+    from evaluation.experiments.contact.runner import constant_profiles
+
     env = _env()
-    profiles = {}
-    for setting, tilt, _ in conditions:
-        k = aligned(tilt) if stiffness is None else stiffness
-        profiles[(setting, round(tilt, 6))] = (np.repeat(k[None], env.horizon, axis=0),
-                                              stiffness is None)
+    profiles = constant_profiles(stiffness, aligned, env.horizon, conditions)
     rows, traces = _rows(env, name, "reference", profiles, seed, conditions)
     env.close()
     return rows, traces, {"task": "peg", "method": name, "seed": seed, "fit_s": 0.0}

@@ -257,6 +257,47 @@ def _episode_rows(env: Any, policy_name: str, kind: str, profiles: dict, seed: i
     return rows, traces
 
 
+def learned_profiles(policy: Any, times: np.ndarray, demos: Sequence[Demonstration],
+                     demo_angle: float, conditions: Sequence[tuple[str, float, Any]],
+                     rotation: Callable[[float], np.ndarray]) -> dict:
+    """``{(setting, angle): (profile, goal_used)}`` of a fitted policy: the demonstrated
+    profile; at a new angle the goal (the demonstrations' mean last stiffness) rotated
+    by ``rotation(angle)``, or the demonstrated profile for a method without a goal
+    (``goal_used`` False); the goal switched to the rotated one at ``SWITCH_TIME`` where
+    the method supports it (absent otherwise)."""
+    goal = np.mean([d.X[-1] for d in demos], axis=0)
+    demo_key = ("demonstrated", round(demo_angle, 6))
+    profiles: dict = {demo_key: (policy.reproduce(times), True)}
+    for setting, angle, _ in conditions:
+        key = (setting, round(angle, 6))
+        if key in profiles:
+            continue
+        rot = rotation(angle)
+        new_goal = rot @ goal @ rot.T
+        if setting == "goal switch":
+            if type(policy).supports_goal_switching:
+                profiles[key] = (policy.reproduce(times, goal_switch=(SWITCH_TIME, new_goal)),
+                                 True)
+            continue
+        try:
+            profiles[key] = (policy.reproduce(times, goal=new_goal), True)
+        except GoalSwitchingNotSupported:
+            profiles[key] = (profiles[demo_key][0], False)
+    return profiles
+
+
+def constant_profiles(stiffness: np.ndarray | None, aligned: Callable[[float], np.ndarray],
+                      horizon: int, conditions: Sequence[tuple[str, float, Any]]) -> dict:
+    """``{(setting, angle): (profile, goal_used)}`` of a constant reference; ``None``:
+    the task-aligned ``aligned(angle)`` of each condition (``goal_used`` True)."""
+    profiles = {}
+    for setting, angle, _ in conditions:
+        k = aligned(angle) if stiffness is None else stiffness
+        profiles[(setting, round(angle, 6))] = (np.repeat(k[None], horizon, axis=0),
+                                               stiffness is None)
+    return profiles
+
+
 def _method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
                   conditions: list) -> tuple[list, list, dict]:
     from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
@@ -268,23 +309,7 @@ def _method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
     tic = time.perf_counter()
     policy = make_policy(spec, settings, random_state=random_state).fit(demos)
     fit_s = time.perf_counter() - tic
-    goal = np.mean([d.X[-1] for d in demos], axis=0)
-    profiles: dict = {("demonstrated", round(DEMO_ANGLE, 6)): (policy.reproduce(times), True)}
-    for setting, angle, _ in conditions:
-        if setting == "demonstrated" or (setting, round(angle, 6)) in profiles:
-            continue
-        rot = _rotation(angle)
-        new_goal = rot @ goal @ rot.T
-        key = (setting, round(angle, 6))
-        if setting == "goal switch":
-            if type(policy).supports_goal_switching:
-                profiles[key] = (policy.reproduce(times, goal_switch=(SWITCH_TIME, new_goal)),
-                                 True)
-            continue
-        try:
-            profiles[key] = (policy.reproduce(times, goal=new_goal), True)
-        except GoalSwitchingNotSupported:
-            profiles[key] = (profiles[("demonstrated", round(DEMO_ANGLE, 6))][0], False)
+    profiles = learned_profiles(policy, times, demos, DEMO_ANGLE, conditions, _rotation)
     rows, traces = _episode_rows(env, spec, "method", profiles, seed, conditions)
     env.close()
     return rows, traces, {"task": "slide", "method": spec, "seed": seed, "fit_s": fit_s}
@@ -295,11 +320,7 @@ def _constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, s
     from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
 
     env = PandaSurfaceSlideEnv()
-    profiles = {}
-    for setting, angle, _ in conditions:
-        k = _aligned(angle) if stiffness is None else stiffness
-        profiles[(setting, round(angle, 6))] = (np.repeat(k[None], env.horizon, axis=0),
-                                               stiffness is None)
+    profiles = constant_profiles(stiffness, _aligned, env.horizon, conditions)
     rows, traces = _episode_rows(env, name, "reference", profiles, seed, conditions)
     env.close()
     return rows, traces, {"task": "slide", "method": name, "seed": seed, "fit_s": 0.0}

@@ -16,43 +16,43 @@ The Python API, for notebooks and scripts:
 The experiments live in :mod:`evaluation.experiments` (one folder each), the
 harness they share in :mod:`evaluation.harness`, the output in
 :mod:`evaluation.report`.
+
+Importing the package is cheap: each name above is imported when first used
+(``spd-eval --help`` needs none of numpy, pandas, scipy or the methods).
 """
 
-import sys
+from evaluation._lazy import alias_modules, lazy_attributes
 
-from evaluation.episode import run_episode
-from evaluation.metrics import error_table
-from evaluation.registry import ExperimentResult, register_experiment, run_experiment
-from evaluation.settings import Settings
-from evaluation.timing import time_call
-from spd_envs import __version__
+_EXPERIMENTS = "evaluation.experiments"
 
-# isort: off
-from evaluation import experiments
-from evaluation.experiments.lasa import lasa
-from evaluation.experiments.paper import compare, goal_switch, reproduce
-from evaluation.experiments.rlasa import rlasa
-from evaluation.experiments.adapt import figures as _adapt_figures, runner as _adapt
-from evaluation.experiments.generalize import figures as _generalize_figures
-from evaluation.experiments.generalize import runner as _generalize
-from evaluation.experiments.lasa import runner as _lasa
-from evaluation.experiments.rlasa import dataset as _rlasa_dataset
-from evaluation.experiments.rlasa import figures as _rlasa_figures
-from evaluation.experiments.rlasa import protocols as _rlasa_protocols
-from evaluation.experiments.rlasa import runner as _rlasa
-# isort: on
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "ExperimentResult": "evaluation.registry:ExperimentResult",
+    "Settings": "evaluation.settings:Settings",
+    "__version__": "spd_envs:__version__",
+    "compare": f"{_EXPERIMENTS}.paper.runner:compare",
+    "error_table": "evaluation.metrics:error_table",
+    "experiments": _EXPERIMENTS,
+    "goal_switch": f"{_EXPERIMENTS}.paper.runner:goal_switch",
+    "lasa": f"{_EXPERIMENTS}.lasa.runner:lasa",
+    "register_experiment": "evaluation.registry:register_experiment",
+    "reproduce": f"{_EXPERIMENTS}.paper.runner:reproduce",
+    "rlasa": f"{_EXPERIMENTS}.rlasa.runner:rlasa",
+    "run_experiment": "evaluation.registry:run_experiment",
+    "run_episode": "evaluation.episode:run_episode",
+    "time_call": "evaluation.timing:time_call",
+})
 
 # The modules of the experiments under their paths before the folders
 # (``from evaluation.lasa_experiment import run_lasa``): the same module objects.
-for _old, _module in (
-    ("adapt", _adapt), ("plots_adapt", _adapt_figures),
-    ("generalize", _generalize), ("plots_generalize", _generalize_figures),
-    ("lasa_experiment", _lasa), ("rlasa_experiment", _rlasa),
-    ("rlasa_protocols", _rlasa_protocols), ("plots_rlasa", _rlasa_figures),
-    ("datasets.rlasa", _rlasa_dataset),
-):
-    sys.modules[f"{__name__}.{_old}"] = _module
-del _old, _module
+alias_modules({
+    f"{__name__}.{old}": f"{_EXPERIMENTS}.{new}" for old, new in (
+        ("adapt", "adapt.runner"), ("plots_adapt", "adapt.figures"),
+        ("generalize", "generalize.runner"), ("plots_generalize", "generalize.figures"),
+        ("lasa_experiment", "lasa.runner"), ("rlasa_experiment", "rlasa.runner"),
+        ("rlasa_protocols", "rlasa.protocols"), ("plots_rlasa", "rlasa.figures"),
+        ("datasets.rlasa", "rlasa.dataset"),
+    )
+})
 
 __all__ = [
     "ExperimentResult",

@@ -2,13 +2,18 @@
 
 ``spd-eval [EXPERIMENT ...] [--methods SPEC ...] [--out DIR] [--seeds 0 1 2 ...]
 [--n-jobs N] [--backend loky|dask] [--scheduler ADDRESS]
-[--format csv markdown latex] [--no-plots] [--quick] [experiment options]``;
-``spd-eval --methods`` lists the registered methods; ``spd-eval bench ...`` runs
-the benchmark study (:mod:`evaluation.bench.study`).
+[--format csv markdown latex] [--no-plots] [--quick] [--quiet] [experiment options]``;
+``spd-eval EXPERIMENT --help`` shows one experiment's own options, default
+methods, figures and examples; ``spd-eval --methods`` lists the registered
+methods; ``spd-eval bench ...`` runs the benchmark study
+(:mod:`evaluation.bench.study`).
 
 The experiments are those of :mod:`evaluation.registry` (each one's own
-options come from its ``add_arguments`` hook), the methods those of
-:mod:`methods.registry`.
+options come from its ``add_arguments`` hook, and are accepted only when the
+experiment runs), the methods those of :mod:`methods.registry`. Every help text
+is generated from the two registries. ``spd-eval --help`` imports the registry
+of experiments only; an experiment's code, numpy, pandas and the methods are
+imported when it runs (or its own help is shown).
 
 Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 ``.md`` / ``.tex`` per ``--format``):
@@ -35,8 +40,9 @@ Files written under ``--out`` (``<name>.csv`` always; the summaries also as
 
 Exit codes: 0 on success, 1 when an experiment fails, 2 on a usage error
 (nothing is written then; also when another run is writing the same ``--out``,
-or when ``--out`` holds files spd-eval did not write), 130 when interrupted,
-143 on SIGTERM. The output folder appears
+or when ``--out`` holds files spd-eval did not write), 130 when interrupted
+(Ctrl-C, while importing or running: one line ``spd-eval: interrupted``, no
+traceback), 143 on SIGTERM. The output folder appears
 only when the whole run succeeded (see :class:`evaluation.report.OutputFolder`).
 """
 
@@ -44,31 +50,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 import time
 import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-import evaluation.experiments  # noqa: F401 - registers the built-in experiments
-from evaluation import harness, parallel, registry
-from evaluation.bench import study as bench_study
-from evaluation.parallel import MissingExtraError
-from evaluation.plots import write_figures
-from evaluation.progress import Progress
-from evaluation.report import (
-    MANIFEST,
-    OutputFolder,
-    OutputFolderError,
-    format_table,
-    write_manifest,
-    write_tables,
-)
+from evaluation import registry
 from evaluation.settings import DEFAULT_SEEDS, QUICK_SEEDS, Settings
-from methods import registry as method_registry
-from spd_envs import __version__
 
 DEFAULT_OUT = "spd-eval-results"
 DEFAULT_FORMATS = ("csv", "markdown")
+#: What the experiments' option groups and the shared options are called in the help.
+COMMON_OPTIONS = "options of every experiment"
 
 
 def _nonzero_int(text: str) -> int:
@@ -95,40 +89,28 @@ def _seed(text: str) -> int:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``spd-eval``."""
-    known = registry.experiments()
-    experiments = "\n".join(f"  {k:<12} {e.help}" for k, e in known.items())
-    in_all = [k for k, e in known.items() if e.in_all]
-    entries = [(name, method_registry.entry(name)) for name in method_registry.available()]
-    spec_of = {n: f"{n}-<{e.spec_param}>" if e.spec_param else n for n, e in entries}
-    width = max(map(len, spec_of.values()), default=0)
-    specs = [f"  {spec_of[n]:<{width}}  {e.label_for({})}" for n, e in entries]
-    parser = argparse.ArgumentParser(
-        prog="spd-eval",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=(
-            "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
-            "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
-            f"experiments:\n{experiments}\n  {'all':<12} {', '.join(in_all)} (the default)\n"
-            f"  {'bench':<12} timings and scaling study, alone (spd-eval bench --help)\n\n"
-            "methods (--methods SPEC ...; spd-eval --methods lists them in full):\n"
-            + "\n".join(specs)
-        ),
-        epilog=(
-            "Writes, under --out: tidy CSV tables (one row per method x setting x seed, "
-            "and per sample), the summary tables in the --format formats, PNG figures, "
-            "and run.json (versions, seeds, settings, machine). The folder appears only "
-            "when the run is complete. "
-            "Summary tables go to stdout, progress to stderr (a bar on a terminal, a line "
-            "every 5 s in a log; --quiet silences it)."
-        ),
-    )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    parser.add_argument(
-        "experiments", nargs="*", metavar="EXPERIMENT",
-        help=f"experiments to run: {', '.join(known)} or all (default: all)",
-    )
+class _Version(argparse.Action):
+    """``--version``, importing the package's version only when asked."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: Any = argparse.SUPPRESS, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: Any, values: Any,
+                 option_string: str | None = None) -> None:
+        from spd_envs import __version__
+
+        sys.stdout.write(f"spd-eval {__version__}\n")
+        parser.exit()
+
+
+def _add_common(parser: Any, *, methods_help: str, version: bool = True) -> None:
+    """The options every experiment shares, added to ``parser`` (or an argument group)."""
+    if version:
+        parser.add_argument("-h", "--help", action="help",
+                            help="show this help and exit (spd-eval EXPERIMENT --help: "
+                            "the experiment's own)")
+        parser.add_argument("--version", action=_Version, help="show the version and exit")
     parser.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR",
         help="output folder, created, or replaced if it holds an earlier spd-eval run "
@@ -138,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--seeds", nargs="+", type=_seed, metavar="SEED",
         help="seeds; each trial draws its own stream from numpy.random.SeedSequence "
-        "(default: 0 1 2, with --quick: 0)",
+        f"(default: {' '.join(map(str, DEFAULT_SEEDS))}, with --quick: "
+        f"{' '.join(map(str, QUICK_SEEDS))})",
     )
     parser.add_argument(
         "--n-jobs", type=_nonzero_int, default=1, metavar="N",
@@ -164,20 +147,177 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-plots", action="store_true",
                         help="do not draw the PNG figures (which need the extra plot)")
     parser.add_argument("--quick", action="store_true",
-                        help="few timing repeats and one seed: a few seconds, for tests")
+                        help="fewer seeds, repeats and cases: seconds to minutes, for a first "
+                        "look and for tests")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress on stderr (by default a bar on a terminal, "
                         "otherwise a line every 5 s: what runs, how far, the time left)")
-    parser.add_argument(
-        "--methods", nargs="*", metavar="SPEC",
-        help="methods every chosen experiment compares, as registered names or name-<int> "
-        "specs (gmr-4 = gmr with 4 states); default: each experiment's own set "
-        f"({default_methods_text()}). Without SPEC: list the registered methods and exit",
+    parser.add_argument("--methods", nargs="*", metavar="SPEC", help=methods_help)
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _FirstPass(argparse.ArgumentParser):
+    """Finds the experiments named on a command line, before their options are known."""
+
+    def error(self, message: str) -> Any:
+        raise _UsageError(message)
+
+
+def _named(argv: Sequence[str]) -> list[str]:
+    """The registered experiments (and ``all``) named in ``argv``, in order."""
+    first = _FirstPass(prog="spd-eval", add_help=False)
+    first.add_argument("experiments", nargs="*")
+    _add_common(first, methods_help="", version=False)
+    try:
+        names = first.parse_known_args(list(argv))[0].experiments
+    except _UsageError:  # the real parser reports it
+        names = list(argv)
+    known = registry.experiments()
+    return [n for n in names if n in known or n == "all"]
+
+
+def _chosen(names: Sequence[str]) -> list[str]:
+    """The experiments ``names`` run, in registration order (none or ``all``: those
+    registered with ``in_all``, then the others named)."""
+    known = registry.experiments()
+    chosen = [n for n in names if n in known]
+    if not chosen or "all" in names:
+        chosen += [n for n, e in known.items() if e.in_all]
+    return [n for n in known if n in chosen]
+
+
+def _wrapped(text: str) -> str:
+    return textwrap.fill(text, 79, subsequent_indent="    ", break_on_hyphens=False)
+
+
+def _specs_text(specs: Sequence[str]) -> str:
+    return " ".join(specs) if specs else "(none)"
+
+
+def _describe(entry: registry.Experiment) -> str:
+    """What ``spd-eval NAME --help`` says above the options, from the registry."""
+    lines = [textwrap.fill(entry.help, 79), ""]
+    default = entry.methods_for(Settings.default())
+    if default is not None:
+        quick = entry.methods_for(Settings.quick(), quick=True)
+        lines.append(_wrapped(f"default methods: {_specs_text(default)}"))
+        if quick != default:
+            lines.append(_wrapped(f"  with --quick: {_specs_text(quick)}"))
+        lines.append("  (--methods SPEC ... replaces them; spd-eval --methods lists every method)")
+    if entry.figure_stems:
+        lines.append(_wrapped("figures (extra plot; --no-plots skips them): "
+                              + ", ".join(f"{stem}.png" for stem in entry.figure_stems)))
+    lines.append("run by spd-eval with no experiment: " + ("yes" if entry.in_all else "no"))
+    examples = entry.examples or (f"spd-eval {entry.name} --quick --out {entry.name}-quick",)
+    lines += ["", "examples:", *(textwrap.fill(e, 79, initial_indent="  ",
+                                               subsequent_indent="      ",
+                                               break_on_hyphens=False, break_long_words=False)
+                                 for e in examples)]
+    return "\n".join(lines)
+
+
+def _top_description(known: dict[str, registry.Experiment]) -> str:
+    width = max(map(len, [*known, "bench"]), default=0) + 2
+    rows = "\n".join(
+        textwrap.fill(e.help, 79, initial_indent=f"  {k:<{width}}",
+                      subsequent_indent=" " * (width + 2))
+        for k, e in known.items()
     )
-    for name, entry in known.items():
-        if entry.add_arguments is not None:
-            entry.add_arguments(parser.add_argument_group(f"{name} experiment"))
+    in_all = ", ".join(k for k, e in known.items() if e.in_all)
+    return (
+        "Run the experiments of 'Geometry-aware Dynamic Movement Primitives'\n"
+        "(Abu-Dakka & Kyrki, ICRA 2020) and write tables and figures.\n\n"
+        "experiments (spd-eval EXPERIMENT --help: its options, default methods, figures\n"
+        f"and examples):\n{rows}\n  {'all':<{width}}{in_all} (the default)\n"
+        f"  {'bench':<{width}}timings and scaling study, alone (spd-eval bench --help)\n\n"
+        "methods: spd-eval --methods lists the registered methods and their specs.\n\n"
+        "examples:\n"
+        "  spd-eval --quick --out quick            the default experiments in seconds\n"
+        "  spd-eval compare --methods spd-dmp gmr-4 --seeds 0 1\n"
+        "  spd-eval lasa rlasa --n-jobs 2 --quiet   two experiments, one output folder"
+    )
+
+
+def build_parser(experiments: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``spd-eval`` for the experiments named on its command line.
+
+    Parameters
+    ----------
+    experiments : sequence of str, optional
+        The experiment names (and ``all``) of the command line. None or ``all``
+        alone: the options of the experiments ``spd-eval`` runs by default
+        (those registered with ``in_all``) and the top-level help, which lists
+        every experiment; one or more names: the options of those experiments,
+        and a help made of each one's description, default methods, figures and
+        examples (generated from :mod:`evaluation.registry`).
+    """
+    known = registry.experiments()
+    named = [n for n in (experiments or ()) if n in known]
+    chosen = _chosen(experiments or ())
+    if named:
+        description = "\n\n".join(
+            ("" if len(named) == 1 else f"{name}:\n") + _describe(known[name])
+            for name in named
+        )
+        parser = argparse.ArgumentParser(
+            prog="spd-eval", add_help=False, formatter_class=argparse.RawDescriptionHelpFormatter,
+            usage=f"spd-eval {' '.join(named)} [options]", description=description,
+            epilog="spd-eval --help lists every experiment.",
+        )
+        methods_help = (
+            "methods to compare, as registered names or name-<int> specs (gmr-4 = gmr with "
+            f"4 states); default: {default_methods_text(experiments=named)}. Without SPEC: "
+            "list the registered methods and exit"
+        )
+    else:
+        parser = argparse.ArgumentParser(
+            prog="spd-eval", add_help=False, formatter_class=argparse.RawDescriptionHelpFormatter,
+            usage="spd-eval [EXPERIMENT ...] [options]\n"
+            "       spd-eval EXPERIMENT --help\n       spd-eval --methods\n"
+            "       spd-eval bench [--help]",
+            description=_top_description(known),
+            epilog=textwrap.fill(
+                "Writes, under --out: tidy CSV tables (one row per method x setting x seed, "
+                "and per sample), the summary tables in the --format formats, PNG figures, "
+                "and run.json (versions, seeds, settings, machine). The folder appears only "
+                "when the run is complete. Summary tables go to stdout, progress to stderr "
+                "(a bar on a terminal, a line every 5 s in a log; --quiet silences it).", 79
+            ),
+        )
+        methods_help = (
+            "methods every chosen experiment compares, as registered names or name-<int> "
+            "specs (gmr-4 = gmr with 4 states); default: each experiment's own set (spd-eval "
+            "EXPERIMENT --help shows it). Without SPEC: list the registered methods and exit"
+        )
+    parser.add_argument(
+        "experiments", nargs="*", metavar="EXPERIMENT",
+        help=argparse.SUPPRESS if named else
+        f"experiments to run: {', '.join(known)} or all (default: all)",
+    )
+    for name in chosen if experiments is not None else known:
+        hook = known[name].add_arguments
+        if hook is not None:
+            group = parser.add_argument_group(f"{name} options")
+            hook(group)
+            _show_defaults(group)
+    _add_common(parser.add_argument_group(COMMON_OPTIONS if named else "options"),
+                methods_help=methods_help)
     return parser
+
+
+def _show_defaults(group: Any) -> None:
+    """Append its default to the help of each option whose help does not state one."""
+    for action in group._group_actions:
+        default = action.default
+        if action.help in (None, argparse.SUPPRESS) or "default" in action.help:
+            continue
+        if default is None or default is argparse.SUPPRESS or default is False:
+            continue
+        shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else default
+        action.help += f" (default: {shown})"
 
 
 def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[str]:
@@ -188,25 +328,28 @@ def _experiments(parser: argparse.ArgumentParser, names: Sequence[str]) -> list[
             f"unknown experiment(s) {', '.join(map(repr, unknown))}; "
             f"choose from {', '.join(known)} or all"
         )
-    chosen = [n for n in names if n != "all"]
-    if not names or "all" in names:
-        chosen = [n for n, e in known.items() if e.in_all] + chosen
-    return [n for n in known if n in chosen]
+    return _chosen(names)
 
 
-def default_methods_text(settings: Settings | None = None) -> str:
-    """Each registered experiment's default methods, as the ``--methods`` help shows them."""
+def default_methods_text(settings: Settings | None = None,
+                         experiments: Sequence[str] | None = None) -> str:
+    """Each registered experiment's default methods (or those of ``experiments``), as
+    the ``--methods`` help shows them."""
     settings = settings or Settings.default()
     parts = []
     for name, entry in registry.experiments().items():
+        if experiments is not None and name not in experiments:
+            continue
         specs = entry.methods_for(settings)
         if specs is not None:
             parts.append(f"{name}: {' '.join(specs)}")
-    return "; ".join(parts)
+    return "; ".join(parts) or "none registered"
 
 
 def methods_text() -> str:
     """The registered methods as a plain-text table (``spd-eval --methods``)."""
+    from methods import registry as method_registry
+
     rows = [("name", "label", "spec", "goal switching", "factory")]
     for name in method_registry.available():
         entry = method_registry.entry(name)
@@ -223,6 +366,8 @@ def methods_text() -> str:
 
 
 def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None:
+    from evaluation.report import format_table
+
     stdout.write(f"\n## {name}\n\n")
     if note:
         stdout.write(f"{note}\n\n")
@@ -230,12 +375,22 @@ def _print_summary(stdout: TextIO, name: str, df: Any, note: str | None) -> None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``spd-eval``; returns the exit code (2 on a usage error)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["bench"]:  # its own options and output: evaluation.bench.study
-        return bench_study.main(argv[1:])
-    parser = build_parser()
+    """Entry point of ``spd-eval``; returns the exit code (2 on a usage error, 130
+    when interrupted)."""
     try:
+        return _main(sys.argv[1:] if argv is None else list(argv))
+    except KeyboardInterrupt:  # Ctrl-C while importing or parsing: no traceback
+        sys.stderr.write("spd-eval: interrupted\n")
+        return 130
+
+
+def _main(argv: list[str]) -> int:
+    if argv[:1] == ["bench"]:  # its own options and output: evaluation.bench.study
+        from evaluation.bench import study as bench_study
+
+        return bench_study.main(argv[1:])
+    try:
+        parser = build_parser(_named(argv))
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
@@ -243,6 +398,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.methods == []:
         stdout.write(methods_text())
         return 0
+    from evaluation import parallel
+    from evaluation.parallel import MissingExtraError
+    from evaluation.report import OutputFolder
+    from methods import registry as method_registry
+
     try:
         experiments = _experiments(parser, args.experiments)
         for spec in args.methods or ():
@@ -279,11 +439,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _run(args, experiments, output, stdout, stderr)
 
 
-def _default_methods(experiments: Sequence[str], settings: Settings) -> list[str]:
+def _default_methods(experiments: Sequence[str], settings: Settings,
+                     quick: bool = False) -> list[str]:
     """The default methods of the experiments run, each once, in order."""
     specs: dict[str, None] = {}
     for name in experiments:
-        for spec in registry.experiment(name).methods_for(settings) or ():
+        for spec in registry.experiment(name).methods_for(settings, quick=quick) or ():
             specs.setdefault(spec)
     return list(specs)
 
@@ -294,6 +455,8 @@ def _check_method_params(spec: str) -> None:
     The built-in methods check them in ``_check_params`` (called by ``fit``);
     a method without one is checked when it is fitted.
     """
+    from methods import registry as method_registry
+
     policy = method_registry.make(spec)
     check = getattr(policy, "_check_params", None)
     if callable(check):
@@ -305,6 +468,12 @@ def _check_method_params(spec: str) -> None:
 
 def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: TextIO,
          stderr: TextIO) -> int:
+    from evaluation import harness
+    from evaluation.parallel import MissingExtraError
+    from evaluation.plots import write_figures
+    from evaluation.progress import Progress
+    from evaluation.report import MANIFEST, OutputFolderError, write_manifest, write_tables
+
     settings = Settings.quick() if args.quick else Settings.default()
     seeds = list(args.seeds or (QUICK_SEEDS if args.quick else DEFAULT_SEEDS))
     progress = Progress(stderr, enabled=not args.quiet)
@@ -356,7 +525,7 @@ def _run(args: argparse.Namespace, experiments: list[str], output: Any, stdout: 
                 methods=args.methods or "each experiment's default",
                 method_params={
                     m: harness.make_policy(m, settings).get_params()
-                    for m in (args.methods or _default_methods(experiments, settings))
+                    for m in (args.methods or _default_methods(experiments, settings, args.quick))
                 },
                 quick=args.quick,
                 settings=settings.as_dict(),

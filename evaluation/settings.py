@@ -28,8 +28,6 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from methods import registry
-
 __all__ = ["DEFAULT_SEEDS", "DMP_METHODS", "PAPER_TABLE_I", "QUICK_SEEDS", "SHARED_DMP_GAINS",
            "Settings", "registered_methods"]
 
@@ -135,6 +133,8 @@ class Settings:
         ``method_params[name]``); for the methods of :data:`SHARED_DMP_GAINS`
         the entries of ``dmp_params`` they take, under ``method_params[name]``.
         """
+        from methods import registry  # here: importing the settings imports no method
+
         builtin = {"spd-dmp": self.dmp_params, "gmr": self.gmr_params}.get(name, {})
         shared = {}
         if name in SHARED_DMP_GAINS:
@@ -177,6 +177,8 @@ def registered_methods(gmr_states: Sequence[int]) -> list[str]:
     :data:`DMP_METHODS`, then any other method (registered by a plug-in or
     the user) in registration order.
     """
+    from methods import registry
+
     names = registry.available()
     out = [f"gmr-{k}" for k in gmr_states] if "gmr" in names else []
     out += [name for name in DMP_METHODS if name in names]

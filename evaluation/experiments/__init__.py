@@ -16,30 +16,27 @@ settings, and registers its experiment in its ``__init__.py``
 list of built-in experiments, in the order ``spd-eval --help`` shows them. The
 harness they share is :mod:`evaluation.harness`; its functions are importable from
 here too, as before the folders (``from evaluation.experiments import demonstration``).
+
+The folders register their experiments by reference (``"module:name"``): importing
+this package imports no runner, no figure and no method; each is imported when its
+experiment runs.
 """
+
+from evaluation._lazy import lazy_attributes
 
 # isort: off
 from evaluation.experiments import paper, lasa, adapt, generalize, rlasa, contact  # noqa: F401
 from evaluation.experiments import manipulability  # noqa: F401
 # isort: on
-from evaluation.experiments.paper.runner import (
-    compare,
-    goal_switch,
-    method_names,
-    reproduce,
-    rotate_goal,
-)
-from evaluation.harness import (
-    check_methods,
-    demonstration,
-    demonstration_kwargs,
-    demonstration_seed,
-    make_policy,
-    policy_params,
-    recording_environment,
-    run_methods,
-    table_one,
-)
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    **{name: f"evaluation.experiments.paper.runner:{name}"
+       for name in ("compare", "goal_switch", "method_names", "reproduce", "rotate_goal")},
+    **{name: f"evaluation.harness:{name}"
+       for name in ("check_methods", "demonstration", "demonstration_kwargs",
+                    "demonstration_seed", "make_policy", "policy_params",
+                    "recording_environment", "run_methods", "table_one")},
+})
 
 __all__ = [
     "check_methods",

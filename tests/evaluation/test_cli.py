@@ -124,7 +124,7 @@ def test_failing_experiment_leaves_nothing(tmp_path, monkeypatch, capsys, standi
     def boom(*args, **kwargs):
         raise RuntimeError("the cluster went away")
 
-    failing = dataclasses.replace(registry.experiment("compare"), func=boom)
+    failing = dataclasses.replace(registry.experiment("compare"), func_hook=boom)
     monkeypatch.setitem(registry._EXPERIMENTS, "compare", failing)
     assert cli.main(["--quick", "--no-plots", "--out", str(tmp_path / "results")]) == 1
     assert list(tmp_path.iterdir()) == []
@@ -292,7 +292,7 @@ def test_ctrl_c_says_interrupted(tmp_path, monkeypatch, capsys, standins):
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    stopped = dataclasses.replace(registry.experiment("compare"), func=interrupt)
+    stopped = dataclasses.replace(registry.experiment("compare"), func_hook=interrupt)
     monkeypatch.setitem(registry._EXPERIMENTS, "compare", stopped)
     assert cli.main(["--quick", "--no-plots", "--out", str(tmp_path / "results")]) == 130
     assert "spd-eval: interrupted; no output written" in capsys.readouterr().err
@@ -312,7 +312,7 @@ def test_usage_errors_found_by_the_methods_and_options_exit_2_before_any_work(
 
     for name in ("compare", "adapt"):
         monkeypatch.setitem(registry._EXPERIMENTS, name,
-                            dataclasses.replace(registry.experiment(name), func=never))
+                            dataclasses.replace(registry.experiment(name), func_hook=never))
     assert cli.main([*argv, "--quick", "--out", str(tmp_path / "results")]) == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []

@@ -19,7 +19,7 @@ Starting from the imitated SPD-DMP, policy search on its forcing term
   to the bounds), along the force's axes;
 - ``ppo`` (opt-in, the ``rl`` extra): PPO of stable-baselines3 through
   :class:`~spd_envs.wrappers.SpectralAction`, with as many environment steps as
-  PI^BB used.
+  PI^BB used, and ``torch_threads`` intra-op threads (1 by default).
 
 Every method is scored on the same held-out evaluation episodes (seeds never
 used for training or for the grid search).
@@ -302,7 +302,26 @@ def _search_trial(ss: np.random.SeedSequence, *, settings: Settings,
 
 
 def _ppo_trial(ss: np.random.SeedSequence, *, settings: Settings, adapt_settings: AdaptSettings,
-               seed: int, env_steps: int) -> dict[str, Any]:
+               seed: int, env_steps: int, torch_threads: int = 1) -> dict[str, Any]:
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - checked before the trials start
+        raise MissingExtraError(_PPO_MISSING) from None
+    previous = torch.get_num_threads()
+    # torch's default (one thread per core) made PPO's small networks 20 times slower
+    # on 2 cores: 8,192 steps in 1282 s against 60 s with one thread
+    torch.set_num_threads(torch_threads)
+    try:
+        row = _ppo(ss, settings=settings, adapt_settings=adapt_settings, seed=seed,
+                   env_steps=env_steps)
+    finally:
+        torch.set_num_threads(previous)
+    row["rows"][0]["torch_threads"] = torch_threads
+    return row
+
+
+def _ppo(ss: np.random.SeedSequence, *, settings: Settings, adapt_settings: AdaptSettings,
+         seed: int, env_steps: int) -> dict[str, Any]:
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.monitor import Monitor
@@ -418,6 +437,7 @@ def adapt(
     iterations: int = 100,
     learners: Sequence[str] | None = None,
     adapt_settings: AdaptSettings | None = None,
+    torch_threads: int = 1,
 ) -> ExperimentResult:
     """Adapt the imitated SPD-DMP to a stronger disturbance along x by policy search.
 
@@ -431,8 +451,8 @@ def adapt(
         term the searches explore.
     learners : sequence of str, optional
         Among ``"pibb"``, ``"cma"`` (the ``cma`` extra) and ``"ppo"`` (the
-        ``rl`` extra; opt-in: its matched budget takes about 25 minutes a seed on
-        2 cores). Default:
+        ``rl`` extra; opt-in: its matched budget took about 25 minutes a seed on
+        2 cores with torch's default threads). Default:
         ``pibb`` and, when installed, ``cma``. The references are always run.
     seeds : sequence of int
         User seeds; each gives its own demonstration recording, training
@@ -445,6 +465,12 @@ def adapt(
         Policy-search iterations (overrides the settings' value unless quick).
     adapt_settings : AdaptSettings, optional
         The situation and budgets; :class:`AdaptSettings` defaults otherwise.
+    torch_threads : int
+        torch's intra-op threads (``torch.set_num_threads``) while each PPO
+        trial runs, restored afterwards; 1 by default: PPO's small network
+        gains nothing from more threads and loses much when trials share cores
+        (on 2 cores 8,192 PPO steps took 60 s with 1 thread, 1282 s with
+        torch's default).
 
     Returns
     -------
@@ -461,6 +487,9 @@ def adapt(
         if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1; found {iterations!r}")
         a = replace(a, iterations=int(iterations))
+    if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+        raise ValueError(f"torch_threads must be an integer >= 1 (torch's intra-op threads in "
+                         f"each PPO trial); found {torch_threads!r}")
     if methods is not None and list(methods) != ["spd-dmp"]:
         raise ValueError(
             f"methods of the adapt experiment must be ['spd-dmp'] (the imitated skill whose "
@@ -492,9 +521,11 @@ def adapt(
         budget = {r["rows"][0]["seed"]: r["rows"][0]["env_steps"] for r in results
                   if r["rows"][0]["method"] in ("pibb", "cma")}
         ppo_trials = [Trial("adapt/ppo", s, _ppo_trial,
-                            {**common, "seed": s, "env_steps": budget.get(s, 100_000)})
+                            {**common, "seed": s, "env_steps": budget.get(s, 100_000),
+                             "torch_threads": torch_threads})
                       for s in seeds]
-        results += run_trials(ppo_trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler)
+        results += run_trials(ppo_trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
+                              progress=progress)
     rows = pd.DataFrame([row for r in results for row in r["rows"]])
     curves = pd.DataFrame([c for r in results for c in r["curves"]],
                           columns=["method", "seed", "iteration", "return", "env_steps"])
@@ -515,12 +546,18 @@ def adapt(
 
 
 def add_arguments(group: Any) -> None:
-    """``spd-eval adapt`` options: ``--learners``, ``--iterations``."""
+    """``spd-eval adapt`` options: ``--learners``, ``--iterations``, ``--torch-threads``."""
     group.add_argument("--learners", nargs="+", choices=LEARNERS, metavar="LEARNER",
-                       help="adapt: pibb, cma (cma extra), ppo (rl extra; ~25 min a seed); "
-                       "default pibb and cma when installed")
+                       help="adapt: pibb, cma (cma extra), ppo (rl extra; opt-in: 25 min a "
+                       "seed on 2 cores with torch's default threads); default: pibb and cma "
+                       "when installed")
     group.add_argument("--iterations", type=int, default=100,
-                       help="adapt: policy-search iterations (default 100)")
+                       help="adapt: policy-search iterations (default: 100; --quick runs "
+                       f"{AdaptSettings.quick().iterations} and ignores it)")
+    group.add_argument("--torch-threads", type=int, default=1, metavar="N",
+                       help="adapt: torch's intra-op threads in each PPO trial (default: 1; "
+                       "on 2 cores 8,192 PPO steps took 60 s with 1 thread, 1282 s with "
+                       "torch's default of one per core)")
 
 
 def options(args: Any) -> dict[str, Any]:
@@ -536,4 +573,8 @@ def options(args: Any) -> dict[str, Any]:
                                 + install_hint("cma"))
     if learners and "ppo" in learners and not _ppo_available():
         raise MissingExtraError(_PPO_MISSING)
-    return {"learners": learners, "iterations": iterations, "quick": bool(args.quick)}
+    torch_threads = getattr(args, "torch_threads", 1)
+    if torch_threads is None or torch_threads < 1:
+        raise ValueError(f"--torch-threads must be >= 1; found {torch_threads}")
+    return {"learners": learners, "iterations": iterations, "quick": bool(args.quick),
+            "torch_threads": torch_threads}

@@ -87,8 +87,11 @@ REFERENCES = ("constant stiff", "constant soft", "best constant", "best diagonal
               "task-aligned")
 
 
-def default_methods(settings: Settings | None = None) -> list[str]:
-    """Every registered method (GMR and SDS-RM with 3 states / components)."""
+def default_methods(settings: Settings | None = None, quick: bool = False) -> list[str]:
+    """Every registered method (GMR and SDS-RM with 3 states / components); with
+    ``quick``, SPD-DMP and the Euclidean DMP."""
+    if quick:
+        return ["spd-dmp", "euclidean-dmp"]
     specs = []
     for name in method_registry.available():
         entry = method_registry.entry(name)
@@ -337,7 +340,7 @@ def contact(
 
         raise MissingExtraError(f"spd-eval contact needs MuJoCo: {install_hint('robot')}") from None
     settings = Settings.default() if settings is None else settings
-    default = ["spd-dmp", "euclidean-dmp"] if quick else default_methods()
+    default = default_methods(settings, quick=quick)
     specs = check_methods(methods, default)
     seeds = [int(s) for s in seeds][:1] if quick else [int(s) for s in seeds]
     conditions = _conditions(quick)

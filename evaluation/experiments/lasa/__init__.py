@@ -2,17 +2,21 @@
 of a planar arm, variability stiffness), fitted on all demonstrations and
 leave-one-out; the data from :mod:`evaluation.datasets.lasa`."""
 
-from evaluation.experiments.lasa import figures
-from evaluation.experiments.lasa.runner import add_arguments, default_methods, lasa, options
+from evaluation._lazy import lazy_attributes
 from evaluation.registry import register_experiment
 
 __all__ = ["lasa"]
 
+_RUNNER = "evaluation.experiments.lasa.runner"
+_FIGURES = "evaluation.experiments.lasa.figures"
+__getattr__, __dir__ = lazy_attributes(__name__, {"lasa": f"{_RUNNER}:lasa"})
+
 register_experiment(
-    "lasa", lasa, add_arguments=add_arguments, options=options,
-    default_methods=default_methods,
+    "lasa", f"{_RUNNER}:lasa", add_arguments=f"{_RUNNER}:add_arguments",
+    options=f"{_RUNNER}:options", default_methods=f"{_RUNNER}:default_methods",
     help="LASA handwriting skills (manipulability, stiffness): the four DMPs vs GMR "
     "4/7/10, leave-one-out (needs the extra lasa; not run by all)",
-    figures=[("lasa_ellipses", figures.figure_lasa_ellipses, False),
-             ("lasa_errors", figures.figure_lasa_errors, False)],
+    figures=[("lasa_ellipses", f"{_FIGURES}:figure_lasa_ellipses", False),
+             ("lasa_errors", f"{_FIGURES}:figure_lasa_errors", False)],
+    examples=["spd-eval lasa --shapes Sshape --kind stiffness --quick --out lasa-sshape"],
 )

@@ -2,17 +2,22 @@
 (:mod:`~evaluation.experiments.rlasa.dataset`), the published protocols
 (:mod:`~evaluation.experiments.rlasa.protocols`), the runner and the figures."""
 
-from evaluation.experiments.rlasa import figures
-from evaluation.experiments.rlasa.runner import add_arguments, default_methods, options, rlasa
+from evaluation._lazy import lazy_attributes
 from evaluation.registry import register_experiment
 
 __all__ = ["rlasa"]
 
+_RUNNER = "evaluation.experiments.rlasa.runner"
+_FIGURES = "evaluation.experiments.rlasa.figures"
+__getattr__, __dir__ = lazy_attributes(__name__, {"rlasa": f"{_RUNNER}:rlasa"})
+
 register_experiment(
-    "rlasa", rlasa, add_arguments=add_arguments, options=options,
-    default_methods=default_methods,
+    "rlasa", f"{_RUNNER}:rlasa", add_arguments=f"{_RUNNER}:add_arguments",
+    options=f"{_RUNNER}:options", default_methods=f"{_RUNNER}:default_methods",
     help="R-LASA SPD benchmark: RiemannianFlow's, SDS-RM's and the held-out protocol, "
     "published errors beside ours (needs the extra lasa; not run by all)",
-    figures=[("rlasa_summary", figures.figure_rlasa_summary, False),
-             ("rlasa_shapes", figures.figure_rlasa_shapes, False)],
+    figures=[("rlasa_summary", f"{_FIGURES}:figure_rlasa_summary", False),
+             ("rlasa_shapes", f"{_FIGURES}:figure_rlasa_shapes", False)],
+    examples=["spd-eval rlasa --shapes Sshape heee --protocol held-out --n-jobs 2 "
+              "--out rlasa-two-shapes"],
 )

@@ -206,3 +206,10 @@ def test_ctrl_c_while_running_prints_one_line_and_exits_130(tmp_path):
     assert code == 130
     assert err == "spd-eval: interrupted; no output written\n"
     assert not (tmp_path / "results").exists()
+
+
+def test_version_is_read_only_when_asked(capsys):
+    from spd_envs._version import __version__
+
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out == f"spd-eval {__version__}\n"

@@ -65,7 +65,8 @@ def test_it_is_listed_by_spd_eval(registered, capsys):
     line = next(row for row in out.splitlines() if row.startswith("log-mean"))
     assert "Log-Euclidean mean profile" in line and " no " in f" {line} "
     assert line.endswith("test_third_method.LogMeanProfile")
-    assert "log-mean" in cli.build_parser().format_help()
+    # experiments that default to every registered method list it in their own help
+    assert "log-mean" in cli.build_parser(["rlasa"]).format_help()
 
 
 def test_it_is_in_every_paper_experiment(registered):

@@ -211,7 +211,7 @@ def test_figures(tmp_path):
 def test_spd_eval_rlasa(tmp_path, capsys, monkeypatch):
     from evaluation import cli
 
-    monkeypatch.setattr(rx, "default_methods", lambda: ["spd-dmp"])
+    monkeypatch.setattr(rx, "default_methods", lambda settings=None: ["spd-dmp"])
     out = tmp_path / "r"
     argv = ["rlasa", "--shapes", "Line", "--protocol", "sdsrm", "--no-plots", "--out", str(out)]
     assert cli.main(argv) == 0

@@ -1,13 +1,14 @@
 """Cost of the Panda's control loop: ``python -m evaluation.bench.robot [--repeats N]``.
 
 Side by side, alternating within each repeat, medians over repeats (needs the
-``robot`` extra):
+``robot`` extra), on the surface slide under the task-aligned stiffness:
 
-- per control step (1 ms of simulated time) on the surface-slide scene: the bare
-  ``mj_step`` with constant torques, ``mj_step1`` + the impedance controller +
-  ``mj_step2``, the controller alone (the difference), and a whole policy step
-  of the environment divided by its control steps (controller, contact wrench,
-  force filter, metrics);
+- per control step (1 ms of simulated time): the bare physics, ``mj_step``
+  replaying the torques the environment applied (the same trajectory and
+  contacts, one torque-vector copy per step); ``mj_step1`` + the impedance
+  controller + ``mj_step2`` on that trajectory; the controller alone (the
+  difference); and a whole policy step of the environment divided by its control
+  steps (controller, contact wrench, force filter, metrics, observation);
 - environment throughput: policy steps per second of one environment and of
   ``gym.make_vec`` with 8 environments, sync and async.
 """
@@ -35,57 +36,70 @@ def _stiffness() -> np.ndarray:
 
 
 def benchmark_control(
-    repeats: int = 7, steps: int = 1000, print_fn: Callable[[str], None] = print
+    repeats: int = 7, policy_steps: int = 25, print_fn: Callable[[str], None] = print
 ) -> dict[str, float]:
-    """Print and return the median microseconds per control step of each loop."""
+    """Print and return the median microseconds per control step of each loop.
+
+    ``policy_steps`` policy steps from the start of an episode (25: 1 s, the
+    press into the surface and the start of the rest on it).
+    """
     import mujoco
 
     from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
 
     env = PandaSurfaceSlideEnv()
-    m, d = env.model, env.data
+    m, d, ctrl = env.model, env.data, env.controller
     stiffness = _stiffness()
+    steps = policy_steps * env.control_steps
+    applied = d.ctrl[:7]
 
     def start() -> None:
         env.reset(seed=0, options={"offset": 0.0})
-        mujoco.mj_forward(m, d)
+
+    def policy() -> float:
+        start()
+        t0 = time.perf_counter()
+        for _ in range(policy_steps):
+            env.step(stiffness)
+        return (time.perf_counter() - t0) / steps
+
+    # the torques of the environment's run: every loop below follows its trajectory
+    start()
+    torques = []
+    for _ in range(policy_steps):
+        env.step(stiffness)
+        torques.append(env._torques.copy())
+    rows = list(np.concatenate(torques))
+    final = d.qpos.copy()
 
     def bare() -> float:
         start()
-        d.ctrl[:7] = d.qfrc_bias[:7]
         t0 = time.perf_counter()
-        for _ in range(steps):
+        for row in rows:
+            applied[:] = row
             mujoco.mj_step(m, d)
         return (time.perf_counter() - t0) / steps
 
     def controlled() -> float:
         start()
-        ctrl = env.controller
         ctrl.set_stiffness(stiffness)
         ref_x, ref_v, rot = env.reference_position, env.reference_velocity, env.orientation
         t0 = time.perf_counter()
         for k in range(steps):
             mujoco.mj_step1(m, d)
-            d.ctrl[:7] = ctrl.torque(d, ref_x[k], rot, ref_v[k])
+            ctrl.torque(d, ref_x[k], rot, ref_v[k], out=applied)
             mujoco.mj_step2(m, d)
         return (time.perf_counter() - t0) / steps
 
-    n_policy = max(1, steps // env.control_steps)
-
-    def policy() -> float:
-        start()
-        t0 = time.perf_counter()
-        for _ in range(n_policy):
-            env.step(stiffness)
-        return (time.perf_counter() - t0) / (n_policy * env.control_steps)
-
     runs: dict[str, list[float]] = {"bare": [], "controlled": [], "policy": []}
-    for fn in (bare, controlled, policy):  # warm-up
+    loops = {"bare": bare, "controlled": controlled, "policy": policy}
+    for name, fn in loops.items():  # warm-up, and the three follow one trajectory
         fn()
+        if not np.array_equal(d.qpos, final):
+            raise RuntimeError(f"the {name} loop left the environment's trajectory")
     for _ in range(repeats):
-        runs["bare"].append(bare())
-        runs["controlled"].append(controlled())
-        runs["policy"].append(policy())
+        for name, fn in loops.items():
+            runs[name].append(fn())
     med = {k: 1e6 * statistics.median(v) for k, v in runs.items()}
     controller = statistics.median(
         1e6 * (c - b) for b, c in zip(runs["bare"], runs["controlled"])
@@ -98,8 +112,9 @@ def benchmark_control(
         "env_per_control_step_us": med["policy"],
         "policy_step_over_physics": med["policy"] / med["bare"],
     }
-    print_fn(f"per control step (1 ms simulated), median of {repeats} repeats of {steps} steps")
-    print_fn(f"  bare mj_step                      {out['mj_step_us']:8.1f} us")
+    print_fn(f"per control step (1 ms simulated), median of {repeats} repeats of {steps} "
+             f"steps ({policy_steps} policy steps)")
+    print_fn(f"  bare mj_step (replayed torques)   {out['mj_step_us']:8.1f} us")
     print_fn(f"  mj_step1 + controller + mj_step2  {out['step1_controller_step2_us']:8.1f} us")
     print_fn(f"  controller alone                  {out['controller_us']:8.1f} us "
              f"({out['controller_over_mj_step']:.2f} x mj_step; target <= 1)")
@@ -150,12 +165,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats per case")
     parser.add_argument("--quick", action="store_true",
-                        help="2 repeats of 200 control steps, 5 policy steps: a smoke run")
+                        help="2 repeats of 5 policy steps (200 control steps): a smoke run")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1; found {args.repeats}")
     if args.quick:
-        benchmark_control(repeats=2, steps=200)
+        benchmark_control(repeats=2, policy_steps=5)
         benchmark_throughput(repeats=1, policy_steps=5)
     else:
         benchmark_control(repeats=args.repeats)

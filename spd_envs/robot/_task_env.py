@@ -35,6 +35,18 @@ FILTER_WINDOW = 0.025
 #: Control steps between updates of Lambda(q), D(q) and N(q) in the controller.
 MODEL_UPDATE_EVERY = 10
 _UNBOUNDED = float(np.finfo(np.float32).max)
+#: Contact sensors of the tool: name prefix, MuJoCo's "netforce" reduction, and the
+#: width of each (force 3, torque 3 about the point, point 3).
+_WRENCH_SENSOR = "spd_envs_tool_wrench_"
+_REDUCE_NETFORCE = 3
+_SENSOR_DIM = 9
+#: Index permutations of a cross product, (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}.
+_NEXT, _AFTER = [1, 2, 0], [2, 0, 1]
+_BAD_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+)
 
 
 def min_jerk(tau: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -85,7 +97,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     A subclass adds its objects to the scene (:meth:`_add_task`), draws the
     episode's conditions and reference path (:meth:`_new_episode`) and
-    computes its metrics (:meth:`_control_metrics`, :meth:`_episode_metrics`).
+    computes its metrics (:meth:`_metrics`, :meth:`episode_metrics`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -120,6 +132,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._tip_rot = rot.reshape(3, 3)
         self._add_scene(spec)
         self._add_task(spec)
+        self._add_wrench_sensors(spec)
         try:
             self.model = spec.compile()
         except ValueError as exc:
@@ -160,8 +173,23 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             if mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) in self._tool_geoms
         }
         self._tool = tool
-        self._wrench = np.zeros(6)
-        self._scratch = (np.zeros(6), np.zeros(3), np.zeros(3), np.zeros(3))
+        sensor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, _WRENCH_SENSOR + "0")
+        adr = int(self.model.sensor_adr[sensor]) if self._tool_geoms else 0
+        self._sensor_width = _SENSOR_DIM * len(self._tool_geoms)
+        self._sensors = self.data.sensordata[adr : adr + self._sensor_width]
+        ctrl_range = self.model.actuator_ctrlrange[:N_JOINTS]
+        self._torque_limit = np.where(
+            self.model.actuator_ctrllimited[:N_JOINTS].astype(bool),
+            np.minimum(-ctrl_range[:, 0], ctrl_range[:, 1]),
+            np.inf,
+        )
+        self._site_velocity = np.zeros(6)
+        n = self.control_steps
+        self._states = np.zeros((n, self.controller.state.size))
+        self._torques = np.zeros((n, N_JOINTS))
+        self._sensor_log = np.zeros((n, self._sensor_width))
+        counts = np.minimum(np.arange(1, self.n_control + 1), self._filter_n)
+        self._inverse_counts = (1.0 / counts)[:, None]
         n_obs = 2 * N_JOINTS + 9 + 6 + 1
         high = np.full(n_obs, _UNBOUNDED)
         low = -high
@@ -202,6 +230,20 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     def _add_task(self, spec: mujoco.MjSpec) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _add_wrench_sensors(self, spec: mujoco.MjSpec) -> None:
+        """One MuJoCo contact sensor per tool geom: the net contact force, its torque
+        about the contacts' force-weighted centroid and that point, computed in C
+        within ``mj_step2`` (read at every control step, converted per policy step)."""
+        fields = mujoco.mjtConDataField
+        data = sum(1 << int(f) for f in (fields.mjCONDATA_FORCE, fields.mjCONDATA_TORQUE,
+                                         fields.mjCONDATA_POS))
+        for i, name in enumerate(self._tool_geoms):
+            spec.add_sensor(
+                name=f"{_WRENCH_SENSOR}{i}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=name,
+                intprm=[data, _REDUCE_NETFORCE, 1],
+            )
+
     # -- Gymnasium API --------------------------------------------------------
 
     def reset(
@@ -238,7 +280,8 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._step = 0
         self._k = 0
         self._stiffness = None
-        self._buffer = np.zeros((self._filter_n, 6))
+        # raw wrench of every control step, after filter_n rows of zeros (the filter's start)
+        self._raw = np.zeros((self._filter_n + self.n_control, 6))
         self._buffer_sum = np.zeros(6)
         self._filtered = np.zeros(6)
         self.fault: str | None = None
@@ -299,59 +342,27 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             raise RuntimeError(
                 "the episode has ended (time limit or fault); call reset()"
             )
-        stiffness, _, _ = self.action_space.eig(action)
-        m, d, ctrl = self.model, self.data, self.controller
-        e = d.site_xpos[self.site] - self.reference_position[self._k]
+        self.action_space.eig_lists(action)  # refuses what is not an action, with the reason
+        action = np.asarray(action, dtype=np.float64)
+        stiffness = 0.5 * action + 0.5 * action.T
+        d = self.data
+        k0 = self._k
+        e = d.site_xpos[self.site] - self.reference_position[k0]
         energy = 0.0
         if self._stiffness is not None:
             energy = 0.5 * float(e @ (stiffness - self._stiffness) @ e)
         self._energy_injected += energy
         self._energy_positive += max(energy, 0.0)
         self._stiffness = stiffness
-        ctrl.set_stiffness(stiffness)
-        ref_x, ref_v = self.reference_position, self.reference_velocity
-        orientation = self.orientation
-        dissipated = 0.0
-        reward = 0.0
-        buffer, total = self._buffer, self._buffer_sum
+        self.controller._hold(stiffness)
         warnings = d.warning
-        bad = (
-            int(mujoco.mjtWarning.mjWARN_BADQACC),
-            int(mujoco.mjtWarning.mjWARN_BADQVEL),
-            int(mujoco.mjtWarning.mjWARN_BADQPOS),
-        )
-        before = [warnings[i].number for i in bad]
-        wrench = self._wrench
-        limit = self._torque_limit
-        vel_error = ctrl._velocity_error
-        dt = self.dt
-        n_filter = self._filter_n
-        for _ in range(self.control_steps):
-            k = self._k
-            mujoco.mj_step1(m, d)
-            if d.time < (k - 0.5) * dt:
-                break  # MuJoCo found a bad state and reset the data (time to 0)
-            try:
-                tau = ctrl.torque(d, ref_x[k], orientation, ref_v[k])
-            except np.linalg.LinAlgError:
-                self.fault = "controller failed: singular Cartesian inertia (singular pose)"
-                break
-            if (np.abs(tau) > limit).any():
-                self._saturated += 1
-            d.ctrl[:N_JOINTS] = tau
-            dissipated += mujoco.mju_mulVecMatVec(vel_error, ctrl.damping, vel_error) * dt
-            mujoco.mj_step2(m, d)
-            self._tool_wrench(wrench)
-            slot = k % n_filter
-            mujoco.mju_addTo(total, wrench)
-            mujoco.mju_subFrom(total, buffer[slot])
-            buffer[slot] = wrench
-            mujoco.mju_scl(self._filtered, total, 1.0 / min(k + 1, n_filter))
-            self._k = k + 1
-            reward += self._control_metrics(k)
+        before = [warnings[i].number for i in _BAD_WARNINGS]
+        done, dissipated = self._control_loop(k0)
+        self._k = k0 + done
+        reward = self._record(k0, done) if done else 0.0
         # MuJoCo resets the state after a bad qpos/qvel/qacc (and warns)
         if self.fault is None and (
-            any(warnings[i].number != n for i, n in zip(bad, before))
+            any(warnings[i].number != n for i, n in zip(_BAD_WARNINGS, before))
             or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
         ):
             self.fault = "simulation unstable (MuJoCo reset the state: bad qpos/qvel/qacc)"
@@ -374,60 +385,103 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._last_obs = obs
         return obs, reward / self.control_steps, terminated, truncated, info
 
-    @property
-    def _torque_limit(self) -> NDArray[np.float64]:
-        ctrl = self.model.actuator_ctrlrange[:N_JOINTS]
-        return np.where(
-            self.model.actuator_ctrllimited[:N_JOINTS].astype(bool),
-            np.minimum(-ctrl[:, 0], ctrl[:, 1]),
-            np.inf,
-        )
+    def _control_loop(self, k0: int) -> tuple[int, float]:
+        """Run the control steps of one policy step from control step ``k0``.
 
-    def _tool_wrench(self, out: NDArray[np.float64]) -> None:
-        """Force (N) the world exerts on the tool and its torque about the tip (N m)."""
-        out[:] = 0.0
-        d = self.data
-        ncon = d.ncon
-        if ncon == 0:
-            return
-        tip = d.site_xpos[self.site]
-        local, force, arm, torque = self._scratch
-        tool = self._tool
-        geoms = d.contact.geom
-        frames = d.contact.frame
-        points = d.contact.pos
-        for i in range(ncon):
-            g1, g2 = geoms[i]
-            if g2 in tool:
-                sign = 1.0
-            elif g1 in tool:
-                sign = -1.0
-            else:
-                continue
-            mujoco.mj_contactForce(self.model, d, i, local)
-            # the contact frame's rows are its axes; the force acts on geom2
-            mujoco.mju_mulMatTVec3(force, frames[i], local[:3])
-            mujoco.mju_scl3(force, force, sign)
-            mujoco.mju_addTo3(out[:3], force)
-            mujoco.mju_sub3(arm, points[i], tip)
-            mujoco.mju_cross(torque, arm, force)
-            mujoco.mju_addTo3(out[3:], torque)
+        Each step only calls MuJoCo and the controller and copies three small
+        arrays (the controller's state, the torques, the contact sensors) into the
+        policy step's logs; the rest is computed from them afterwards in array
+        operations (:meth:`_record`). The damper's dissipated energy is summed per
+        block of steps between the controller's model updates. Returns the number
+        of control steps done and that energy (J).
+        """
+        m, d, ctrl = self.model, self.data, self.controller
+        step1, step2, torque = mujoco.mj_step1, mujoco.mj_step2, ctrl.torque
+        ref_x, ref_v = self.reference_position, self.reference_velocity
+        orientation = self.orientation
+        states, torques, sensor_log = self._states, self._torques, self._sensor_log
+        state, sensors = ctrl.state, self._sensors
+        applied = d.ctrl[:N_JOINTS]
+        n, every, dt = self.control_steps, ctrl.update_every, self.dt
+        done, dissipated = 0, 0.0
+        for first in range(0, n, every):
+            last = min(first + every, n)
+            for i in range(first, last):
+                k = k0 + i
+                step1(m, d)
+                if d.time < (k - 0.5) * dt:
+                    break  # MuJoCo found a bad state and reset the data (time to 0)
+                try:
+                    torque(d, ref_x[k], orientation, ref_v[k], out=applied)
+                except np.linalg.LinAlgError:
+                    self.fault = "controller failed: singular Cartesian inertia (singular pose)"
+                    break
+                states[i] = state
+                torques[i] = applied
+                step2(m, d)
+                sensor_log[i] = sensors
+                done = i + 1
+            if done > first:
+                dissipated += dt * float(ctrl.damper_power(states[first:done]).sum())
+            if done < last:
+                break
+        return done, dissipated
+
+    def _record(self, k0: int, done: int) -> float:
+        """From the logs of control steps ``k0 .. k0 + done``: the torque saturation,
+        the contact wrench about the tip and its running 25 ms average, the task
+        metrics; returns the sum of the steps' rewards."""
+        k1, n_filter = k0 + done, self._filter_n
+        states = self._states[:done]
+        saturated = np.abs(self._torques[:done]) > self._torque_limit
+        self._saturated += int(saturated.any(axis=1).sum())
+        error = -states[:, :3]  # x - x_d, with x as the controller read it
+        tip = self.reference_position[k0:k1] + error
+        wrench = self._raw[n_filter + k0 : n_filter + k1]
+        wrench[:] = 0.0
+        sensors = self._sensor_log[:done]
+        if sensors.any():
+            for j in range(0, self._sensor_width, _SENSOR_DIM):
+                # the sensor reports the tool's force on the world: the tool's wrench is minus it
+                force = sensors[:, j : j + 3]
+                arm = sensors[:, j + 6 : j + 9] - tip
+                wrench[:, :3] -= force
+                wrench[:, 3:] -= sensors[:, j + 3 : j + 6]
+                wrench[:, 3:] -= arm[:, _NEXT] * force[:, _AFTER] - arm[:, _AFTER] * force[:, _NEXT]
+        # the running sum of the last n_filter wrenches: add the new one, subtract the oldest
+        steps = np.empty((2 * done + 1, 6))
+        steps[0] = self._buffer_sum
+        steps[1::2] = wrench
+        np.negative(self._raw[k0:k1], out=steps[2::2])
+        totals = np.cumsum(steps, axis=0)[2::2]
+        self._buffer_sum = totals[-1].copy()
+        filtered = totals * self._inverse_counts[k0:k1]
+        self._filtered = filtered[-1].copy()
+        return self._metrics(k0, error, tip, filtered)
+
+    def _metrics(
+        self, k0: int, error: NDArray[np.float64], tip: NDArray[np.float64],
+        filtered: NDArray[np.float64],
+    ) -> float:  # pragma: no cover - abstract
+        """Add control steps ``k0, k0 + 1, ...`` to the task metrics; return the sum of
+        their rewards. Rows: the tip error ``x - x_d``, the tip position ``x`` and the
+        filtered contact wrench on the tool, per control step (subclasses)."""
+        raise NotImplementedError
 
     def _get_obs(self) -> NDArray[np.float64]:
         d = self.data
         k = min(self._k, self.n_control - 1)
         x = d.site_xpos[self.site]
-        vel = np.empty(6)
+        vel = self._site_velocity
         mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.site, vel, 0)
-        obs = np.concatenate([
-            d.qpos[:N_JOINTS],
-            d.qvel[:N_JOINTS],
-            x,
-            vel[3:],
-            self.reference_position[k] - x,
-            self._filtered,
-            [self._step / self.horizon],
-        ])
+        obs = np.empty(self.observation_space.shape[0])
+        obs[:N_JOINTS] = d.qpos[:N_JOINTS]
+        obs[N_JOINTS : 2 * N_JOINTS] = d.qvel[:N_JOINTS]
+        obs[14:17] = x
+        obs[17:20] = vel[3:]
+        mujoco.mju_sub3(obs[20:23], self.reference_position[k], x)
+        obs[23:29] = self._filtered
+        obs[29] = self._step / self.horizon
         self._last_obs = obs
         return obs.copy()
 

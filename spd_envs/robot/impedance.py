@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from spd_envs.robot.kinematics import N_JOINTS, check_arm, mujoco
 
@@ -142,6 +143,18 @@ class CartesianImpedance:
     The torques are not clipped here; the model's motors clip them to their
     limits (the environments report it).
 
+    How it is computed: with :math:`K_6 = C C^T` (Cholesky, once per stiffness)
+    and :math:`C^T \\Lambda^{-1} C = U \\operatorname{diag}(t) U^T` (one 6 x 6
+    symmetric eigendecomposition per model update), the basis :math:`P = C U`
+    diagonalizes both, :math:`K_6 = P P^T` and :math:`\\Lambda = P
+    \\operatorname{diag}(\\kappa) P^T` with :math:`\\kappa = 1 / t`, so
+
+    .. math:: D = P \\operatorname{diag}(2 \\zeta \\sqrt{\\kappa}) P^T
+
+    without inverting :math:`\\Lambda^{-1}` (the same :math:`D` and :math:`\\Lambda`
+    as the Cholesky-based formula of :func:`double_diagonalization_damping`); the
+    rest are products of MuJoCo's small-matrix routines.
+
     Parameters
     ----------
     model : mujoco.MjModel
@@ -164,18 +177,18 @@ class CartesianImpedance:
         tip speeds of the tasks). The pose errors, :math:`q`, :math:`\\dot q`
         and the bias forces are read at every step, and a new stiffness
         recomputes the damping at once. Between updates the law is applied in
-        joint space, :math:`\\tau = W z + r + c + g` with
-        :math:`z = [e_p; e_o; \\dot x_d; \\dot q; q]` and :math:`W`, :math:`r`
-        collecting :math:`J^T K_6`, :math:`J^T D`, :math:`J^T D J` and the
-        nullspace terms.
+        joint space, :math:`\\tau = W z + c + g` with
+        :math:`z = [e_p; e_o; \\dot x_d; \\dot q; q; 1]` (:attr:`state`) and
+        :math:`W` collecting :math:`J^T K_6`, :math:`J^T D`, :math:`J^T D J` and
+        the nullspace terms.
     q_null : array_like (7,), optional
         Posture :math:`q_n`; the model's ``home`` keyframe by default (``qpos0``
         if it has none).
 
     Attributes
     ----------
-    inertia, damping : ndarray (6, 6)
-        :math:`\\Lambda(q)` and :math:`D(q)` last computed.
+    state : ndarray
+        :math:`z` of the last :meth:`torque` (overwritten by the next call).
     """
 
     def __init__(
@@ -203,45 +216,86 @@ class CartesianImpedance:
             if nullspace_damping is None
             else _non_negative(nullspace_damping, "nullspace_damping")
         )
-        if q_null is None:
-            key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-            q_null = (model.key_qpos[key] if key >= 0 else model.qpos0)[:N_JOINTS]
-        self.q_null = self._vector(q_null, N_JOINTS, "q_null")
+        self.update_every = _positive_int(update_every, "update_every")
         nv = model.nv
+        self._nv = nv
         self._jac = np.zeros((6, nv))
-        self._minv_jt = np.zeros((6, nv))
+        self._jac_p, self._jac_r = self._jac[:3], self._jac[3:]
+        self._jminv = np.zeros((6, nv))
         self._k6 = np.zeros((6, 6))
         self._k6[3:, 3:] = self.rotational_stiffness
         self._k6[:3, :3] = np.eye(3)
-        self._eye = np.eye(nv)
-        self._tau0 = np.zeros(nv)
+        self._c = np.zeros((6, 6))
+        self._ct = np.zeros((6, 6))
+        self._c3 = np.zeros((3, 3))
+        self._coupled = True  # K_6's off-diagonal blocks and factor to be reset
+        self._inverse_inertia = np.zeros((6, 6))
+        self._ct_a = np.zeros((6, 6))
+        self._t = np.zeros((6, 6))
+        self._pt = np.zeros((6, 6))
+        self._kappa = np.ones(6)
+        self._modal_damping = np.zeros(6)
+        self._inertia = np.eye(6)
+        self._damping = np.zeros((6, 6))
+        self._damping_jac = np.zeros((6, nv))
+        self._inertia_jac = np.zeros((6, nv))
+        self._projected = np.zeros((N_JOINTS, nv))
         self._posture = bool(self.nullspace_stiffness or self.nullspace_damping)
-        self.update_every = _positive_int(update_every, "update_every")
-        self._count = 0
-        self._stiffness_set = False
-        self._jac_p, self._jac_r = self._jac[:3], self._jac[3:]
-        self._chol = np.zeros((6, 6))
+        # z = [e_p, e_o, xdot_d, qdot, q (arm), 1]
+        self._iv, self._iq = 9, 9 + nv
+        self._nz = 9 + nv + N_JOINTS + 1
+        # W^T (z's entries as rows): its blocks are contiguous rows for MuJoCo's routines
+        self._joint_terms = np.zeros((self._nz, nv))
+        self._gains_t = np.zeros((self._nz, nv))
+        iv, iq = self._iv, self._iq
+        g = self._gains_t
+        self._g_stiffness, self._g_velocity = g[:6], g[6:9]
+        self._g_qvel = g[iv:iq]
+        # flat views for MuJoCo's vector routines
+        self._g_qvel_flat = g[iv:iq].reshape(-1)
+        self._g_qvel_arm_flat = g[iv : iv + N_JOINTS].reshape(-1)
+        self._g_qpos_flat, self._g_offset = g[iq : iq + N_JOINTS].reshape(-1), g[-1]
+        self._projected_flat = self._projected.reshape(-1)
+        self.state = np.zeros(self._nz)
+        self.state[-1] = 1.0
+        z = self.state
+        self._z_ep, self._z_eo, self._z_xd = z[:3], z[3:6], z[6:9]
+        self._z_qvel, self._z_qpos = z[9 : 9 + nv], z[9 + nv : 9 + nv + N_JOINTS]
+        self._tau = np.zeros(nv)
+        self._tau_arm = self._tau[:N_JOINTS]
         self._q_des = np.empty(4)
         self._q_cur = np.empty(4)
-        self._q_err = np.empty(4)
+        self._e_local = np.empty(3)
         self._orientation: Any = None
-        self._z = np.zeros(6 + 3 + nv + N_JOINTS)
-        self._error = self._z[:6]
-        self._error_p, self._error_o = self._z[:3], self._z[3:6]
-        self._z_velocity = self._z[6:9]
-        self._z_qvel = self._z[9 : 9 + nv]
-        self._z_qpos = self._z[9 + nv :]
-        self._gains = np.zeros((nv, self._z.size))
-        self._offset = np.zeros(nv)
-        self._velocity_error = np.zeros(6)
-        self._velocity_error_p = self._velocity_error[:3]
-        self._tau = np.zeros(nv)
-        self.inertia = np.eye(6)
-        self.damping = np.zeros((6, 6))
+        self._data: Any = None
+        self._count = 0
+        self._stiffness_set = False
+        if q_null is None:
+            key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+            q_null = (model.key_qpos[key] if key >= 0 else model.qpos0)[:N_JOINTS]
+        self.q_null = q_null
+
+    @property
+    def q_null(self) -> NDArray[np.float64]:
+        """Posture :math:`q_n` of the nullspace task (rad); settable."""
+        return self._q_null.copy()
+
+    @q_null.setter
+    def q_null(self, value: ArrayLike) -> None:
+        self._q_null = self._vector(value, N_JOINTS, "q_null")
+        # the state-independent part of W: -d_n qdot - k_n (q - q_n) on the arm's joints
+        terms = self._joint_terms
+        terms[:] = 0.0
+        if self._posture:
+            arm = np.arange(N_JOINTS)
+            terms[self._iv + arm, arm] = -self.nullspace_damping
+            terms[self._iq + arm, arm] = -self.nullspace_stiffness
+            terms[-1, :N_JOINTS] = self.nullspace_stiffness * self._q_null
+        self._count = 0
 
     @staticmethod
     def _vector(value: Any, size: int, name: str) -> NDArray[np.float64]:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64)
         if arr.shape != (size,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be a finite ({size},) array; found {value!r:.80}")
         return arr
@@ -254,60 +308,124 @@ class CartesianImpedance:
         """
         arr = np.asarray(stiffness)
         size = 6 if arr.shape == (6, 6) else 3
-        k = _spd_matrix(stiffness, size, "stiffness", "N/m" if size == 3 else "N/m and N m/rad")
-        if size == 6:
+        self._hold(
+            _spd_matrix(stiffness, size, "stiffness", "N/m" if size == 3 else "N/m and N m/rad")
+        )
+
+    def _hold(self, k: NDArray[np.float64]) -> None:
+        """:meth:`set_stiffness` for a ``k`` already checked symmetric positive definite."""
+        if k.shape == (6, 6):
             self._k6[:] = k
+            self._c[:] = np.linalg.cholesky(k)
+            self._ct[:] = self._c.T
+            self._coupled = True
         else:
+            if self._coupled:
+                self._k6[:] = 0.0
+                self._k6[3:, 3:] = self.rotational_stiffness
+                self._c[:] = 0.0
+                self._c[3:, 3:] = np.linalg.cholesky(self.rotational_stiffness)
+                self._ct[:] = self._c.T
+                self._coupled = False
             self._k6[:3, :3] = k
-            self._k6[3:, 3:] = self.rotational_stiffness
-            self._k6[:3, 3:] = 0.0
-            self._k6[3:, :3] = 0.0
+            # K = L L^T in place (MuJoCo's, lower triangle); its upper triangle is still K's
+            low = self._c3
+            low[:] = k
+            mujoco.mju_cholFactor(low, 0.0)
+            low[0, 1] = low[0, 2] = low[1, 2] = 0.0
+            self._c[:3, :3] = low
+            self._ct[:3, :3] = low.T
         self._count = 0
         self._stiffness_set = True
-
-    @property
-    def wrench(self) -> NDArray[np.float64]:
-        """:math:`F = K_6 e + D (\\dot x_d - \\dot x)` of the last :meth:`torque` (N, N m)."""
-        return self._k6 @ self._error + self.damping @ self._velocity_error
 
     @property
     def stiffness(self) -> NDArray[np.float64]:
         """:math:`K_6` in use (a copy)."""
         return self._k6.copy()
 
-    def _update_model(self, data: mujoco.MjData) -> None:
-        """:math:`\\Lambda(q)`, :math:`D(q)` and :math:`N^T(q)` at the state of ``data``.
+    @property
+    def jacobian(self) -> NDArray[np.float64]:
+        """:math:`J(q)` (6 x nv) of the last model update (a copy)."""
+        return self._jac.copy()
 
-        With :math:`A = J M^{-1} J^T = C C^T` (Cholesky, MuJoCo's), :math:`\\Lambda =
-        C^{-T} C^{-1}` and the double-diagonalization damping is
-        :math:`D = 2 \\zeta\\, C^{-T} (C^T K C)^{1/2} C^{-1}` (the formula of
-        :func:`double_diagonalization_damping` with the factor :math:`C^{-T}` of
-        :math:`\\Lambda`, which it does not depend on).
+    @property
+    def inertia(self) -> NDArray[np.float64]:
+        """:math:`\\Lambda(q) = P \\operatorname{diag}(\\kappa) P^T` of the last model update."""
+        return self._inertia.copy()
+
+    @property
+    def damping(self) -> NDArray[np.float64]:
+        """:math:`D(q) = P \\operatorname{diag}(2 \\zeta \\sqrt{\\kappa}) P^T`, last update."""
+        return self._damping.copy()
+
+    @property
+    def wrench(self) -> NDArray[np.float64]:
+        """:math:`F = K_6 e + D (\\dot x_d - \\dot x)` of the last :meth:`torque` (N, N m)."""
+        z = self.state
+        velocity_error = -(self._jac @ self._z_qvel)
+        velocity_error[:3] += self._z_xd
+        return self._k6 @ z[:6] + self._damping @ velocity_error
+
+    def damper_power(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Power :math:`v^T D v` (W) the Cartesian damper dissipates, per row of ``states``.
+
+        ``states`` holds copies of :attr:`state` taken since the last model update
+        (the same :math:`J` and :math:`D`), :math:`v = [\\dot x_d; 0] - J \\dot q`.
         """
-        jac, minv_jt, chol = self._jac, self._minv_jt, self._chol
-        mujoco.mj_solveM(self.model, data, minv_jt, jac)
-        mujoco.mju_mulMatMatT(chol, jac, minv_jt)
-        mujoco.mju_cholFactor(chol, 0.0)
-        low = np.tril(chol)
-        low_inv = np.linalg.inv(low)
-        self.inertia = low_inv.T @ low_inv
-        w, u = np.linalg.eigh(low.T @ self._k6 @ low)
-        root = (u * np.sqrt(np.maximum(w, 0.0))) @ u.T
-        damping = (2.0 * self.damping_ratio) * (low_inv.T @ root @ low_inv)
-        self.damping[:] = 0.5 * (damping + damping.T)
-        # the law in joint space, tau = W z + r + bias with z = [e; xdot_d; qdot; q]
-        nv, gains = self.model.nv, self._gains
-        jt_d = jac.T @ self.damping
-        gains[:, :6] = jac.T @ self._k6
-        gains[:, 6:9] = jt_d[:, :3]
-        gains[:, 9 : 9 + nv] = -(jt_d @ jac)
-        gains[:, 9 + nv :] = 0.0
-        self._offset[:] = 0.0
+        v = states[:, 9 : 9 + self._nv] @ -self._jac.T
+        v[:, :3] += states[:, 6:9]
+        return ((v @ self._damping) * v).sum(axis=1)
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Views of ``data``'s arrays read at every step (they never move)."""
+        self._data = data
+        self._xpos = data.site_xpos[self.site]
+        self._xmat = data.site_xmat[self.site]
+        self._qvel = data.qvel
+        self._qpos = data.qpos[:N_JOINTS]
+        self._bias = data.qfrc_bias[:N_JOINTS]
+
+    def _update_model(self, data: mujoco.MjData) -> None:
+        """:math:`W` (and :math:`\\Lambda`, :math:`D`) at the state of ``data`` (see the class)."""
+        if not self._stiffness_set:
+            raise RuntimeError("call set_stiffness(K) before torque()")
+        model, jac, jminv = self.model, self._jac, self._jminv
+        mujoco.mj_jacSite(model, data, self._jac_p, self._jac_r, self.site)
+        mujoco.mj_solveM(model, data, jminv, jac)  # rows of J M^-1
+        mujoco.mju_mulMatMatT(self._inverse_inertia, jac, jminv)
+        mujoco.mju_mulMatTMat(self._ct_a, self._c, self._inverse_inertia)
+        mujoco.mju_mulMatMat(self._t, self._ct_a, self._c)
+        t, u, info = _dsyevd(self._t, compute_v=1, lower=1)
+        if info != 0 or not t[0] > 0.0:
+            raise np.linalg.LinAlgError(
+                "singular Cartesian inertia: J M^-1 J^T is not positive definite "
+                f"(smallest eigenvalue of C^T J M^-1 J^T C: {t[0]:.3g})"
+            )
+        pt, lam, damp = self._pt, self._inertia, self._damping
+        mujoco.mju_mulMatMat(pt, u.T, self._ct)  # P^T = U^T C^T
+        kappa = np.reciprocal(t, out=self._kappa)
+        modal = np.sqrt(kappa, out=self._modal_damping)
+        modal *= 2.0 * self.damping_ratio
+        mujoco.mju_sqrMatTD(lam, pt, kappa)
+        mujoco.mju_sqrMatTD(damp, pt, modal)
+        # W^T, row blocks: K_6 J | (D J)_xyz | -J^T D J + d_n X^T | k_n X^T | -k_n q_n^T X,
+        # X^T = (M^-1 J^T Lambda J) on the arm's rows (X: the projector's J^T Lambda J M^-1)
+        dj = self._damping_jac
+        mujoco.mju_mulMatMat(self._g_stiffness, self._k6, jac)
+        mujoco.mju_mulMatMat(dj, damp, jac)
+        self._g_velocity[:] = dj[:3]
+        mujoco.mju_mulMatTMat(self._g_qvel, jac, dj)
+        mujoco.mju_scl(self._g_qvel_flat, self._g_qvel_flat, -1.0)
         if self._posture:
-            null_t = (self._eye - jac.T @ (self.inertia @ minv_jt))[:, :N_JOINTS]
-            gains[:, 9 : 9 + N_JOINTS] -= self.nullspace_damping * null_t
-            gains[:, 9 + nv :] = -self.nullspace_stiffness * null_t
-            self._offset[:] = self.nullspace_stiffness * (null_t @ self.q_null)
+            xt = self._projected
+            mujoco.mju_mulMatMat(self._inertia_jac, lam, jac)
+            arm = jminv if self._nv == N_JOINTS else np.ascontiguousarray(jminv[:, :N_JOINTS])
+            mujoco.mju_mulMatTMat(xt, arm, self._inertia_jac)
+            mujoco.mju_addToScl(self._g_qvel_arm_flat, self._projected_flat, self.nullspace_damping)
+            mujoco.mju_scl(self._g_qpos_flat, self._projected_flat, self.nullspace_stiffness)
+            mujoco.mju_mulMatTVec(self._g_offset, xt, self._q_null)
+            mujoco.mju_scl(self._g_offset, self._g_offset, -self.nullspace_stiffness)
+        self._gains_t += self._joint_terms
 
     def torque(
         self,
@@ -315,6 +433,8 @@ class CartesianImpedance:
         position: NDArray[np.float64],
         orientation: NDArray[np.float64],
         velocity: NDArray[np.float64] | None = None,
+        *,
+        out: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """Joint torques (N m) of the arm's 7 motors at the state of ``data``.
 
@@ -325,42 +445,36 @@ class CartesianImpedance:
         position : ndarray (3,)
             :math:`x_d` (m).
         orientation : ndarray (3, 3)
-            :math:`R_d`.
+            :math:`R_d` (read again only when another array is passed).
         velocity : ndarray (3,), optional
             :math:`\\dot x_d` (m/s), 0 by default.
+        out : ndarray (7,), optional
+            Written with the torques and returned (``data.ctrl`` itself, for
+            example); a new array otherwise.
         """
-        # MuJoCo's mju_* products on these 3- to 7-sized arrays: numpy's per-call
-        # overhead would cost more than the physics step they drive.
-        if not self._stiffness_set:
-            raise RuntimeError("call set_stiffness(K) before torque()")
-        model, z, tau = self.model, self._z, self._tau
+        # MuJoCo's mju_* routines on these small arrays: numpy's per-call overhead
+        # would cost more than the physics step they drive.
+        if data is not self._data:
+            self._bind(data)
         if self._count % self.update_every == 0:
-            mujoco.mj_jacSite(model, data, self._jac_p, self._jac_r, self.site)
             self._update_model(data)
         self._count += 1
-
-        mujoco.mju_sub3(self._error_p, position, data.site_xpos[self.site])
+        mujoco.mju_sub3(self._z_ep, position, self._xpos)
         if orientation is not self._orientation:
             mujoco.mju_mat2Quat(self._q_des, np.ascontiguousarray(orientation, float).reshape(9))
             self._orientation = orientation
-        mujoco.mju_mat2Quat(self._q_cur, data.site_xmat[self.site])
-        mujoco.mju_negQuat(self._q_cur, self._q_cur)
-        mujoco.mju_mulQuat(self._q_err, self._q_des, self._q_cur)
-        if self._q_err[0] < 0.0:
-            mujoco.mju_scl(self._q_err, self._q_err, -1.0)
-        mujoco.mju_quat2Vel(self._error_o, self._q_err, 1.0)
+        # e_o = R (R^T R_d as a rotation vector), MuJoCo's quaternion difference
+        mujoco.mju_mat2Quat(self._q_cur, self._xmat)
+        mujoco.mju_subQuat(self._e_local, self._q_des, self._q_cur)
+        mujoco.mju_mulMatVec3(self._z_eo, self._xmat, self._e_local)
         if velocity is None:
-            self._z_velocity[:] = 0.0
+            self._z_xd[:] = 0.0
         else:
-            self._z_velocity[:] = velocity
-        self._z_qvel[:] = data.qvel
-        self._z_qpos[:] = data.qpos[:N_JOINTS]
-        mujoco.mju_mulMatVec(tau, self._gains, z)
-        mujoco.mju_addTo(tau, self._offset)
-        mujoco.mju_addTo(tau, data.qfrc_bias)
-        # the tip velocity error, for the damper's dissipated power
-        vel_error = self._velocity_error
-        mujoco.mju_mulMatVec(vel_error, self._jac, self._z_qvel)
-        mujoco.mju_scl(vel_error, vel_error, -1.0)
-        mujoco.mju_addTo3(self._velocity_error_p, self._z_velocity)
-        return tau[:N_JOINTS].copy()
+            self._z_xd[:] = velocity
+        self._z_qvel[:] = self._qvel
+        self._z_qpos[:] = self._qpos
+        mujoco.mju_mulMatTVec(self._tau, self._gains_t, self.state)
+        if out is None:
+            out = np.empty(N_JOINTS)
+        mujoco.mju_add(out, self._tau_arm, self._bias)
+        return out

@@ -218,7 +218,6 @@ class PandaPegInHoleEnv(PandaTaskEnv):
         return start, orientation
 
     def _reset_metrics(self) -> None:
-        self._e = np.zeros(3)
         self._depth = -np.inf
         self._max_depth = -np.inf
         self._insert_time = math.nan
@@ -228,26 +227,30 @@ class PandaPegInHoleEnv(PandaTaskEnv):
         self._touched = False
         self._force_now = 0.0
 
-    def _control_metrics(self, k: int) -> float:
-        e = self._e
-        mujoco.mju_sub3(e, self.data.site_xpos[self.site], self.entrance)
-        depth = PEG_RADIUS - mujoco.mju_dot3(e, self.axis)
-        self._depth = depth
-        if depth > self._max_depth:
-            self._max_depth = depth
-        if math.isnan(self._insert_time) and depth >= SUCCESS_DEPTH:
-            self._insert_time = (k + 1) * self.dt
-        f = self._filtered
-        force = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-        self._force_now = force
-        if force > 0.0:
+    def _metrics(
+        self, k0: int, error: NDArray[np.float64], tip: NDArray[np.float64],
+        filtered: NDArray[np.float64],
+    ) -> float:
+        depth = PEG_RADIUS - (tip - self.entrance) @ self.axis
+        self._depth = float(depth[-1])
+        self._max_depth = max(self._max_depth, float(depth.max()))
+        if math.isnan(self._insert_time):
+            inserted = np.flatnonzero(depth >= SUCCESS_DEPTH)
+            if inserted.size:
+                self._insert_time = (k0 + 1 + int(inserted[0])) * self.dt
+        force = np.sqrt(np.einsum("ij,ij->i", filtered[:, :3], filtered[:, :3]))
+        self._force_now = float(force[-1])
+        touching = np.flatnonzero(force > 0.0)
+        if not self._touched and touching.size:
             self._touched = True
-        if self._touched:
-            self._force_sum += force
-            self._force_n += 1
-        if force > self._force_peak:
-            self._force_peak = force
-        return -(max(0.0, SUCCESS_DEPTH - depth) / SUCCESS_DEPTH + (force / MAX_FORCE) ** 2)
+            counted = force[int(touching[0]):]
+        else:
+            counted = force if self._touched else force[:0]
+        self._force_sum += float(counted.sum())
+        self._force_n += int(counted.size)
+        self._force_peak = max(self._force_peak, float(force.max()))
+        shortfall = np.maximum(0.0, SUCCESS_DEPTH - depth) / SUCCESS_DEPTH
+        return -float((shortfall + (force / MAX_FORCE) ** 2).sum())
 
     def _step_info(self) -> dict[str, Any]:
         return {"depth": self._depth, "contact_force": self._force_now}

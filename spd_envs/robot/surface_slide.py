@@ -225,7 +225,6 @@ class PandaSurfaceSlideEnv(PandaTaskEnv):
         return start, home.reshape(3, 3)
 
     def _reset_metrics(self) -> None:
-        self._e = np.zeros(3)
         self._slide_steps = 0
         self._in_band = 0
         self._tan2 = 0.0
@@ -234,25 +233,27 @@ class PandaSurfaceSlideEnv(PandaTaskEnv):
         self._normal_force = 0.0
         self._tan_error = 0.0
 
-    def _control_metrics(self, k: int) -> float:
-        e = self._e
-        mujoco.mju_sub3(e, self.data.site_xpos[self.site], self.reference_position[k])
+    def _metrics(
+        self, k0: int, error: NDArray[np.float64], tip: NDArray[np.float64],
+        filtered: NDArray[np.float64],
+    ) -> float:
         n = self.normal
-        along = mujoco.mju_dot3(e, n)
-        tan2 = max(mujoco.mju_dot3(e, e) - along * along, 0.0)
-        f_n = mujoco.mju_dot3(self._filtered[:3], n)
-        self._normal_force, self._tan_error = f_n, math.sqrt(tan2)
-        t = (k + 1) * self.dt
-        if SLIDE_START < t <= SLIDE_END:
-            self._slide_steps += 1
-            self._in_band += FORCE_BAND[0] <= f_n <= FORCE_BAND[1]
-            self._tan2 += tan2
-            self._force_sum += f_n
-            self._force_peak = max(self._force_peak, f_n)
+        along = error @ n
+        tan2 = np.maximum(np.einsum("ij,ij->i", error, error) - along * along, 0.0)
+        f_n = filtered[:, :3] @ n
+        self._normal_force, self._tan_error = float(f_n[-1]), math.sqrt(tan2[-1])
+        t = (k0 + 1 + np.arange(len(error))) * self.dt
+        slide = (SLIDE_START < t) & (t <= SLIDE_END)
+        if slide.any():
+            force = f_n[slide]
+            self._slide_steps += int(slide.sum())
+            self._in_band += int(((FORCE_BAND[0] <= force) & (force <= FORCE_BAND[1])).sum())
+            self._tan2 += float(tan2[slide].sum())
+            self._force_sum += float(force.sum())
+            self._force_peak = max(self._force_peak, float(force.max()))
         cost = tan2 / MAX_TANGENTIAL_RMSE**2
-        if t >= PRESS_END:
-            cost += ((f_n - PRESS_FORCE) / PRESS_FORCE) ** 2
-        return -cost
+        cost += np.where(t >= PRESS_END, ((f_n - PRESS_FORCE) / PRESS_FORCE) ** 2, 0.0)
+        return -float(cost.sum())
 
     def _step_info(self) -> dict[str, Any]:
         return {"normal_force": self._normal_force, "tangential_error": self._tan_error}

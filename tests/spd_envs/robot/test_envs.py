@@ -201,6 +201,6 @@ def test_benchmark_command_prints_its_figures(capsys):
         bench.main(["--help"])
     assert exit_.value.code == 0
     assert "usage: python -m evaluation.bench.robot" in capsys.readouterr().out
-    out = bench.benchmark_control(repeats=1, steps=40)
+    out = bench.benchmark_control(repeats=1, policy_steps=1)
     assert 0 < out["mj_step_us"] and 0 < out["env_per_control_step_us"]
     assert "controller alone" in capsys.readouterr().out

@@ -14,7 +14,7 @@ register_experiment(
     "adapt", f"{_RUNNER}:adapt", add_arguments=f"{_RUNNER}:add_arguments",
     options=f"{_RUNNER}:options", default_methods=("spd-dmp",),
     help="policy search adapts the imitated SPD-DMP to a stronger disturbance along x, vs "
-    "the best constant and a force-aligned stiffness; --env panda-slide: on the Panda's "
+    "the best constant and a force-aligned stiffness; or on the Panda's "
     "slide at another friction (not run by all)",
     figures=[("adapt_learning_curves", f"{_FIGURES}:figure_adapt_learning_curves", False),
              ("adapt_ellipses", f"{_FIGURES}:figure_adapt_ellipses", True)],

@@ -164,6 +164,28 @@ def _run_one(index: int, fn: Callable[..., Any], ss: np.random.SeedSequence, kwa
 
 
 @contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """SIGINT ignored in this process while it starts worker processes.
+
+    The workers inherit the ignored signal (a Python process leaves an ignored
+    SIGINT ignored), so Ctrl-C at a terminal, which signals the whole process
+    group, interrupts this process alone; it then ends the workers, instead of
+    every worker printing a traceback of its own.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
 def _dask_client(scheduler: str | None, n_jobs: int) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
@@ -240,7 +262,10 @@ def run_trials(
 
     calls = [delayed(_run_one)(*task) for task in tasks]
     if backend == "loky":
-        collect(Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")(calls))
+        with _workers_ignore_sigint():  # the call starts the workers and the first tasks
+            outputs = Parallel(n_jobs=n_jobs, backend="loky",
+                               return_as="generator_unordered")(calls)
+        collect(outputs)
     else:
         with _dask_client(scheduler, n_jobs), parallel_config(backend="dask"):
             collect(Parallel(n_jobs=-1, return_as="generator_unordered")(calls))

@@ -170,13 +170,24 @@ def run(settings=None, **options):
     _wait("run")
     return ExperimentResult("sleepy")
 
+def _trial(ss, **kwargs):
+    return 0
+
+def run_pool(settings=None, *, n_jobs=1, progress=None, **options):
+    from evaluation.parallel import Trial, run_trials
+
+    run_trials([Trial("a", 0, _trial, {}), Trial("b", 0, _trial, {})], n_jobs=n_jobs)
+    return ExperimentResult("sleepy-pool")
+
 register_experiment("sleepy", run, help="waits to be interrupted")
+register_experiment("sleepy-pool", run_pool, help="its two workers wait to be interrupted")
 '''
 
 
-def _interrupted(tmp_path, where, argv):
+def _interrupted(tmp_path, where, argv, waiting=1, group=False):
     """``python -m evaluation argv`` with a plug-in that waits in ``where``, sent SIGINT
-    once it waits; its exit code and stderr."""
+    (to its process group: Ctrl-C at a terminal) once ``waiting`` processes wait; its
+    exit code and stderr."""
     (tmp_path / "sleepy_plugin.py").write_text(PLUGIN.replace("{where}", where))
     info = tmp_path / "sleepy_plugin-1.0.dist-info"
     info.mkdir()
@@ -185,10 +196,15 @@ def _interrupted(tmp_path, where, argv):
         f"[{registry.ENTRY_POINT_GROUP}]\nsleepy = sleepy_plugin\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
     proc = subprocess.Popen([sys.executable, "-m", "evaluation", *argv], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = proc.stderr.readline()
-    assert line == f"waiting in {where}\n", line + proc.stderr.read()
-    proc.send_signal(signal.SIGINT)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=group)
+    for _ in range(waiting):
+        line = proc.stderr.readline()
+        assert line == f"waiting in {where}\n", line + proc.stderr.read()
+    if group:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err
 
@@ -213,3 +229,25 @@ def test_version_is_read_only_when_asked(capsys):
 
     assert cli.main(["--version"]) == 0
     assert capsys.readouterr().out == f"spd-eval {__version__}\n"
+
+
+#: Makes each loky worker wait while it starts (``site`` imports it before anything else).
+WORKER_START = '''
+import sys, time
+if "popen_loky_posix" in " ".join(sys.orig_argv):
+    sys.stderr.write("waiting in worker\\n")
+    sys.stderr.flush()
+    time.sleep(30)
+'''
+
+
+@pytest.mark.integration
+def test_ctrl_c_at_a_terminal_while_workers_start_prints_one_line(tmp_path):
+    # before: each worker, interrupted by the process group's SIGINT while starting,
+    # printed "Fatal Python error: init_import_site ... KeyboardInterrupt"; now the
+    # workers inherit SIGINT ignored and spd-eval ends them
+    (tmp_path / "sitecustomize.py").write_text(WORKER_START)
+    code, err = _interrupted(tmp_path, "worker", ["sleepy-pool", "--n-jobs", "2", "--quiet",
+                                                  "--out", "results"], waiting=2, group=True)
+    assert code == 130
+    assert err == "spd-eval: interrupted; no output written\n"

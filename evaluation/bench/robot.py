@@ -1,7 +1,10 @@
 """Cost of the Panda's control loop: ``python -m evaluation.bench.robot [--repeats N]``.
 
 Side by side, alternating within each repeat, medians over repeats (needs the
-``robot`` extra), on the surface slide under the task-aligned stiffness:
+``robot`` extra), on the surface slide under the task-aligned stiffness. The
+control-step figures are CPU time of this process (``time.process_time``: on a
+shared machine the time the process waits for a core is not counted), the
+throughput is wall time (``make_vec`` async steps in subprocesses):
 
 - per control step (1 ms of simulated time): the bare physics, ``mj_step``
   replaying the torques the environment applied (the same trajectory and
@@ -58,10 +61,10 @@ def benchmark_control(
 
     def policy() -> float:
         start()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(policy_steps):
             env.step(stiffness)
-        return (time.perf_counter() - t0) / steps
+        return (time.process_time() - t0) / steps
 
     # the torques of the environment's run: every loop below follows its trajectory
     start()
@@ -74,22 +77,22 @@ def benchmark_control(
 
     def bare() -> float:
         start()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for row in rows:
             applied[:] = row
             mujoco.mj_step(m, d)
-        return (time.perf_counter() - t0) / steps
+        return (time.process_time() - t0) / steps
 
     def controlled() -> float:
         start()
         ctrl.set_stiffness(stiffness)
         ref_x, ref_v, rot = env.reference_position, env.reference_velocity, env.orientation
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(steps):
             mujoco.mj_step1(m, d)
             ctrl.torque(d, ref_x[k], rot, ref_v[k], out=applied)
             mujoco.mj_step2(m, d)
-        return (time.perf_counter() - t0) / steps
+        return (time.process_time() - t0) / steps
 
     runs: dict[str, list[float]] = {"bare": [], "controlled": [], "policy": []}
     loops = {"bare": bare, "controlled": controlled, "policy": policy}
@@ -112,8 +115,8 @@ def benchmark_control(
         "env_per_control_step_us": med["policy"],
         "policy_step_over_physics": med["policy"] / med["bare"],
     }
-    print_fn(f"per control step (1 ms simulated), median of {repeats} repeats of {steps} "
-             f"steps ({policy_steps} policy steps)")
+    print_fn(f"per control step (1 ms simulated), CPU time, median of {repeats} repeats of "
+             f"{steps} steps ({policy_steps} policy steps)")
     print_fn(f"  bare mj_step (replayed torques)   {out['mj_step_us']:8.1f} us")
     print_fn(f"  mj_step1 + controller + mj_step2  {out['step1_controller_step2_us']:8.1f} us")
     print_fn(f"  controller alone                  {out['controller_us']:8.1f} us "

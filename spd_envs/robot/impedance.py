@@ -178,7 +178,7 @@ class CartesianImpedance:
         and the bias forces are read at every step, and a new stiffness
         recomputes the damping at once. Between updates the law is applied in
         joint space, :math:`\\tau = W z + c + g` with
-        :math:`z = [e_p; e_o; \\dot x_d; \\dot q; q; 1]` (:attr:`state`) and
+        :math:`z = [e_p; e_o; \\dot x_d; \\dot q; q - q_n]` (:attr:`state`) and
         :math:`W` collecting :math:`J^T K_6`, :math:`J^T D`, :math:`J^T D J` and
         the nullspace terms.
     q_null : array_like (7,), optional
@@ -243,7 +243,7 @@ class CartesianImpedance:
         self._posture = bool(self.nullspace_stiffness or self.nullspace_damping)
         # z = [e_p, e_o, xdot_d, qdot, q (arm), 1]
         self._iv, self._iq = 9, 9 + nv
-        self._nz = 9 + nv + N_JOINTS + 1
+        self._nz = 9 + nv + N_JOINTS
         # W^T (z's entries as rows): its blocks are contiguous rows for MuJoCo's routines
         self._joint_terms = np.zeros((self._nz, nv))
         self._gains_t = np.zeros((self._nz, nv))
@@ -254,10 +254,9 @@ class CartesianImpedance:
         # flat views for MuJoCo's vector routines
         self._g_qvel_flat = g[iv:iq].reshape(-1)
         self._g_qvel_arm_flat = g[iv : iv + N_JOINTS].reshape(-1)
-        self._g_qpos_flat, self._g_offset = g[iq : iq + N_JOINTS].reshape(-1), g[-1]
+        self._g_qpos_flat = g[iq : iq + N_JOINTS].reshape(-1)
         self._projected_flat = self._projected.reshape(-1)
         self.state = np.zeros(self._nz)
-        self.state[-1] = 1.0
         z = self.state
         self._z_ep, self._z_eo, self._z_xd = z[:3], z[3:6], z[6:9]
         self._z_qvel, self._z_qpos = z[9 : 9 + nv], z[9 + nv : 9 + nv + N_JOINTS]
@@ -290,7 +289,6 @@ class CartesianImpedance:
             arm = np.arange(N_JOINTS)
             terms[self._iv + arm, arm] = -self.nullspace_damping
             terms[self._iq + arm, arm] = -self.nullspace_stiffness
-            terms[-1, :N_JOINTS] = self.nullspace_stiffness * self._q_null
         self._count = 0
 
     @staticmethod
@@ -408,7 +406,7 @@ class CartesianImpedance:
         modal *= 2.0 * self.damping_ratio
         mujoco.mju_sqrMatTD(lam, pt, kappa)
         mujoco.mju_sqrMatTD(damp, pt, modal)
-        # W^T, row blocks: K_6 J | (D J)_xyz | -J^T D J + d_n X^T | k_n X^T | -k_n q_n^T X,
+        # W^T, row blocks: K_6 J | (D J)_xyz | -J^T D J + d_n X^T | k_n X^T,
         # X^T = (M^-1 J^T Lambda J) on the arm's rows (X: the projector's J^T Lambda J M^-1)
         dj = self._damping_jac
         mujoco.mju_mulMatMat(self._g_stiffness, self._k6, jac)
@@ -423,8 +421,6 @@ class CartesianImpedance:
             mujoco.mju_mulMatTMat(xt, arm, self._inertia_jac)
             mujoco.mju_addToScl(self._g_qvel_arm_flat, self._projected_flat, self.nullspace_damping)
             mujoco.mju_scl(self._g_qpos_flat, self._projected_flat, self.nullspace_stiffness)
-            mujoco.mju_mulMatTVec(self._g_offset, xt, self._q_null)
-            mujoco.mju_scl(self._g_offset, self._g_offset, -self.nullspace_stiffness)
         self._gains_t += self._joint_terms
 
     def torque(
@@ -459,7 +455,7 @@ class CartesianImpedance:
         if self._count % self.update_every == 0:
             self._update_model(data)
         self._count += 1
-        mujoco.mju_sub3(self._z_ep, position, self._xpos)
+        np.subtract(position, self._xpos, out=self._z_ep)
         if orientation is not self._orientation:
             mujoco.mju_mat2Quat(self._q_des, np.ascontiguousarray(orientation, float).reshape(9))
             self._orientation = orientation
@@ -472,9 +468,9 @@ class CartesianImpedance:
         else:
             self._z_xd[:] = velocity
         self._z_qvel[:] = self._qvel
-        self._z_qpos[:] = self._qpos
+        np.subtract(self._qpos, self._q_null, out=self._z_qpos)
         mujoco.mju_mulMatTVec(self._tau, self._gains_t, self.state)
         if out is None:
             out = np.empty(N_JOINTS)
-        mujoco.mju_add(out, self._tau_arm, self._bias)
+        np.add(self._tau_arm, self._bias, out=out)
         return out

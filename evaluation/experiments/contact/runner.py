@@ -80,7 +80,7 @@ PACE_JITTER = 0.01
 SWITCH_TIME = 0.5
 STIFF, SOFT = 2000.0, 300.0
 CONSTANT_GRID = (200.0, 300.0, 500.0, 800.0, 1200.0, 2000.0, 3000.0)
-AXIS_GRID = (300.0, 2000.0)
+AXIS_GRID = (300.0, 800.0, 2000.0)
 QUICK_CONSTANT_GRID = (300.0, 2000.0)
 QUICK_AXIS_GRID = (300.0, 2000.0)
 REFERENCES = ("constant stiff", "constant soft", "best constant", "best diagonal",
@@ -303,6 +303,13 @@ def _tuning_trial(seed_seq: Any, *, stiffness: np.ndarray, offsets: Sequence[flo
     }
 
 
+def _for_seed(result: tuple[list, list, dict], seed: int) -> tuple[list, list, dict]:
+    """A seed-independent trial's rows, traces and fit time, labelled with ``seed``."""
+    rows, traces, fit = result
+    return ([{**r, "seed": seed} for r in rows], [{**r, "seed": seed} for r in traces],
+            {**fit, "seed": seed})
+
+
 def _best(candidates: list[np.ndarray], scores: list[dict]) -> tuple[np.ndarray, dict]:
     """Highest success rate, then in-band fraction, then lowest tangential RMSE."""
     order = max(range(len(candidates)), key=lambda i: (
@@ -367,11 +374,16 @@ def contact(
     trials = [Trial(f"contact/{spec}", s, _method_trial,
                     {"spec": spec, "seed": s, "settings": settings, "conditions": conditions})
               for spec in specs for s in seeds]
-    trials += [Trial(f"contact/{name}", s, _constant_trial,
-                     {"name": name, "stiffness": k, "seed": s, "conditions": conditions})
-               for name, k in references.items() for s in seeds]
+    # a reference's episodes do not depend on the seed (fixed stiffness, fixed
+    # conditions): run once, reported under every seed
+    trials += [Trial(f"contact/{name}", seeds[0], _constant_trial,
+                     {"name": name, "stiffness": k, "seed": seeds[0], "conditions": conditions})
+               for name, k in references.items()]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                          progress=progress)
+    n_methods = len(specs) * len(seeds)
+    results = results[:n_methods] + [_for_seed(res, s) for res in results[n_methods:]
+                                     for s in seeds]
     rows = [r for res in results for r in res[0]]
     traces = [r for res in results for r in res[1]]
     fits = pd.DataFrame([res[2] for res in results])

@@ -83,3 +83,17 @@ def test_goal_switch_runs_only_where_the_method_supports_it():
     rows, _, _ = ce._method_trial(ss, spec="spd-dmp", seed=0, settings=Settings.default(),
                                   conditions=conditions)
     assert [r["setting"] for r in rows] == ["goal switch"] and rows[0]["goal_used"]
+
+
+def test_a_reference_is_run_once_and_reported_under_every_seed():
+    # its episodes do not depend on the seed: the premise of running it once
+    conditions = [("demonstrated", ce.DEMO_ANGLE, 0.01)]
+    ss = np.random.SeedSequence(0)
+    runs = [ce._constant_trial(ss, name="constant soft", stiffness=300.0 * np.eye(3), seed=s,
+                               conditions=conditions) for s in (0, 1)]
+    rows = [[{k: v for k, v in r.items() if k != "seed"} for r in run[0]] for run in runs]
+    assert rows[0] == rows[1]
+    relabelled = ce._for_seed(runs[0], 7)
+    assert [r["seed"] for r in relabelled[0] + relabelled[1]] == [7] * (
+        len(runs[0][0]) + len(runs[0][1]))
+    assert relabelled[2]["seed"] == 7 and runs[0][0][0]["seed"] == 0

@@ -40,8 +40,10 @@ _UNBOUNDED = float(np.finfo(np.float32).max)
 _WRENCH_SENSOR = "spd_envs_tool_wrench_"
 _REDUCE_NETFORCE = 3
 _SENSOR_DIM = 9
-#: Index permutations of a cross product, (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}.
-_NEXT, _AFTER = [1, 2, 0], [2, 0, 1]
+#: The Levi-Civita symbol: (a x b)_i = eps_ijk a_j b_k.
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
+_LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
 _BAD_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -190,6 +192,8 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._sensor_log = np.zeros((n, self._sensor_width))
         counts = np.minimum(np.arange(1, self.n_control + 1), self._filter_n)
         self._inverse_counts = (1.0 / counts)[:, None]
+        #: end time (s) of every control step of the episode
+        self.control_times = self.dt * np.arange(1, self.n_control + 1)
         n_obs = 2 * N_JOINTS + 9 + 6 + 1
         high = np.full(n_obs, _UNBOUNDED)
         low = -high
@@ -434,7 +438,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         k1, n_filter = k0 + done, self._filter_n
         states = self._states[:done]
         saturated = np.abs(self._torques[:done]) > self._torque_limit
-        self._saturated += int(saturated.any(axis=1).sum())
+        self._saturated += np.count_nonzero(saturated.any(axis=1))
         error = -states[:, :3]  # x - x_d, with x as the controller read it
         tip = self.reference_position[k0:k1] + error
         wrench = self._raw[n_filter + k0 : n_filter + k1]
@@ -444,10 +448,10 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             for j in range(0, self._sensor_width, _SENSOR_DIM):
                 # the sensor reports the tool's force on the world: the tool's wrench is minus it
                 force = sensors[:, j : j + 3]
-                arm = sensors[:, j + 6 : j + 9] - tip
                 wrench[:, :3] -= force
                 wrench[:, 3:] -= sensors[:, j + 3 : j + 6]
-                wrench[:, 3:] -= arm[:, _NEXT] * force[:, _AFTER] - arm[:, _AFTER] * force[:, _NEXT]
+                wrench[:, 3:] -= np.einsum("ijk,nj,nk->ni", _LEVI_CIVITA,
+                                           sensors[:, j + 6 : j + 9] - tip, force)
         # the running sum of the last n_filter wrenches: add the new one, subtract the oldest
         steps = np.empty((2 * done + 1, 6))
         steps[0] = self._buffer_sum

@@ -172,6 +172,9 @@ class PandaSurfaceSlideEnv(PandaTaskEnv):
         self.friction = float(friction)
         self.press_depth = float(press_depth)
         super().__init__(**kwargs)
+        t = self.control_times
+        self._sliding = (SLIDE_START < t) & (t <= SLIDE_END)
+        self._pressing = t >= PRESS_END
         self._surface = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "surface")
         self.model.geom_friction[self._surface, 0] = self.friction
         self.model.geom_friction[list(self._tool), 0] = self.friction
@@ -242,17 +245,19 @@ class PandaSurfaceSlideEnv(PandaTaskEnv):
         tan2 = np.maximum(np.einsum("ij,ij->i", error, error) - along * along, 0.0)
         f_n = filtered[:, :3] @ n
         self._normal_force, self._tan_error = float(f_n[-1]), math.sqrt(tan2[-1])
-        t = (k0 + 1 + np.arange(len(error))) * self.dt
-        slide = (SLIDE_START < t) & (t <= SLIDE_END)
+        k1 = k0 + len(error)
+        slide = self._sliding[k0:k1]
         if slide.any():
             force = f_n[slide]
-            self._slide_steps += int(slide.sum())
-            self._in_band += int(((FORCE_BAND[0] <= force) & (force <= FORCE_BAND[1])).sum())
+            self._slide_steps += np.count_nonzero(slide)
+            self._in_band += np.count_nonzero((FORCE_BAND[0] <= force) & (force <= FORCE_BAND[1]))
             self._tan2 += float(tan2[slide].sum())
             self._force_sum += float(force.sum())
             self._force_peak = max(self._force_peak, float(force.max()))
         cost = tan2 / MAX_TANGENTIAL_RMSE**2
-        cost += np.where(t >= PRESS_END, ((f_n - PRESS_FORCE) / PRESS_FORCE) ** 2, 0.0)
+        pressing = self._pressing[k0:k1]
+        if pressing.any():
+            cost[pressing] += ((f_n[pressing] - PRESS_FORCE) / PRESS_FORCE) ** 2
         return -float(cost.sum())
 
     def _step_info(self) -> dict[str, Any]:

@@ -263,8 +263,12 @@ class CartesianImpedance:
         self._tau = np.zeros(nv)
         self._tau_arm = self._tau[:N_JOINTS]
         self._q_des = np.empty(4)
-        self._q_cur = np.empty(4)
         self._e_local = np.empty(3)
+        # the tip's orientation is its body's times the site's fixed one: R_d R^T =
+        # (R_d R_s^T) R_b^T, so the error is taken against the body's quaternion
+        self._body = int(model.site_bodyid[self.site])
+        self._site_quat_inv = np.empty(4)
+        mujoco.mju_negQuat(self._site_quat_inv, model.site_quat[self.site])
         self._orientation: Any = None
         self._data: Any = None
         self._count = 0
@@ -378,7 +382,8 @@ class CartesianImpedance:
         """Views of ``data``'s arrays read at every step (they never move)."""
         self._data = data
         self._xpos = data.site_xpos[self.site]
-        self._xmat = data.site_xmat[self.site]
+        self._body_quat = data.xquat[self._body]
+        self._body_mat = data.xmat[self._body]
         self._qvel = data.qvel
         self._qpos = data.qpos[:N_JOINTS]
         self._bias = data.qfrc_bias[:N_JOINTS]
@@ -457,12 +462,13 @@ class CartesianImpedance:
         self._count += 1
         np.subtract(position, self._xpos, out=self._z_ep)
         if orientation is not self._orientation:
-            mujoco.mju_mat2Quat(self._q_des, np.ascontiguousarray(orientation, float).reshape(9))
+            desired = np.empty(4)
+            mujoco.mju_mat2Quat(desired, np.ascontiguousarray(orientation, float).reshape(9))
+            mujoco.mju_mulQuat(self._q_des, desired, self._site_quat_inv)
             self._orientation = orientation
-        # e_o = R (R^T R_d as a rotation vector), MuJoCo's quaternion difference
-        mujoco.mju_mat2Quat(self._q_cur, self._xmat)
-        mujoco.mju_subQuat(self._e_local, self._q_des, self._q_cur)
-        mujoco.mju_mulMatVec3(self._z_eo, self._xmat, self._e_local)
+        # e_o = R_b (R_b^T R_d R_s^T as a rotation vector), MuJoCo's quaternion difference
+        mujoco.mju_subQuat(self._e_local, self._q_des, self._body_quat)
+        mujoco.mju_mulMatVec3(self._z_eo, self._body_mat, self._e_local)
         if velocity is None:
             self._z_xd[:] = 0.0
         else:

@@ -44,11 +44,12 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from spd_envs import Demonstration
 from spd_envs._extras import install_hint
 from spd_envs._validation import positive_float, positive_int
+from spd_envs.robot.planar import PlanarArm
 
 __all__ = [
     "INSTALL_HINT",
@@ -208,7 +209,7 @@ def load_shape(name: str, n_samples: int | None = DEFAULT_SAMPLES) -> LasaShape:
 
 
 # ---------------------------------------------------------------------------
-# Manipulability of a planar 3-link arm
+# Manipulability of a planar 3-link arm (spd_envs.robot.planar.PlanarArm)
 # ---------------------------------------------------------------------------
 
 
@@ -221,236 +222,6 @@ def _inv2(a: NDArray[np.float64]) -> NDArray[np.float64]:
     out[..., 0, 1] = -a[..., 0, 1]
     out[..., 1, 0] = -a[..., 1, 0]
     return out / det[..., None, None]
-
-
-@dataclass(frozen=True)
-class PlanarArm:
-    """A planar 3-link arm whose hand draws the LASA letters.
-
-    Kinematics (base at the origin, relative joint angles :math:`q`,
-    absolute link angles :math:`\\theta_j = q_1 + \\dots + q_j`):
-
-    .. math::
-
-        f(q) = \\sum_{j=1}^3 l_j (\\cos\\theta_j, \\sin\\theta_j),\\qquad
-        J_{:,i}(q) = \\sum_{j \\ge i} l_j (-\\sin\\theta_j, \\cos\\theta_j),\\qquad
-        M(q) = J(q) J(q)^T,
-
-    :math:`M` being the velocity manipulability ellipsoid
-    :math:`\\{\\dot x = J \\dot q : \\|\\dot q\\| \\le 1\\}` (Yoshikawa 1985).
-
-    Placement: a LASA point :math:`p` (LASA units) is drawn at the hand target
-    :math:`x = o + s\\,p` with scale :math:`s` = ``letter_scale`` metres per unit
-    and :math:`o` = ``letter_origin``. With the defaults the letters fill a
-    1 m box whose centre is 0.9 m in front of the base, 0.45 m to 1.49 m away
-    from it, inside the reach :math:`l_1 + l_2 + l_3` = 1.8 m of the arm and
-    outside nothing (:math:`l_1 < l_2 + l_3`, so the workspace is a full disc).
-
-    Redundancy resolution: the hand task is 2-D and the arm has 3 joints. At
-    each sample the configuration is the stationary point of the posture cost
-    :math:`\\tfrac12\\|q - q_{rest}\\|^2` on the self-motion manifold
-    :math:`\\{q : f(q) = x\\}`, reached by the iteration
-
-    .. math::
-
-        q \\leftarrow q + J^T (J J^T + \\lambda^2 I)^{-1} (x - f(q))
-                       + (I - J^+ J)\\, k\\, (q_{rest} - q),
-
-    a damped least-squares step for the hand (Wampler 1986; Nakamura &
-    Hanafusa 1986) plus the posture gradient projected on the null space of
-    :math:`J` (Liegeois 1977), with the exact pseudo-inverse
-    :math:`J^+ = J^T (J J^T)^{-1}` in the projector so that the fixed point
-    satisfies :math:`f(q) = x` exactly. Each sample is warm-started from the
-    previous one along the drawing resampled at ``CONTINUATION_SAMPLES`` = 250
-    phases (continuation), so the configuration, hence :math:`M`, is
-    continuous along the path; the requested samples start from the
-    interpolated continuation and are iterated to ``tol``. The stationary
-    point depends only on the hand position and the branch followed, not on T.
-
-    Parameters
-    ----------
-    link_lengths : (float, float, float)
-        :math:`l_j`, metres.
-    rest_posture : (float, float, float)
-        :math:`q_{rest}`, radians: elbow and wrist bent the same way, hand near
-        the centre of the letters.
-    letter_origin : (float, float)
-        :math:`o`, metres: where the LASA origin (every drawing's end) is drawn.
-    letter_scale : float
-        :math:`s`, metres per LASA unit.
-    damping : float
-        :math:`\\lambda`, metres.
-    null_gain : float
-        :math:`k` in (0, 1].
-    tol : float
-        Convergence tolerance on the hand error (metres) and on the null-space
-        step (radians).
-    max_iter : int
-        Iterations per sample.
-    """
-
-    link_lengths: tuple[float, float, float] = (0.7, 0.6, 0.5)
-    rest_posture: tuple[float, float, float] = (0.3, 1.2, 1.0)
-    letter_origin: tuple[float, float] = (0.0, 0.9)
-    letter_scale: float = 0.01
-    damping: float = 0.01
-    null_gain: float = 0.7
-    tol: float = 1e-10
-    max_iter: int = 500
-
-    def __post_init__(self) -> None:
-        lengths = np.asarray(self.link_lengths, dtype=np.float64)
-        if lengths.shape != (3,) or not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
-            raise ValueError(
-                f"link_lengths must be three finite lengths > 0 (metres); "
-                f"found {self.link_lengths!r}"
-            )
-        for name, shape in (("rest_posture", (3,)), ("letter_origin", (2,))):
-            value = np.asarray(getattr(self, name), dtype=np.float64)
-            if value.shape != shape or not np.all(np.isfinite(value)):
-                raise ValueError(
-                    f"{name} must be {shape[0]} finite numbers; found {getattr(self, name)!r}"
-                )
-        positive_float(self.letter_scale, "letter_scale", remedy="in metres per LASA unit")
-        positive_float(self.damping, "damping", allow_zero=True, remedy="in metres")
-        positive_float(self.null_gain, "null_gain", maximum=1.0)
-        positive_float(self.tol, "tol")
-        positive_int(self.max_iter, "max_iter")
-
-    def hand_targets(self, positions: ArrayLike) -> NDArray[np.float64]:
-        """:math:`x = o + s p` for LASA positions ``(..., 2)``."""
-        return np.asarray(self.letter_origin) + self.letter_scale * np.asarray(positions)
-
-    def _angles(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.cumsum(q, axis=-1)
-
-    def forward(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Hand position :math:`f(q)`, shape ``(..., 2)`` for ``q`` of shape ``(..., 3)``."""
-        theta = self._angles(np.asarray(q, dtype=np.float64))
-        lengths = np.asarray(self.link_lengths)
-        return np.stack(
-            [(lengths * np.cos(theta)).sum(-1), (lengths * np.sin(theta)).sum(-1)], axis=-1
-        )
-
-    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Hand Jacobian :math:`J(q)`, shape ``(..., 2, 3)``."""
-        theta = self._angles(np.asarray(q, dtype=np.float64))
-        lengths = np.asarray(self.link_lengths)
-        # Column i sums the links from i outwards: a reversed cumulative sum.
-        dx = np.cumsum((-lengths * np.sin(theta))[..., ::-1], axis=-1)[..., ::-1]
-        dy = np.cumsum((lengths * np.cos(theta))[..., ::-1], axis=-1)[..., ::-1]
-        return np.stack([dx, dy], axis=-2)
-
-    def manipulability(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Velocity manipulability ellipsoid :math:`J J^T`, shape ``(..., 2, 2)``."""
-        jac = self.jacobian(q)
-        return jac @ np.swapaxes(jac, -1, -2)
-
-    def _step(
-        self, q: NDArray[np.float64], x: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], float]:
-        """One iteration of the redundancy resolution for ``q`` (D, 3), targets (D, 2).
-
-        Written elementwise on the (D,) columns: batched 2x3 matmuls cost more
-        in numpy overhead than the arithmetic, and the IK runs once per sample.
-        Returns the new ``q`` and the largest of the hand error and the steps.
-        """
-        l1, l2, l3 = self.link_lengths
-        t1 = q[:, 0]
-        t2 = t1 + q[:, 1]
-        t3 = t2 + q[:, 2]
-        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-        c3, s3 = np.cos(t3), np.sin(t3)
-        jx3, jy3 = -l3 * s3, l3 * c3
-        jx2, jy2 = jx3 - l2 * s2, jy3 + l2 * c2
-        jx1, jy1 = jx2 - l1 * s1, jy2 + l1 * c1
-        ex = x[:, 0] - (l1 * c1 + l2 * c2 + l3 * c3)
-        ey = x[:, 1] - (l1 * s1 + l2 * s2 + l3 * s3)
-        a = jx1 * jx1 + jx2 * jx2 + jx3 * jx3
-        b = jx1 * jy1 + jx2 * jy2 + jx3 * jy3
-        d = jy1 * jy1 + jy2 * jy2 + jy3 * jy3
-        lam2 = self.damping**2
-        det_d = (a + lam2) * (d + lam2) - b * b
-        # (J J^T + lambda^2 I)^-1 e, then J^T of it: the damped hand step.
-        wx = ((d + lam2) * ex - b * ey) / det_d
-        wy = (-b * ex + (a + lam2) * ey) / det_d
-        rest = self.rest_posture
-        g1 = self.null_gain * (rest[0] - q[:, 0])
-        g2 = self.null_gain * (rest[1] - q[:, 1])
-        g3 = self.null_gain * (rest[2] - q[:, 2])
-        # (I - J^+ J) g with the exact J^+ = J^T (J J^T)^-1.
-        hx = jx1 * g1 + jx2 * g2 + jx3 * g3
-        hy = jy1 * g1 + jy2 * g2 + jy3 * g3
-        det = a * d - b * b
-        vx = (d * hx - b * hy) / det
-        vy = (-b * hx + a * hy) / det
-        step = np.stack(
-            [
-                jx1 * wx + jy1 * wy + g1 - (jx1 * vx + jy1 * vy),
-                jx2 * wx + jy2 * wy + g2 - (jx2 * vx + jy2 * vy),
-                jx3 * wx + jy3 * wy + g3 - (jx3 * vx + jy3 * vy),
-            ],
-            axis=-1,
-        )
-        size = max(np.max(np.abs(ex)), np.max(np.abs(ey)), np.max(np.abs(step)))
-        return q + step, size
-
-    def _solve(
-        self, q: NDArray[np.float64], x: NDArray[np.float64], max_iter: int | None = None
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Iterate from ``q`` (D, 3) towards targets ``x`` (D, 2) until ``tol``.
-
-        Returns the configurations and the hand errors (D,), metres.
-        """
-        for _ in range(self.max_iter if max_iter is None else max_iter):
-            q, size = self._step(q, x)
-            if size < self.tol:
-                break
-        return q, np.linalg.norm(x - self.forward(q), axis=-1)
-
-    def inverse_kinematics(
-        self,
-        targets: ArrayLike,
-        q_start: ArrayLike | None = None,
-        *,
-        tracking_iter: int | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Follow hand paths by continuation.
-
-        The first sample is solved to ``tol`` from ``q_start``; each next one
-        starts from the previous solution.
-
-        Parameters
-        ----------
-        targets : array_like, shape (D, T, 2)
-            Hand targets, metres, D paths followed together.
-        q_start : array_like, shape (D, 3), optional
-            Initial guess for the first sample; ``rest_posture`` by default.
-        tracking_iter : int, optional
-            Iterations per sample after the first (default: until ``tol``);
-            a few suffice on a finely sampled path to stay on the branch.
-
-        Returns
-        -------
-        q : ndarray, shape (D, T, 3)
-        residual : ndarray, shape (D, T)
-            :math:`\\|x - f(q)\\|` after the iteration, metres.
-        """
-        x = np.asarray(targets, dtype=np.float64)
-        n_paths, n_samples = x.shape[:2]
-        q = np.empty((n_paths, n_samples, 3))
-        residual = np.empty((n_paths, n_samples))
-        current = (
-            np.tile(np.asarray(self.rest_posture, dtype=np.float64), (n_paths, 1))
-            if q_start is None
-            else np.asarray(q_start, dtype=np.float64)
-        )
-        for i in range(n_samples):
-            current, residual[:, i] = self._solve(
-                current, x[:, i], None if i == 0 else tracking_iter
-            )
-            q[:, i] = current
-        return q, residual
 
 
 #: Samples of the continuation path along which the inverse kinematics is tracked.
@@ -561,7 +332,7 @@ def manipulability_demos(
         ]
     )
     targets = arm.hand_targets(shape.positions)
-    q, residual = arm._solve(guess.reshape(-1, 3), targets.reshape(-1, 2))
+    q, residual = arm._solve(guess.reshape(-1, arm.n_joints), targets.reshape(-1, 2))
     q = q.reshape(N_DEMOS, shape.n_samples, 3)
     residual = residual.reshape(N_DEMOS, shape.n_samples)
     if residual.max() > 1e-6:

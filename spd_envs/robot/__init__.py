@@ -8,5 +8,6 @@ Needs the ``robot`` extra (``python -m pip install ".[robot]"`` from the clone, 
   forces, Cartesian inertia, damped pseudo-inverses.
 - :mod:`spd_envs.robot.manipulability`: manipulability ellipsoids of serial arms,
   their Jacobian and their tracking (pure numpy, no MuJoCo needed).
-- :mod:`spd_envs.robot.planar`: a planar revolute arm in closed form.
+- :mod:`spd_envs.robot.planar`: a planar revolute arm in closed form, with the
+  posture resolution that draws the LASA manipulability skills (pure numpy).
 """

@@ -157,8 +157,8 @@ def _affine_invariant(a: np.ndarray, b: np.ndarray) -> float:
 def test_planar_main_task_example_converges():
     """ManipulabilityTrackingMainTask.m, task 1: K_m = 3, dt = 0.01, 65 iterations."""
     arm = PlanarArm(LINKS4)
-    desired = mm.manipulability(arm.jacobian([np.pi / 16, np.pi / 4, np.pi / 8, -np.pi / 8]),
-                                task="planar")
+    desired = mm.manipulability(
+        arm.geometric_jacobian([np.pi / 16, np.pi / 4, np.pi / 8, -np.pi / 8]), task="planar")
     ctrl = mm.ManipulabilityController(mode="main", gain=3.0, damping=0.0, task="planar")
     run = mm.track(arm.kinematics, [np.pi / 2, -np.pi / 6, -np.pi / 2, -np.pi / 2], ctrl,
                    n_steps=64, dt=0.01, desired=desired)
@@ -179,7 +179,7 @@ def test_planar_secondary_task_example_holds_the_tip():
                                        damping=0.0, position_damping=0.0, task="planar",
                                        tip_task="planar")
     run = mm.track(arm.kinematics, q0, ctrl, n_steps=49, dt=0.01, desired=desired,
-                   target=arm.forward(q0))
+                   target=arm.kinematics(q0)[0])
     # the tip drifts by the Euler step only: 0.011 of a 16-long arm
     assert run.position_error.max() < 0.02
     assert run.distance[-1] < 0.5 * run.distance[0]

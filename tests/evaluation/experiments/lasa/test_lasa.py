@@ -141,7 +141,7 @@ def test_near_singular_ellipsoids_are_reported_not_dropped():
 
 @needs_lasa
 def test_arm_parameters_are_validated():
-    with pytest.raises(ValueError, match="link_lengths must be three finite lengths"):
+    with pytest.raises(ValueError, match="link_lengths must be a sequence of at least one"):
         lasa.PlanarArm(link_lengths=(0.7, -0.6, 0.5))
     with pytest.raises(ValueError, match=r"null_gain must be a finite number > 0 and <= 1"):
         lasa.PlanarArm(null_gain=1.5)

@@ -28,8 +28,8 @@ def result(tmp_path_factory):
 def test_tables_are_written(result):
     assert set(result.summary) == {
         "manipulability_curvature", "manipulability_table", "manipulability_per_shape",
-        "manipulability_tracking_table", "manipulability_end_to_end_table",
-        "manipulability_convergence"}
+        "manipulability_tuning_table", "manipulability_tracking_table",
+        "manipulability_end_to_end_table", "manipulability_convergence"}
     rows = result.tables["manipulability_learning"]
     assert len(rows[rows["protocol"] == "training fit"]) == 7 * len(METHODS)
     assert len(rows[rows["protocol"] == "held out"]) == len(METHODS)
@@ -50,6 +50,32 @@ def test_task_priority_tracking_beats_the_posture_alone(result):
     tracked = table.loc["geometric, task-priority", "mean_distance"]
     assert tracked < 0.5 * table.loc["posture only", "mean_distance"]
     assert table["path_max_mm"].max() < 10.0
+
+
+def test_every_ellipsoid_law_is_tuned_on_the_same_grid_by_the_same_rule(result):
+    tuning = result.summary["manipulability_tuning_table"]
+    laws = [c for c, kw in exp.CONTROLLERS.items() if kw["mode"] != "posture"]
+    assert sorted(set(tuning["controller"])) == sorted(laws)
+    tracking = result.summary["manipulability_tracking_table"].set_index("controller")
+    assert (tuning["tip_rmse_limit_mm"] >= exp.TIP_RMSE_LIMIT_MM).all()
+    for law, g in tuning.groupby("controller"):
+        assert sorted(g["gain"]) == sorted(exp.GAIN_GRID)
+        assert g["chosen"].sum() == 1
+        chosen = g[g["chosen"]].iloc[0]
+        eligible = g[g["path_rmse_mm"] <= g["tip_rmse_limit_mm"]]
+        if len(eligible):
+            assert chosen["mean_distance"] == eligible["mean_distance"].min()
+        else:
+            assert chosen["path_rmse_mm"] == g["path_rmse_mm"].min()
+        assert tracking.loc[law, "gain"] == chosen["gain"]
+
+
+def test_batched_start_configurations_are_the_single_ones():
+    shape, (k, j) = "Sshape", exp.TUNING_PAIR
+    full = panda_lasa.load(shape)
+    batched = exp.start_configurations([shape], [(k, j), exp.QUICK_TRACKING_PAIRS[0]])
+    np.testing.assert_allclose(batched[shape, k, j],
+                               exp.start_configuration(full[k], full[j]), atol=1e-12)
 
 
 def test_end_to_end_tracks_every_learned_profile(result):

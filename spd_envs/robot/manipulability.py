@@ -606,21 +606,21 @@ class ManipulabilityController:
     def _solve(self, parts: dict, active: NDArray[np.bool_] | None,
                fixed: NDArray[np.float64] | None) -> NDArray[np.float64]:
         """The tasks solved for the ``active`` joints, the others moving at ``fixed``."""
-        def cols(a):
-            return a if active is None else a[:, active]
-
-        def rhs(key, a_key):
-            return parts[key] if fixed is None else parts[key] - parts[a_key] @ fixed
-
+        if active is None:
+            j, xr = parts.get("J"), parts.get("xr")
+            jm, em = parts.get("Jm"), parts.get("em")
+        else:
+            j = parts["J"][:, active] if "J" in parts else None
+            xr = parts["xr"] - parts["J"] @ fixed if "J" in parts else None
+            jm = parts["Jm"][:, active] if "Jm" in parts else None
+            em = parts["em"] - parts["Jm"] @ fixed if "Jm" in parts else None
         if self.mode == "main":
-            return _dls(cols(parts["Jm"]), rhs("em", "Jm"), self.damping)
-        qdot, proj = _tip_task(cols(parts["J"]), rhs("xr", "J"), self.position_damping)
+            return _dls(jm, em, self.damping)
+        qdot, proj = _tip_task(j, xr, self.position_damping)
         if self.mode == "posture":
             q = parts["q"] if active is None else parts["q"][active]
             rest = self.rest_posture if active is None else self.rest_posture[active]
             return qdot + proj @ (self.posture_gain * (rest - q))
-        jm = cols(parts["Jm"])
-        em = rhs("em", "Jm")
         if self.nullspace == "projected":
             # the published law: the gain K_m applies to J_m^+ vec(Log), inside em here
             return qdot + proj @ _dls(jm, em, self.damping)
@@ -634,14 +634,24 @@ def _tip_task(j: NDArray[np.float64], xr: NDArray[np.float64],
     if lam == 0:
         qdot = np.linalg.pinv(j) @ xr
     else:
-        damped = gram.copy()
-        damped.flat[:: gram.shape[0] + 1] += lam * lam
-        _, x, info = lapack.dposv(damped, xr)
+        _, x, info = lapack.dposv(gram + (lam * lam) * _eye(gram.shape[0]), xr)
         qdot = np.linalg.pinv(j) @ xr if info else j.T @ x
     _, y, info = lapack.dposv(gram, j)
     if info:
-        return qdot, np.eye(j.shape[1]) - np.linalg.pinv(j) @ j
-    return qdot, np.eye(j.shape[1]) - j.T @ y
+        return qdot, _eye(j.shape[1]) - np.linalg.pinv(j) @ j
+    return qdot, _eye(j.shape[1]) - j.T @ y
+
+
+_EYES: dict[int, NDArray[np.float64]] = {}
+
+
+def _eye(n: int) -> NDArray[np.float64]:
+    """A shared, read-only identity of size ``n`` (the loop makes one per step otherwise)."""
+    eye = _EYES.get(n)
+    if eye is None:
+        eye = _EYES[n] = np.eye(n)
+        eye.flags.writeable = False
+    return eye
 
 
 def _nullspace_projector(j: NDArray[np.float64]) -> NDArray[np.float64]:

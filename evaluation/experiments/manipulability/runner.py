@@ -74,6 +74,7 @@ __all__ = [
     "DEFAULT_SHAPES",
     "END_TO_END_CONTROLLER",
     "GAIN_GRID",
+    "MAIN_GAIN_GRID",
     "QUICK_SHAPES",
     "QUICK_TRACKING_PAIRS",
     "TIP_RMSE_LIMIT_MM",
@@ -126,8 +127,10 @@ CONTROLLERS: dict[str, dict[str, Any]] = {
 }
 #: The controller that tracks the learned profiles.
 END_TO_END_CONTROLLER = "geometric, task-priority"
-#: Main task on the Panda: a configuration whose ellipsoid is 2.0 from home's.
+#: Main task on the Panda: a configuration whose ellipsoid is 2.0 from home's, and the
+#: gains K_m (1/s) both laws run at (3 is the published examples').
 Q_MAIN_TASK = (-0.641, -0.050, 0.165, -1.031, 0.882, 1.672, 0.058)
+MAIN_GAIN_GRID: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0)
 
 
 # --------------------------------------------------------------------------- data
@@ -242,15 +245,17 @@ def planar_example(n_steps: int = 64) -> pd.DataFrame:
 
 
 def _panda_main_task(arm: Any, n_steps: int) -> pd.DataFrame:
+    """Both laws as the main task on the Panda, at every gain of :data:`MAIN_GAIN_GRID`."""
     desired = mm.manipulability(arm.jacobian(np.asarray(Q_MAIN_TASK)))
     frames = []
     for error in ("geometric", "euclidean"):
-        ctrl = mm.ManipulabilityController(mode="main", error=error, gain=3.0, damping=1e-3,
-                                           lower=arm.q_min, upper=arm.q_max)
-        run = mm.track(arm.tip_kinematics, arm.q_home, ctrl, n_steps=n_steps, dt=1e-3,
-                       desired=desired)
-        frames.append(pd.DataFrame({"case": f"Panda main task, {error}", "t": run.t,
-                                    "distance": run.distance}))
+        for gain in MAIN_GAIN_GRID:
+            ctrl = mm.ManipulabilityController(mode="main", error=error, gain=gain,
+                                               damping=1e-3, lower=arm.q_min, upper=arm.q_max)
+            run = mm.track(arm.tip_kinematics, arm.q_home, ctrl, n_steps=n_steps, dt=1e-3,
+                           desired=desired)
+            frames.append(pd.DataFrame({"case": f"Panda main task, {error}, K_m = {gain:g}",
+                                        "t": run.t, "distance": run.distance}))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -671,14 +676,17 @@ def manipulability(
     for case, g in convergence.groupby("case", sort=False):
         d = g["distance"].to_numpy()
         below = np.flatnonzero(d <= 0.01)
+        at_1s = g["t"].to_numpy() >= 1.0
         conv.append({"case": case, "steps": len(d), "initial_distance": float(d[0]),
+                     "distance_at_1s": float(d[at_1s][0]) if at_1s.any() else np.nan,
                      "final_distance": float(d[-1]),
                      "t_to_0.01_s": float(g["t"].iloc[below[0]]) if below.size else np.nan})
     out.summary["manipulability_convergence"] = pd.DataFrame(conv)
     out.notes["manipulability_convergence"] = (
         "main task alone: the published planar example (4 links of 4, K_m = 3, dt = 0.01, "
-        "undamped pseudo-inverse) and the Panda from home to an ellipsoid 2.0 away (K_m = 3, "
-        "1 kHz, lambda = 1e-3, joint limits clamped)")
+        "undamped pseudo-inverse) and the Panda from home to an ellipsoid 2.0 away, both "
+        f"laws at each K_m of {list(MAIN_GAIN_GRID)} (1 kHz, lambda = 1e-3, joint limits "
+        "clamped)")
     return out
 
 

@@ -202,50 +202,100 @@ def dtw_path(a: ArrayLike, b: ArrayLike) -> NDArray[np.intp]:
         raise ValueError(
             f"a and b must have the same dimension; found {x.shape[1]} and {y.shape[1]}"
         )
-    return _dtw_paths(_distances(x, y)[None])[0]
+    return _dtw_paths(x, y[None])[0]
 
 
-def _dtw_paths(cost: NDArray[np.float64]) -> list[NDArray[np.intp]]:
-    """:func:`dtw_path` of a batch of cost matrices (C, P, Q), one sweep for all.
+def _cost_table(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The DTW table of ``a`` (P, d) against a batch ``b`` (C, Q, d), before the sweep.
 
-    The tables are filled skewed, anti-diagonal ``s = i + j`` as row ``s``
-    (``S[s, i] = D[i - 1, s - i - 1]``, border inf, the batch last), so that
-    each anti-diagonal costs three contiguous slices and two minima for the
-    whole batch; unskewed, the step of every cell (the first minimum of
-    diagonal, up, left) is found for all cells at once and each back-trace
-    only follows it.
+    Shape (P + Q + 1, P + 1, C), skewed: entry ``[s, i, k]`` is the cell
+    ``(i - 1, s - i - 1)`` of curve ``k``, so that each anti-diagonal of the whole
+    batch is one contiguous block. It holds the costs ``|a_i - b_kj|`` (summed as
+    :func:`_distances`, bit for bit, one curve at a time in two (Q, P) buffers),
+    inf on the borders ``i = 0`` and ``j = 0`` and 0 at their corner; the
+    entries beyond the last row or column are left unset (the sweep and the
+    back-trace read none of them).
     """
-    n, p, q = cost.shape
-    width = p + q - 1
-    # row i of each cost matrix shifted right by i: written with a row stride of width + 1
-    shifted = np.zeros((p, width + 1, n))
-    shifted[:, :q] = cost.transpose(1, 2, 0)
-    skewed_cost = shifted.reshape(-1, n)[: p * width].reshape(p, width, n).transpose(1, 0, 2)
-    table = np.full((p + q + 1, p + 1, n), np.inf)
+    p, (n, q, d) = len(a), b.shape
+    table = np.empty((p + q + 1, p + 1, n))
+    size = table.itemsize
+    # element (j, i, k) of this view is table[i + j + 2, i + 1, k], the cost of (i, j)
+    costs = np.lib.stride_tricks.as_strided(
+        table[2, 1:], shape=(q, p, n), strides=((p + 1) * n * size, (p + 2) * n * size, size))
+    columns = np.ascontiguousarray(a.T)
+    total, term = np.empty((q, p)), np.empty((q, p))
+    for k in range(n):
+        np.subtract(b[k, :, 0, None], columns[0], out=total)
+        np.square(total, out=total)
+        for c in range(1, d):
+            np.subtract(b[k, :, c, None], columns[c], out=term)
+            np.square(term, out=term)
+            total += term
+        np.sqrt(total, out=costs[:, :, k])
+    table[:, 0] = np.inf
+    table[np.arange(1, p + 1), np.arange(1, p + 1)] = np.inf
     table[0, 0] = 0.0
-    best = np.empty((p, n))
+    return table
+
+
+def _dtw_paths(a: NDArray[np.float64], b: NDArray[np.float64]) -> list[NDArray[np.intp]]:
+    """:func:`dtw_path` of ``a`` (P, d) with each of a batch ``b`` (C, Q, d), one sweep for all.
+
+    The sweep adds to each anti-diagonal of :func:`_cost_table` the minimum of
+    its three predecessors, ``S[s, i] += min(S[s-2, i-1], S[s-1, i-1], S[s-1, i])``:
+    two minima and a sum over contiguous blocks of the whole batch; each
+    back-trace then compares the three predecessors of its own cells only.
+    """
+    p, (n, q, _) = len(a), b.shape
+    table = _cost_table(a, b)
+    rows = table.reshape(p + q + 1, (p + 1) * n)
+    best = np.empty(p * n)
+    minimum, add = np.minimum, np.add
     for s in range(2, p + q + 1):
-        lo, hi = max(1, s - q), min(p, s - 1)
-        out = best[: hi - lo + 1]
-        np.minimum(table[s - 2, lo - 1:hi], table[s - 1, lo - 1:hi], out=out)
-        np.minimum(out, table[s - 1, lo:hi + 1], out=out)
-        np.add(skewed_cost[s - 2, lo - 1:hi], out, out=table[s, lo:hi + 1])
-    i = np.arange(p + 1)[:, None]
-    total = table[i + np.arange(q + 1)[None, :], i]
-    diag, up, left = total[:-1, :-1], total[:-1, 1:], total[1:, :-1]
-    steps = np.where((diag <= up) & (diag <= left), 0, np.where(up <= left, 1, 2))
-    return [_trace_back(steps[..., k]) for k in range(n)]
+        # the cells 1 + max(0, s - q - 1) .. min(p, s - 1), n entries each
+        lo, hi = (1 if s <= q + 1 else s - q) * n, (p if s > p else s - 1) * n
+        low = best[: hi - lo + n]
+        before, out = rows[s - 1], rows[s, lo:hi + n]
+        minimum(rows[s - 2, lo - n:hi], before[lo - n:hi], out=low)
+        minimum(low, before[lo:hi + n], out=low)
+        add(out, low, out=out)
+    return [_trace_back(table, k) for k in range(n)]
 
 
-def _trace_back(steps: NDArray[np.intp]) -> NDArray[np.intp]:
-    p, q = steps.shape
-    i, j = p, q
-    path = [(p - 1, q - 1)]
-    while (i, j) != (1, 1):
-        step = steps[i - 1, j - 1]
-        i, j = (i - 1, j - 1) if step == 0 else (i - 1, j) if step == 1 else (i, j - 1)
-        path.append((i - 1, j - 1))
-    return np.array(path[::-1], dtype=np.intp)
+#: The index steps back to the diagonal, upper and left predecessor of a cell.
+_BACK = np.array([[1, 1], [1, 0], [0, 1]], dtype=np.intp)
+
+
+def _trace_back(table: NDArray[np.float64], k: int) -> NDArray[np.intp]:
+    """The path of curve ``k`` through the swept ``table`` of :func:`_dtw_paths`.
+
+    From the last cell back to the first, the step to the first minimum of the
+    diagonal, upper and left predecessors, compared as Python floats at their
+    flat offsets in the table.
+    """
+    rows, width, n = table.shape
+    p = width - 1
+    q = rows - 1 - p
+    cells = memoryview(table.reshape(-1))
+    to_diag, to_up, to_left = (2 * p + 3) * n, (p + 2) * n, (p + 1) * n
+    pos, first = ((p + q) * (p + 1) + p) * n + k, (2 * p + 3) * n + k
+    moves: list[int] = []
+    append = moves.append
+    while pos != first:
+        diag, up, left = cells[pos - to_diag], cells[pos - to_up], cells[pos - to_left]
+        if diag <= up and diag <= left:
+            pos -= to_diag
+            append(0)
+        elif up <= left:
+            pos -= to_up
+            append(1)
+        else:
+            pos -= to_left
+            append(2)
+    path = np.empty((len(moves) + 1, 2), dtype=np.intp)
+    path[0] = 0
+    np.cumsum(_BACK[moves], axis=0, out=path[1:])
+    return np.ascontiguousarray((np.array([p - 1, q - 1]) - path)[::-1])
 
 
 def retime(
@@ -295,9 +345,9 @@ def retime_many(
         )
     grid = np.linspace(u[0], u[-1], n_align)
     a = _resample(ref, u, grid)
-    costs = np.stack([_distances(a, _resample(c, u, grid)) for c in cur])
     out = np.empty_like(cur)
-    for k, path in enumerate(_dtw_paths(costs)):
+    paths = _dtw_paths(a, np.stack([_resample(c, u, grid) for c in cur]))
+    for k, path in enumerate(paths):
         matched = np.zeros(n_align)
         np.add.at(matched, path[:, 0], grid[path[:, 1]])
         warp = np.maximum.accumulate(matched / np.bincount(path[:, 0], minlength=n_align))

@@ -40,9 +40,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import logsumexp
 
 from spd_envs._validation import positive_float, positive_int
+from spd_envs.geometry import spd2
 from spd_envs.geometry.kernels import (
     apply,
     apply_many,
@@ -53,6 +53,7 @@ from spd_envs.geometry.kernels import (
     vec,
     whitened_log,
 )
+from spd_envs.geometry.kernels import congruence_matrix as kernel_congruence_matrix
 from spd_envs.geometry.means import frechet_descent
 from spd_envs.manifold import (
     ConvergenceError,
@@ -81,6 +82,7 @@ __all__ = [
 EMPTY_WEIGHT = 1e-10
 
 _LOG_2PI = np.log(2.0 * np.pi)
+_LOG_2 = np.log(2.0)
 
 #: Time responsibilities at or below this are skipped in the GMR sum.
 _H_MIN = 1e-16
@@ -258,9 +260,27 @@ def e_step(
         u = tangent_coordinates(t, X, params.means_t, params.means_X)
     with np.errstate(divide="ignore"):
         log_joint = log_gaussian(u, params.covariances) + np.log(params.priors)
-    log_prob = logsumexp(log_joint, axis=1)
-    resp = np.exp(log_joint - log_prob[:, None])
+    log_prob, resp = _normalized(log_joint)
     return float(log_prob.mean()), resp, log_prob
+
+
+def _normalized(
+    log_w: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``logsumexp`` of the rows of ``log_w`` (N, K) and the normalized weights, one exp.
+
+    With :math:`a_n = \\max_k \\log w_{nk}` (0 for a row of ``-inf``):
+    :math:`\\log \\sum_k w_{nk} = a_n + \\log \\sum_k e^{\\log w_{nk} - a_n}` and the
+    weights :math:`e^{\\log w_{nk} - a_n} / \\sum_k e^{\\log w_{nk} - a_n}`; every
+    row has a term equal to 1, so nothing underflows to an all-zero row.
+    """
+    top = log_w.max(axis=1, keepdims=True)
+    top[np.isneginf(top)] = 0.0
+    shifted = np.exp(log_w - top)
+    total = shifted.sum(axis=1, keepdims=True)
+    with np.errstate(divide="ignore"):
+        log_total = np.log(total[:, 0]) + top[:, 0]
+    return log_total, shifted / total
 
 
 # ---------------------------------------------------------------------------
@@ -290,8 +310,9 @@ def m_step(
     with :math:`u_{kn}` the tangent coordinates at the new mean
     (:func:`tangent_coordinates`) and :math:`M_k` from
     :func:`spd_envs.manifold.frechet_mean` (line-searched Gauss-Newton, all
-    components in one batched call; given ``previous``, started at the previous
-    means, see :func:`_warm_frechet_means`). ``reg`` loads the diagonal, as ``reg_covar`` in
+    components in one batched call; for 2x2 samples the same iteration on Mandel
+    vectors, :func:`_frechet_means_2x2`; for larger ones, given ``previous``,
+    started at the previous means, see :func:`_warm_frechet_means`). ``reg`` loads the diagonal, as ``reg_covar`` in
     scikit-learn: in s² on the time entry and in squared affine-invariant units
     (dimensionless, whitened coordinates) on the SPD entries.
 
@@ -352,19 +373,17 @@ def m_step(
         resp, nk = resp[:, kept], nk[kept]
     weights = resp.T / nk[:, None]
     means_t = weights @ t
-    if previous is None:
+    if X.shape[-1] == 2:
+        means_X, logs, done, residual = _frechet_means_2x2(X, weights, mean_max_iter, mean_tol)
+        if previous is None:
+            _refuse_unconverged(done, residual, mean_max_iter, mean_tol)
+        u = np.concatenate([(t[None, :] - means_t[:, None])[..., None], logs], axis=-1)
+    elif previous is None:
         means_X, info = frechet_mean(
             X, weights, max_iter=mean_max_iter, tol=mean_tol, return_info=True
         )
-        if not np.all(info.converged):
-            # without previous parameters nothing safeguards an inexact mean
-            bad = np.flatnonzero(~info.converged).tolist()
-            raise ConvergenceError(
-                f"the Fréchet means of mixture components {bad} did not converge in "
-                f"mean_max_iter={mean_max_iter} iterations (relative gradient norm "
-                f"{float(np.max(info.grad_norm / np.maximum(1.0, info.rms_distance))):.3g} > "
-                f"mean_tol={mean_tol:g}); increase mean_max_iter or mean_tol"
-            )
+        _refuse_unconverged(info.converged, info.grad_norm / np.maximum(1.0, info.rms_distance),
+                            mean_max_iter, mean_tol)
         u = tangent_coordinates(t, X, means_t, means_X)
     else:
         old, u_old = previous
@@ -421,6 +440,73 @@ def _warm_frechet_means(
     means = congruence(factor, np.eye(m))
     _, inv_root = sqrt_invsqrt(means, "means_X")
     return means, vec(congruence((inv_root @ factor)[:, None], logs))
+
+
+def _refuse_unconverged(
+    done: NDArray[np.bool_], residual: NDArray[np.float64], max_iter: int, tol: float
+) -> None:
+    """The ConvergenceError of an M-step without previous parameters (nothing safeguards it)."""
+    if not np.all(done):
+        bad = np.flatnonzero(~done).tolist()
+        raise ConvergenceError(
+            f"the Fréchet means of mixture components {bad} did not converge in "
+            f"mean_max_iter={max_iter} iterations (relative gradient norm "
+            f"{float(np.max(residual)):.3g} > mean_tol={tol:g}); increase mean_max_iter "
+            "or mean_tol"
+        )
+
+
+def _frechet_means_2x2(
+    X: NDArray[np.float64], weights: NDArray[np.float64], max_iter: int, tol: float
+) -> tuple[NDArray[np.float64], ...]:
+    r"""The weighted Fréchet means of 2x2 samples and the samples' whitened logs there.
+
+    The iteration of :func:`spd_envs.manifold.frechet_mean` (from the weighted
+    Log-Euclidean mean, same steps, same stopping test), its logs
+    :math:`\mathrm{vec}\,\mathrm{logm}(F^{-1} X F^{-T})` kept as Mandel vectors
+    from :func:`spd_envs.geometry.spd2.log_congruent` (the congruence as one
+    (3, 3) matrix per component, :math:`\det(F^{-1} X F^{-T}) = \det X / \det F^2`);
+    the final rotation :math:`Q = M^{-1/2} F` acts on them as its congruence
+    matrix, which gives the tangent coordinates at the means
+    (:func:`_warm_frechet_means`).
+
+    Returns
+    -------
+    means : ndarray, shape (K, 2, 2)
+    logs : ndarray, shape (K, N, 3)
+        ``vec logm(M_k^{-1/2} X_n M_k^{-1/2})``.
+    done : ndarray of bool, shape (K,)
+        Which means reached ``tol``.
+    residual : ndarray, shape (K,)
+        Their relative gradient norms.
+    """
+    x_vec = np.ascontiguousarray(vec(X).T)
+    mantissa, exponent = spd2.det(X)
+    log_det_x = np.log(mantissa) + exponent * _LOG_2
+
+    def terms(
+        w: NDArray[np.float64], f: NDArray[np.float64], log_det_f: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        logs = spd2.log_congruent(
+            kernel_congruence_matrix(np.linalg.inv(f)), x_vec, log_det_x - 2.0 * log_det_f[:, None]
+        )
+        weighted = logs @ w[:, :, None]
+        cost = np.sum(logs * logs, axis=1)[:, None, :] @ w[:, :, None]
+        return mat(weighted[..., 0], 2), cost[:, 0, 0], logs
+
+    w = weights / weights.sum(axis=-1, keepdims=True)
+    mean_log = np.einsum("kn,nij->kij", w, apply(X, np.log, name="X"))
+    factor = apply(0.5 * mean_log, np.exp, positive=False)
+    log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
+    step, cost, logs = terms(w, factor, log_det)
+    factor, _, _, cost, gnorm, done, _, logs = frechet_descent(
+        X, None, w, factor, log_det, step, cost, logs, max_iter=max_iter, tol=tol, terms=terms
+    )
+    means = congruence(factor, np.eye(2))
+    _, inv_root = sqrt_invsqrt(means, "means_X")
+    rotated = kernel_congruence_matrix(inv_root @ factor) @ logs
+    return (means, np.swapaxes(rotated, -1, -2), done,
+            gnorm / np.maximum(1.0, np.sqrt(cost)))
 
 
 def _safeguard(
@@ -649,7 +735,7 @@ def time_responsibilities(t: NDArray[np.float64], params: GMMParams) -> NDArray[
             - 0.5 * (_LOG_2PI + np.log(var))
             - 0.5 * (t[:, None] - params.means_t) ** 2 / var
         )
-    return np.exp(log_h - logsumexp(log_h, axis=1, keepdims=True))
+    return _normalized(log_h)[1]
 
 
 def _neg_xlogx(w: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -4,6 +4,7 @@ the convergence report and errors of the geometry's iterative algorithms.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -97,6 +98,7 @@ def frechet_descent(
     *,
     max_iter: int,
     tol: float,
+    terms: Callable[..., tuple[NDArray[np.float64], ...]] | None = None,
 ) -> tuple[NDArray[np.float64], ...]:
     """The line-searched Gauss-Newton iteration of :func:`frechet_mean` from :math:`M = F F^T`.
 
@@ -107,8 +109,11 @@ def frechet_descent(
     accepted iterates (``logs`` kept up to date only if given; the input arrays
     are updated in place). A caller that knows a point near the means (the
     previous means of an EM, say) starts there instead of at the Log-Euclidean
-    mean. Internal, as :mod:`spd_envs.geometry.kernels` (not part of
-    :mod:`spd_envs.manifold`): the Riemannian GMM's M-step calls it.
+    mean. ``terms(w, factor, log_det)``, if given, replaces
+    :func:`_frechet_terms` on the samples (the same step and cost; ``logs`` in
+    the caller's own layout, batch first). Internal, as
+    :mod:`spd_envs.geometry.kernels` (not part of :mod:`spd_envs.manifold`):
+    the Riemannian GMM's M-step calls it.
     """
     gnorm = np.linalg.norm(step, axis=(-2, -1))
     t = np.ones(w.shape[0])
@@ -121,7 +126,10 @@ def frechet_descent(
         half = 0.5 * t[k, None, None] * step[k]
         t_factor = factor[k] @ apply(half, np.exp, positive=False)
         t_log_det = log_det[k] + np.trace(half, axis1=-2, axis2=-1)
-        t_step, t_cost, t_logs = _frechet_terms(x, root_x, w[k], t_factor, t_log_det)
+        if terms is None:
+            t_step, t_cost, t_logs = _frechet_terms(x, root_x, w[k], t_factor, t_log_det)
+        else:
+            t_step, t_cost, t_logs = terms(w[k], t_factor, t_log_det)
         t_gnorm = np.linalg.norm(t_step, axis=(-2, -1))
         # Near the mean f is flat to its round-off (which grows with the
         # conditioning of the whitened samples, ~1e-12 relative at cond 1e6):

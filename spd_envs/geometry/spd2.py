@@ -45,6 +45,7 @@ Det = tuple[Array, Array]
 
 _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitting constant
 _CANCELLATION = 2.0**-10
+_SQRT_HALF = math.sqrt(0.5)
 
 
 # ---------------------------------------------------------------------------
@@ -232,6 +233,45 @@ def congruence(a: Array, x: Array) -> Array:
     out[..., 1, 1] = o22
     out[..., 0, 1] = out[..., 1, 0] = o12
     return out
+
+
+def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
+    """Mandel vectors of :math:`\\mathrm{logm}(A X A^T)` from those of ``X``, by component.
+
+    ``cong`` (K, 3, 3) is the congruence matrix of each ``A`` in Mandel
+    coordinates (``vec(A X A^T) = C vec(X)``), ``x_vec`` (3, N) the Mandel
+    vectors of the samples as columns and ``log_det`` (K, N) the logarithms of
+    :math:`\\det(A X A^T) = \\det(A)^2 \\det X`, known more accurately than from
+    the congruent entries. With ``mean`` and ``r`` the centre and half-gap of the
+    eigenvalues of ``W = A X A^T`` (``lo = det / (mean + r)``, as in :func:`eig`),
+
+    .. math:: \\mathrm{logm}\\, W = \\tfrac12 \\log\\det W\\; I
+              + \\frac{\\log(\\mathrm{mean} + r) - \\tfrac12 \\log\\det W}{r}
+              \\,(W - \\mathrm{mean}\\; I),
+
+    the slope tending to ``1 / mean`` as ``r -> 0``: the matrix logarithm as
+    :func:`apply` forms it (the log of ``hi`` and of ``det / hi``), in a few
+    passes over contiguous rows of the batch instead of one per matrix entry.
+
+    Returns
+    -------
+    ndarray, shape (K, 3, N)
+        The Mandel vectors as columns.
+    """
+    w = cong @ x_vec
+    half = 0.5 * (w[:, 0] - w[:, 1])
+    mean = 0.5 * (w[:, 0] + w[:, 1])
+    b = w[:, 2] * _SQRT_HALF
+    # not np.hypot, many times slower; nothing overflows in the kernels' range
+    r = np.sqrt(half * half + b * b)
+    centre = 0.5 * log_det
+    spread = r > 0
+    slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
+    np.multiply(slope, w[:, 2], out=w[:, 2])
+    half *= slope
+    np.add(centre, half, out=w[:, 0])
+    np.subtract(centre, half, out=w[:, 1])
+    return w
 
 
 def polar_rotation(f: Array) -> Array:

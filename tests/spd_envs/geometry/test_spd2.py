@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from decimal import Decimal, localcontext
 from fractions import Fraction
 
 import numpy as np
@@ -131,3 +132,44 @@ def test_an_empty_batch_gives_empty_results():
     empty = np.empty((0, 2, 2))
     assert mf.is_spd(empty).shape == (0,)
     assert mf.logm(empty).shape == (0, 2, 2)
+
+
+def exact_log_congruent(a, x):
+    """``vec logm(a x a^T)`` from the exact congruent entries, eigenvalues to 60 digits."""
+    a = [[Fraction(float(v)) for v in row] for row in a]
+    x = [[Fraction(float(v)) for v in row] for row in x]
+    ax = [[sum(a[i][k] * x[k][j] for k in range(2)) for j in range(2)] for i in range(2)]
+    with localcontext() as context:
+        context.prec = 60
+        w00, w01, w11 = (Decimal(f.numerator) / Decimal(f.denominator) for f in (
+            sum(ax[0][k] * a[0][k] for k in range(2)), sum(ax[0][k] * a[1][k] for k in range(2)),
+            sum(ax[1][k] * a[1][k] for k in range(2))))
+        r = (((w00 - w11) / 2) ** 2 + w01 * w01).sqrt()
+        hi, lo = (w00 + w11) / 2 + r, (w00 + w11) / 2 - r
+        # log(hi) P_hi + log(lo) P_lo with P_hi = (W - lo I) / 2r
+        slope = (hi.ln() - lo.ln()) / (2 * r)
+        return [float(lo.ln() + slope * (w00 - lo)), float(lo.ln() + slope * (w11 - lo)),
+                float(slope * w01) * math.sqrt(2.0)]
+
+
+@given(seeds, st.sampled_from([1.0, 1e2, 1e4]), st.sampled_from([1e-3, 1.0, 1e3]))
+def test_log_congruent_matches_the_exact_log_of_the_congruent_matrix(seed, cond, scale):
+    from spd_envs.geometry.kernels import congruence_matrix, vec
+
+    rng = np.random.default_rng(seed)
+    x = mf.random_spd(2, 4, rng=seed, cond=cond) * scale
+    x[:, 1, 0] = x[:, 0, 1]
+    a = rng.normal(size=(3, 2, 2)) + 2.0 * np.eye(2)
+    log_det = np.log(np.linalg.det(x))[None] + 2.0 * np.log(np.abs(np.linalg.det(a)))[:, None]
+    got = _spd2.log_congruent(congruence_matrix(a), vec(x).T.copy(), log_det)
+    ref = np.array([[exact_log_congruent(ak, xn) for xn in x] for ak in a])
+    np.testing.assert_allclose(np.swapaxes(got, -1, -2), ref, rtol=0,
+                               atol=1e-12 * max(1.0, np.abs(ref).max()))
+
+
+def test_log_congruent_of_multiples_of_the_identity_is_exact():
+    from spd_envs.geometry.kernels import vec
+
+    x = np.array([1.0, 2.0, 3.0])[:, None, None] * np.eye(2)
+    got = _spd2.log_congruent(np.eye(3)[None], vec(x).T.copy(), np.log(x[:, 0, 0] ** 2)[None])
+    np.testing.assert_array_equal(got[0].T, np.log(x[:, 0, 0])[:, None] * [1.0, 1.0, 0.0])

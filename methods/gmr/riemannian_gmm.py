@@ -312,9 +312,10 @@ def m_step(
     :func:`spd_envs.manifold.frechet_mean` (line-searched Gauss-Newton, all
     components in one batched call; for 2x2 samples the same iteration on Mandel
     vectors, :func:`_frechet_means_2x2`; for larger ones, given ``previous``,
-    started at the previous means, see :func:`_warm_frechet_means`). ``reg`` loads the diagonal, as ``reg_covar`` in
-    scikit-learn: in s² on the time entry and in squared affine-invariant units
-    (dimensionless, whitened coordinates) on the SPD entries.
+    started at the previous means, see :func:`_warm_frechet_means`). ``reg``
+    loads the diagonal, as ``reg_covar`` in scikit-learn: in s² on the time
+    entry and in squared affine-invariant units (dimensionless, whitened
+    coordinates) on the SPD entries.
 
     The Fréchet mean minimizes the weighted sum of squared distances, which
     maximizes the expected complete-data log-likelihood :math:`Q_k` only in the

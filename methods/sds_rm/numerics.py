@@ -26,12 +26,13 @@ the weights of the nearest component (in Mahalanobis distance) instead of NaN.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ConditionalGMM", "fit_joint_gmm", "conditional", "invert"]
+__all__ = ["ConditionalGMM", "em_full", "fit_joint_gmm", "conditional", "invert"]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -105,12 +106,18 @@ def fit_joint_gmm(
     tol: float,
     random_state: int | None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, bool]:
-    """EM (scikit-learn) on joint samples, with one component's mean pinned.
+    """EM of a full-covariance GMM on joint samples, one component's mean pinned.
 
-    The means start from k-means (``n_components - 1`` clusters, seeded by
-    ``random_state``) and ``pinned``; after EM the component started at
-    ``pinned`` gets ``pinned`` back as its mean, as in the authors' code, so
-    that the regression passes through it.
+    The algorithm of :class:`sklearn.mixture.GaussianMixture` with ``means_init``
+    (``init_params="kmeans"``, ``n_init=1``): the means start from k-means
+    (``n_components - 1`` clusters, seeded by ``random_state``) and ``pinned``;
+    the initial weights and covariances from the hard labels of a second
+    k-means with ``n_components`` clusters, as scikit-learn does. The EM
+    iterations (:func:`em_full`) are batched over the components instead of
+    scikit-learn's loop over them, same formulas, same stopping test; its
+    results agree with scikit-learn's to round-off (tested against it). After
+    EM the component started at ``pinned`` gets ``pinned`` back as its mean, as
+    in the authors' code, so that the regression passes through it.
 
     Parameters
     ----------
@@ -129,33 +136,133 @@ def fit_joint_gmm(
     # scikit-learn is imported here, not with the module: it is the slowest import of
     # the package, and `spd-eval --help` or a DMP never needs it.
     from sklearn.cluster import KMeans
-    from sklearn.mixture import GaussianMixture
 
     if n_components > 1:
         km = KMeans(n_components - 1, n_init=1, random_state=random_state).fit(data)
         init = np.vstack([km.cluster_centers_, pinned])
     else:
         init = pinned[None, :]
-    gmm = GaussianMixture(
-        n_components,
-        covariance_type="full",
-        reg_covar=reg_covar,
-        max_iter=max_iter,
-        tol=tol,
-        means_init=init,
-        random_state=random_state,
-    )
+    labels = KMeans(n_components, n_init=1, random_state=random_state).fit(data).labels_
+    resp = np.zeros((data.shape[0], n_components))
+    resp[np.arange(data.shape[0]), labels] = 1.0
     with np.errstate(all="ignore"):
-        gmm.fit(data)
-    means = gmm.means_.copy()
+        weights, means, covariances, n_iter, converged = em_full(
+            data, resp, init, reg_covar=reg_covar, max_iter=max_iter, tol=tol
+        )
+    if not converged:
+        from sklearn.exceptions import ConvergenceWarning
+
+        warnings.warn(
+            "Best performing initialization did not converge. Try different init "
+            "parameters, or increase max_iter, tol, or check for degenerate data.",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
     means[-1] = pinned
-    return (
-        gmm.weights_.copy(),
-        means,
-        gmm.covariances_.copy(),
-        int(gmm.n_iter_),
-        bool(gmm.converged_),
-    )
+    return weights, means, covariances, n_iter, converged
+
+
+def em_full(
+    x: NDArray[np.float64],
+    resp: NDArray[np.float64],
+    means_init: NDArray[np.float64],
+    *,
+    reg_covar: float,
+    max_iter: int,
+    tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, bool]:
+    r"""scikit-learn's EM for full covariances, every component at once.
+
+    Starts as :class:`sklearn.mixture.GaussianMixture` with ``means_init``:
+    weights :math:`N_k / N` and covariances from the initial responsibilities
+    ``resp`` (about their own means), means ``means_init``. Each iteration is an
+    E-step (log-responsibilities by the Cholesky factors of the precisions,
+    normalized by scikit-learn's ``logsumexp``) then the M-step
+
+    .. math:: N_k = \sum_n r_{nk} + 10\epsilon, \quad \mu_k = rac{\sum_n r_{nk} x_n}{N_k},
+              \quad \Sigma_k = rac{\sum_n r_{nk} (x_n - \mu_k)(x_n - \mu_k)^T}{N_k}
+              + \mathrm{reg}\, I, \quad \pi_k = rac{N_k}{\sum_j N_j},
+
+    until the mean log-likelihood (of the E-step) changes by less than ``tol``.
+
+    Returns
+    -------
+    weights (K,), means (K, D), covariances (K, D, D), n_iter, converged
+    """
+    n = x.shape[0]
+    nk, _, covariances = _gaussian_parameters(x, resp, reg_covar)
+    weights = nk / n
+    means = np.array(means_init, dtype=np.float64)
+    precisions_chol = _precision_cholesky(covariances)
+    lower_bound = -np.inf
+    converged = False
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):
+        previous = lower_bound
+        log_resp, lower_bound = _e_step(x, weights, means, precisions_chol)
+        nk, means, covariances = _gaussian_parameters(x, np.exp(log_resp), reg_covar)
+        weights = nk / np.sum(nk)
+        precisions_chol = _precision_cholesky(covariances)
+        if abs(lower_bound - previous) < tol:
+            converged = True
+            break
+    return weights, means, covariances, n_iter, converged
+
+
+def _gaussian_parameters(
+    x: NDArray[np.float64], resp: NDArray[np.float64], reg_covar: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:math:`N_k`, means and regularized covariances of :func:`em_full`'s M-step."""
+    nk = resp.sum(axis=0) + 10 * np.finfo(np.float64).eps
+    means = (resp.T @ x) / nk[:, None]
+    diff = x[None] - means[:, None]
+    covariances = (np.swapaxes(diff * resp.T[..., None], -1, -2) @ diff) / nk[:, None, None]
+    dim = x.shape[1]
+    covariances.reshape(len(nk), -1)[:, :: dim + 1] += reg_covar
+    return nk, means, covariances
+
+
+def _precision_cholesky(covariances: NDArray[np.float64]) -> NDArray[np.float64]:
+    r""":math:`L^{-T}` for :math:`\Sigma = L L^T`: :math:`\Sigma^{-1} = L^{-T} L^{-1}`."""
+    try:
+        chol = np.linalg.cholesky(covariances)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            "Fitting the mixture model failed because some components have ill-defined "
+            "empirical covariance (for instance caused by singleton or collapsed samples). "
+            "Try to decrease the number of components, increase reg_covar, or scale the "
+            "input data."
+        ) from None
+    eye = np.broadcast_to(np.eye(covariances.shape[-1]), covariances.shape)
+    return np.swapaxes(np.linalg.solve(chol, eye), -1, -2)
+
+
+def _e_step(
+    x: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    means: NDArray[np.float64],
+    precisions_chol: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], float]:
+    """Log-responsibilities (N, K) and the mean log-likelihood of :func:`em_full`."""
+    dim = x.shape[1]
+    log_det = np.log(np.diagonal(precisions_chol, axis1=-2, axis2=-1)).sum(axis=-1)
+    y = x @ precisions_chol - (means[:, None, :] @ precisions_chol)
+    log_prob = np.sum(np.square(y), axis=-1).T
+    weighted = -0.5 * (dim * np.log(2 * np.pi) + log_prob) + log_det + np.log(weights)
+    norm = _logsumexp_rows(weighted)
+    return weighted - norm[:, None], float(np.mean(norm))
+
+
+def _logsumexp_rows(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """scikit-learn's ``logsumexp`` over the rows: the maxima apart, then ``log1p``."""
+    top = a.max(axis=1, keepdims=True)
+    is_top = a == top
+    rest = np.where(is_top, -np.inf, a)
+    count = is_top.sum(axis=1, keepdims=True, dtype=np.float64)
+    shift = np.where(np.isfinite(top), top, 0.0)
+    total = np.exp(rest - shift).sum(axis=1, keepdims=True)
+    total = np.where(total == 0, total, total / count)
+    return (np.log1p(total) + np.log(count) + top)[:, 0]
 
 
 def _responsibilities(

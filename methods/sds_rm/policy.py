@@ -58,7 +58,8 @@ class SDSRM(Policy):
     whitened Mandel coordinates :math:`y_i` at the goal and paired with the
     base-system sample :math:`s_i = e^{-k (t_i - t_0)} y_0` started at its
     first sample (plus ``rest_pairs`` pairs at rest at the goal); a GMM with
-    ``n_components`` full-covariance Gaussians is fitted by EM (scikit-learn) to the pairs
+    ``n_components`` full-covariance Gaussians is fitted by EM (scikit-learn's algorithm,
+    :func:`methods.sds_rm.numerics.fit_joint_gmm`) to the pairs
     :math:`(s_i, y_i)`, its last component's mean pinned to the goal pair
     :math:`(0, 0)`. The diffeomorphism is the GMR mean shifted to fix the
     origin exactly, :math:`\\phi(x) = \\mathrm{GMR}(x) - \\mathrm{GMR}(0)`

@@ -777,60 +777,6 @@ def _tangent_step(
     return np.add.reduceat(terms, starts, axis=0)
 
 
-def _pauli_congruence(s: tuple, x: tuple) -> tuple:
-    r"""``S X S`` of symmetric 2x2 matrices in Pauli coordinates ``(c0, cz, cx)``.
-
-    With :math:`S = s_0 I + \mathbf{s}\cdot\sigma` and :math:`X = x_0 I +
-    \mathbf{x}\cdot\sigma` (:func:`spd_envs.geometry.spd2.pauli`),
-    :math:`(\mathbf{s}\cdot\sigma)(\mathbf{x}\cdot\sigma)(\mathbf{s}\cdot\sigma)
-    = 2 (\mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\cdot\sigma - |\mathbf{s}|^2\,
-    \mathbf{x}\cdot\sigma` gives
-
-    .. math:: S X S = (s_0^2 x_0 + 2 s_0\, \mathbf{s}\cdot\mathbf{x} + |\mathbf{s}|^2 x_0) I
-              + \big((s_0^2 - |\mathbf{s}|^2)\, \mathbf{x}
-              + 2 (s_0 x_0 + \mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\big)\cdot\sigma.
-    """
-    return _pauli_congruence_by(_congruence_factors(s), x)
-
-
-def _congruence_factors(s: tuple) -> tuple:
-    """The scalars of :func:`_pauli_congruence` that depend on ``S`` only."""
-    s0, s1, s2 = s
-    s00, ss = s0 * s0, s1 * s1 + s2 * s2
-    return s1, s2, s00 + ss, s00 - ss, 2.0 * s0
-
-
-def _pauli_congruence_by(factors: tuple, x: tuple) -> tuple:
-    """:func:`_pauli_congruence` from the :func:`_congruence_factors` of ``S``."""
-    s1, s2, total, across, two_s0 = factors
-    x0, x1, x2 = x
-    sx = s1 * x1 + s2 * x2
-    along = two_s0 * x0 + 2.0 * sx
-    return total * x0 + two_s0 * sx, across * x1 + along * s1, across * x2 + along * s2
-
-
-def _pauli_functions(x: tuple, fns: tuple, *, positive: bool = True) -> list[tuple]:
-    """Spectral functions of symmetric 2x2 matrices in Pauli coordinates.
-
-    Eigenvalues ``x0 -+ r`` (``r = |(cz, cx)|``), the smaller one of an SPD
-    matrix as ``det / (x0 + r)`` with the determinant of
-    :func:`spd_envs.geometry.spd2.eig` (error-free where it cancels), and
-    ``f(X) = (f_hi + f_lo) / 2 I + (f_hi - f_lo) / (2 r) (cz, cx).sigma``.
-    """
-    x0, x1, x2 = x
-    r = np.sqrt(x1 * x1 + x2 * x2)
-    hi = x0 + r
-    lo = spd2._det_scaled(x0 + x1, x2, x0 - x1) / hi if positive else x0 - r
-    spread = r > 0
-    half_gap = np.where(spread, 2.0 * r, 1.0)
-    out = []
-    for fn in fns:
-        f_hi, f_lo = fn(hi), fn(lo)
-        ratio = np.where(spread, f_hi - f_lo, 0.0) / half_gap
-        out.append((0.5 * (f_hi + f_lo), ratio * x1, ratio * x2))
-    return out
-
-
 def _gmr_iterations_2x2(
     Q: NDArray[np.float64],
     h: NDArray[np.float64],
@@ -847,7 +793,7 @@ def _gmr_iterations_2x2(
     The same steps as the general loop (:func:`_tangent_step`, then
     :math:`\hat X \leftarrow \hat X^{1/2} \mathrm{expm}(\hat X^{-1/2} \Delta
     \hat X^{-1/2}) \hat X^{1/2}`), every matrix as its three coordinates
-    (:func:`_pauli_congruence`, :func:`_pauli_functions`): contiguous arrays
+    (:func:`spd2.pauli_congruence`, :func:`spd2.pauli_functions`): contiguous arrays
     and a fraction of the array operations of the matrix kernels. ``n_iter``
     is updated in place; returns the estimates and the times still active.
     """
@@ -855,8 +801,8 @@ def _gmr_iterations_2x2(
     roots_p, inv_p, slopes_p = (spd2.pauli(x).T for x in (roots, inv_roots, slopes))
     # the (time, component) pairs of _tangent_step, with their constants
     pair_t, pair_k = np.nonzero(h > _H_MIN)
-    pairs = (h[pair_t, pair_k], c[pair_t, pair_k], *_congruence_factors(inv_p[:, pair_k]),
-             *slopes_p[:, pair_k], *_congruence_factors(roots_p[:, pair_k]))
+    pairs = (h[pair_t, pair_k], c[pair_t, pair_k], *spd2.pauli_congruence_factors(inv_p[:, pair_k]),
+             *slopes_p[:, pair_k], *spd2.pauli_congruence_factors(roots_p[:, pair_k]))
     alive = np.ones(Q.shape[0], dtype=bool)
     active = np.arange(Q.shape[0])
     for _ in range(max_iter):
@@ -867,18 +813,18 @@ def _gmr_iterations_2x2(
         else:
             keep = alive[pair_t]
             ti, (weight, rate, *per_pair) = pair_t[keep], (a[keep] for a in pairs)
-        P = _pauli_congruence_by(per_pair[:5], tuple(a[ti] for a in q))
-        towards, sqrt_p = _pauli_functions(P, (_neg_xlogx, np.sqrt))
-        slope = _pauli_congruence(sqrt_p, per_pair[5:8])
+        P = spd2.pauli_congruence_by(per_pair[:5], tuple(a[ti] for a in q))
+        towards, sqrt_p = spd2.pauli_functions(P, (_neg_xlogx, np.sqrt))
+        slope = spd2.pauli_congruence(sqrt_p, per_pair[5:8])
         inner = tuple(u + rate * v for u, v in zip(towards, slope))
-        terms = _pauli_congruence_by(per_pair[8:], inner)
+        terms = spd2.pauli_congruence_by(per_pair[8:], inner)
         starts = np.flatnonzero(np.r_[True, ti[1:] != ti[:-1]])
         delta = tuple(np.add.reduceat(weight * a, starts) for a in terms)
         qa = tuple(a[active] for a in q)
-        root_q, inv_root_q = _pauli_functions(qa, (np.sqrt, inv_sqrt))
-        step = _pauli_congruence(inv_root_q, delta)
-        (expm,) = _pauli_functions(step, (np.exp,), positive=False)
-        new = _pauli_congruence(root_q, expm)
+        root_q, inv_root_q = spd2.pauli_functions(qa, (np.sqrt, inv_sqrt))
+        step = spd2.pauli_congruence(inv_root_q, delta)
+        (expm,) = spd2.pauli_functions(step, (np.exp,), positive=False)
+        new = spd2.pauli_congruence(root_q, expm)
         for a, b in zip(q, new):
             a[active] = b
         n_iter[active] += 1

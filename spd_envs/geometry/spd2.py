@@ -401,6 +401,60 @@ def from_pauli(c: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def pauli_congruence(s: tuple, x: tuple) -> tuple:
+    r"""``S X S`` of symmetric 2x2 matrices in Pauli coordinates ``(c0, cz, cx)``.
+
+    With :math:`S = s_0 I + \mathbf{s}\cdot\sigma` and :math:`X = x_0 I +
+    \mathbf{x}\cdot\sigma` (:func:`pauli`),
+    :math:`(\mathbf{s}\cdot\sigma)(\mathbf{x}\cdot\sigma)(\mathbf{s}\cdot\sigma)
+    = 2 (\mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\cdot\sigma - |\mathbf{s}|^2\,
+    \mathbf{x}\cdot\sigma` gives
+
+    .. math:: S X S = (s_0^2 x_0 + 2 s_0\, \mathbf{s}\cdot\mathbf{x} + |\mathbf{s}|^2 x_0) I
+              + \big((s_0^2 - |\mathbf{s}|^2)\, \mathbf{x}
+              + 2 (s_0 x_0 + \mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\big)\cdot\sigma.
+    """
+    return pauli_congruence_by(pauli_congruence_factors(s), x)
+
+
+def pauli_congruence_factors(s: tuple) -> tuple:
+    """The scalars of :func:`pauli_congruence` that depend on ``S`` only."""
+    s0, s1, s2 = s
+    s00, ss = s0 * s0, s1 * s1 + s2 * s2
+    return s1, s2, s00 + ss, s00 - ss, 2.0 * s0
+
+
+def pauli_congruence_by(factors: tuple, x: tuple) -> tuple:
+    """:func:`pauli_congruence` from the :func:`pauli_congruence_factors` of ``S``."""
+    s1, s2, total, across, two_s0 = factors
+    x0, x1, x2 = x
+    sx = s1 * x1 + s2 * x2
+    along = two_s0 * x0 + 2.0 * sx
+    return total * x0 + two_s0 * sx, across * x1 + along * s1, across * x2 + along * s2
+
+
+def pauli_functions(x: tuple, fns: tuple, *, positive: bool = True) -> list[tuple]:
+    """Spectral functions of symmetric 2x2 matrices in Pauli coordinates.
+
+    Eigenvalues ``x0 -+ r`` (``r = |(cz, cx)|``), the smaller one of an SPD
+    matrix as ``det / (x0 + r)`` with the determinant of
+    :func:`eig` (error-free where it cancels), and
+    ``f(X) = (f_hi + f_lo) / 2 I + (f_hi - f_lo) / (2 r) (cz, cx).sigma``.
+    """
+    x0, x1, x2 = x
+    r = np.sqrt(x1 * x1 + x2 * x2)
+    hi = x0 + r
+    lo = _det_scaled(x0 + x1, x2, x0 - x1) / hi if positive else x0 - r
+    spread = r > 0
+    half_gap = np.where(spread, 2.0 * r, 1.0)
+    out = []
+    for fn in fns:
+        f_hi, f_lo = fn(hi), fn(lo)
+        ratio = np.where(spread, f_hi - f_lo, 0.0) / half_gap
+        out.append((0.5 * (f_hi + f_lo), ratio * x1, ratio * x2))
+    return out
+
+
 #: Pauli coordinates of ``mat(v)`` for a 2x2 Mandel vector ``v`` (row-vector map).
 MANDEL_TO_PAULI = np.array([[0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0 / math.sqrt(2.0)]])
 PAULI_TO_MANDEL = np.linalg.inv(MANDEL_TO_PAULI)

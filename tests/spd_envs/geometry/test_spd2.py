@@ -173,3 +173,24 @@ def test_log_congruent_of_multiples_of_the_identity_is_exact():
     x = np.array([1.0, 2.0, 3.0])[:, None, None] * np.eye(2)
     got = _spd2.log_congruent(np.eye(3)[None], vec(x).T.copy(), np.log(x[:, 0, 0] ** 2)[None])
     np.testing.assert_array_equal(got[0].T, np.log(x[:, 0, 0])[:, None] * [1.0, 1.0, 0.0])
+
+
+@given(seeds, st.sampled_from([1.0, 1e3, 1e8]))
+def test_pauli_congruence_and_functions_match_the_matrix_products(seed, cond):
+    s = mf.random_spd(2, 7, rng=seed, cond=cond)
+    x = mf.random_spd(2, 7, rng=seed + 1, cond=cond)
+    x[:, 1, 0] = x[:, 0, 1]
+    s[:, 1, 0] = s[:, 0, 1]
+    split = lambda a: tuple(np.ascontiguousarray(c) for c in _spd2.pauli(a).T)  # noqa: E731
+    got = _spd2.from_pauli(np.stack(_spd2.pauli_congruence(split(s), split(x)), -1))
+    ref = s @ x @ s
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14 * np.abs(ref).max())
+    w, v = np.linalg.eigh(x)
+    for fn in (np.sqrt, np.log):
+        (coords,) = _spd2.pauli_functions(split(x), (fn,))
+        ref = (v * fn(w)[:, None, :]) @ np.swapaxes(v, -1, -2)
+        atol = 1e-12 * cond * max(1.0, np.abs(ref).max())
+        np.testing.assert_allclose(_spd2.from_pauli(np.stack(coords, -1)), ref, rtol=0, atol=atol)
+    # a multiple of the identity: the spread term vanishes exactly
+    (coords,) = _spd2.pauli_functions(split(np.broadcast_to(2.0 * np.eye(2), (1, 2, 2))), (np.log,))
+    np.testing.assert_array_equal(np.stack(coords, -1), [[np.log(2.0), 0.0, 0.0]])

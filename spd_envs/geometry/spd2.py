@@ -45,6 +45,7 @@ Det = tuple[Array, Array]
 
 _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitting constant
 _CANCELLATION = 2.0**-10
+_SQRT_HALF = math.sqrt(0.5)
 
 
 # ---------------------------------------------------------------------------
@@ -234,6 +235,45 @@ def congruence(a: Array, x: Array) -> Array:
     return out
 
 
+def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
+    """Mandel vectors of :math:`\\mathrm{logm}(A X A^T)` from those of ``X``, by component.
+
+    ``cong`` (K, 3, 3) is the congruence matrix of each ``A`` in Mandel
+    coordinates (``vec(A X A^T) = C vec(X)``), ``x_vec`` (3, N) the Mandel
+    vectors of the samples as columns and ``log_det`` (K, N) the logarithms of
+    :math:`\\det(A X A^T) = \\det(A)^2 \\det X`, known more accurately than from
+    the congruent entries. With ``mean`` and ``r`` the centre and half-gap of the
+    eigenvalues of ``W = A X A^T`` (``lo = det / (mean + r)``, as in :func:`eig`),
+
+    .. math:: \\mathrm{logm}\\, W = \\tfrac12 \\log\\det W\\; I
+              + \\frac{\\log(\\mathrm{mean} + r) - \\tfrac12 \\log\\det W}{r}
+              \\,(W - \\mathrm{mean}\\; I),
+
+    the slope tending to ``1 / mean`` as ``r -> 0``: the matrix logarithm as
+    :func:`apply` forms it (the log of ``hi`` and of ``det / hi``), in a few
+    passes over contiguous rows of the batch instead of one per matrix entry.
+
+    Returns
+    -------
+    ndarray, shape (K, 3, N)
+        The Mandel vectors as columns.
+    """
+    w = cong @ x_vec
+    half = 0.5 * (w[:, 0] - w[:, 1])
+    mean = 0.5 * (w[:, 0] + w[:, 1])
+    b = w[:, 2] * _SQRT_HALF
+    # not np.hypot, many times slower; nothing overflows in the kernels' range
+    r = np.sqrt(half * half + b * b)
+    centre = 0.5 * log_det
+    spread = r > 0
+    slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
+    np.multiply(slope, w[:, 2], out=w[:, 2])
+    half *= slope
+    np.add(centre, half, out=w[:, 0])
+    np.subtract(centre, half, out=w[:, 1])
+    return w
+
+
 def polar_rotation(f: Array) -> Array:
     """Orthogonal polar factor of 2x2 matrices with a positive determinant.
 
@@ -358,6 +398,60 @@ def from_pauli(c: NDArray[np.float64]) -> NDArray[np.float64]:
     out[..., 0, 0] = c[..., 0] + c[..., 1]
     out[..., 1, 1] = c[..., 0] - c[..., 1]
     out[..., 0, 1] = out[..., 1, 0] = c[..., 2]
+    return out
+
+
+def pauli_congruence(s: tuple, x: tuple) -> tuple:
+    r"""``S X S`` of symmetric 2x2 matrices in Pauli coordinates ``(c0, cz, cx)``.
+
+    With :math:`S = s_0 I + \mathbf{s}\cdot\sigma` and :math:`X = x_0 I +
+    \mathbf{x}\cdot\sigma` (:func:`pauli`),
+    :math:`(\mathbf{s}\cdot\sigma)(\mathbf{x}\cdot\sigma)(\mathbf{s}\cdot\sigma)
+    = 2 (\mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\cdot\sigma - |\mathbf{s}|^2\,
+    \mathbf{x}\cdot\sigma` gives
+
+    .. math:: S X S = (s_0^2 x_0 + 2 s_0\, \mathbf{s}\cdot\mathbf{x} + |\mathbf{s}|^2 x_0) I
+              + \big((s_0^2 - |\mathbf{s}|^2)\, \mathbf{x}
+              + 2 (s_0 x_0 + \mathbf{s}\cdot\mathbf{x})\, \mathbf{s}\big)\cdot\sigma.
+    """
+    return pauli_congruence_by(pauli_congruence_factors(s), x)
+
+
+def pauli_congruence_factors(s: tuple) -> tuple:
+    """The scalars of :func:`pauli_congruence` that depend on ``S`` only."""
+    s0, s1, s2 = s
+    s00, ss = s0 * s0, s1 * s1 + s2 * s2
+    return s1, s2, s00 + ss, s00 - ss, 2.0 * s0
+
+
+def pauli_congruence_by(factors: tuple, x: tuple) -> tuple:
+    """:func:`pauli_congruence` from the :func:`pauli_congruence_factors` of ``S``."""
+    s1, s2, total, across, two_s0 = factors
+    x0, x1, x2 = x
+    sx = s1 * x1 + s2 * x2
+    along = two_s0 * x0 + 2.0 * sx
+    return total * x0 + two_s0 * sx, across * x1 + along * s1, across * x2 + along * s2
+
+
+def pauli_functions(x: tuple, fns: tuple, *, positive: bool = True) -> list[tuple]:
+    """Spectral functions of symmetric 2x2 matrices in Pauli coordinates.
+
+    Eigenvalues ``x0 -+ r`` (``r = |(cz, cx)|``), the smaller one of an SPD
+    matrix as ``det / (x0 + r)`` with the determinant of
+    :func:`eig` (error-free where it cancels), and
+    ``f(X) = (f_hi + f_lo) / 2 I + (f_hi - f_lo) / (2 r) (cz, cx).sigma``.
+    """
+    x0, x1, x2 = x
+    r = np.sqrt(x1 * x1 + x2 * x2)
+    hi = x0 + r
+    lo = _det_scaled(x0 + x1, x2, x0 - x1) / hi if positive else x0 - r
+    spread = r > 0
+    half_gap = np.where(spread, 2.0 * r, 1.0)
+    out = []
+    for fn in fns:
+        f_hi, f_lo = fn(hi), fn(lo)
+        ratio = np.where(spread, f_hi - f_lo, 0.0) / half_gap
+        out.append((0.5 * (f_hi + f_lo), ratio * x1, ratio * x2))
     return out
 
 

@@ -149,7 +149,7 @@ def test_module_entry_points_of_the_benchmarks(capsys):
     run = subprocess.run([sys.executable, "-m", "evaluation.bench", "--help"], cwd=root,
                          capture_output=True, text=True)
     assert run.returncode == 0 and "usage: spd-eval bench" in run.stdout, run.stderr
-    for name in ("geometry", "methods", "env", "runs"):
+    for name in ("geometry", "methods", "env", "runs", "startup"):
         module = importlib.import_module(f"evaluation.bench.{name}")
         with pytest.raises(SystemExit) as exit_:
             module.main(["--help"])
@@ -204,3 +204,15 @@ def test_sds_rm_benchmark_entry_point(capsys):
     assert "sds-rm, synthetic: 4 x 1000 samples" in out and "target <= 20 ms" in out
     a, b = sds_rm.synthetic_demos(seed=3), sds_rm.synthetic_demos(seed=3)
     assert all(np.array_equal(x.X, y.X) for x, y in zip(a, b))
+
+
+def test_the_startup_benchmark_prints_its_medians(capsys, tmp_path):
+    from evaluation.bench import startup
+
+    assert startup.main(["--repeat", "1", "--against", str(startup.HERE)]) == 0
+    out = capsys.readouterr().out
+    assert "python -m evaluation --help: 1 fresh interpreters per tree" in out
+    assert "this tree: median" in out and "ratio of the medians" in out
+    with pytest.raises(SystemExit):
+        startup.main(["--against", str(tmp_path)])
+    assert "must be a source tree holding evaluation/" in capsys.readouterr().err

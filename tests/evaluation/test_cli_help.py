@@ -184,6 +184,12 @@ register_experiment("sleepy-pool", run_pool, help="its two workers wait to be in
 '''
 
 
+def _sigint_as_at_a_terminal():
+    # a test runner started in the background inherits SIGINT ignored, and so would the
+    # child (Python then installs no KeyboardInterrupt handler): restore the default
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupted(tmp_path, where, argv, waiting=1, group=False):
     """``python -m evaluation argv`` with a plug-in that waits in ``where``, sent SIGINT
     (to its process group: Ctrl-C at a terminal) once ``waiting`` processes wait; its
@@ -197,7 +203,7 @@ def _interrupted(tmp_path, where, argv, waiting=1, group=False):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
     proc = subprocess.Popen([sys.executable, "-m", "evaluation", *argv], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=group)
+                            start_new_session=group, preexec_fn=_sigint_as_at_a_terminal)
     for _ in range(waiting):
         line = proc.stderr.readline()
         assert line == f"waiting in {where}\n", line + proc.stderr.read()

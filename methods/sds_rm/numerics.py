@@ -179,15 +179,21 @@ def em_full(
     E-step (log-responsibilities by the Cholesky factors of the precisions,
     normalized by scikit-learn's ``logsumexp``) then the M-step
 
-    .. math:: N_k = \sum_n r_{nk} + 10\epsilon, \quad \mu_k = rac{\sum_n r_{nk} x_n}{N_k},
-              \quad \Sigma_k = rac{\sum_n r_{nk} (x_n - \mu_k)(x_n - \mu_k)^T}{N_k}
-              + \mathrm{reg}\, I, \quad \pi_k = rac{N_k}{\sum_j N_j},
+    .. math:: N_k = \sum_n r_{nk} + 10\epsilon, \quad \mu_k = \frac{\sum_n r_{nk} x_n}{N_k},
+              \quad \Sigma_k = \frac{\sum_n r_{nk} (x_n - \mu_k)(x_n - \mu_k)^T}{N_k}
+              + \mathrm{reg}\, I, \quad \pi_k = \frac{N_k}{\sum_j N_j},
 
     until the mean log-likelihood (of the E-step) changes by less than ``tol``.
 
     Returns
     -------
-    weights (K,), means (K, D), covariances (K, D, D), n_iter, converged
+    weights : ndarray, shape (K,)
+    means : ndarray, shape (K, D)
+    covariances : ndarray, shape (K, D, D)
+    n_iter : int
+        EM iterations run.
+    converged : bool
+        Whether the change fell below ``tol`` within ``max_iter`` iterations.
     """
     n = x.shape[0]
     nk, _, covariances = _gaussian_parameters(x, resp, reg_covar)

@@ -38,7 +38,9 @@ def time_command(tree: Path, args: Sequence[str]) -> float:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(tree), *filter(None, [os.environ.get("PYTHONPATH")])])}
     tic = time.perf_counter()
-    run = subprocess.run([sys.executable, "-m", "evaluation", *args], env=env,
+    # cwd=tree: ``python -m`` puts the working directory before PYTHONPATH, so run
+    # from a source tree it would time that tree's evaluation for both
+    run = subprocess.run([sys.executable, "-m", "evaluation", *args], env=env, cwd=tree,
                          capture_output=True, text=True)
     elapsed = time.perf_counter() - tic
     if run.returncode != 0:

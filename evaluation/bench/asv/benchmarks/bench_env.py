@@ -8,10 +8,12 @@ from evaluation.bench.study import BenchConfig, _demo
 from evaluation.bench.vector_env import _batch_env
 from spd_envs import ENV_ID, MassSpringDamperEnv
 
+from .bench_methods import _CPUTimed
+
 CFG = BenchConfig()
 
 
-class EnvStep:
+class EnvStep(_CPUTimed):
     """One episode of ``env_steps`` steps (the table reports seconds per step)."""
 
     params = [["raw 2-DoF", "gym.make 2-DoF"]]
@@ -33,7 +35,7 @@ class EnvStep:
             self.env.step(action)
 
 
-class VectorEnvStep:
+class VectorEnvStep(_CPUTimed):
     """A new stiffness batch per step for N environments, native vector env and ``sync``.
 
     The cases of :func:`evaluation.bench.vector_env.steps_per_second`:

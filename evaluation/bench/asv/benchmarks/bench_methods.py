@@ -3,16 +3,20 @@
 ``spd-eval bench`` (:mod:`evaluation.bench.study`) stays the user-facing table;
 these benchmarks time the same calls on the same data so that
 ``asv continuous A B`` shows which of them changed between two revisions.
-Every case is built in ``setup`` (untimed) from fixed seeds.
+Every case is built in ``setup`` (untimed) from fixed seeds. The timer is the
+process's CPU time (:func:`time.process_time`): on a shared machine the wall
+clock counts the other jobs' time slices; the repeats are many, over several
+rounds of fresh processes, so that the medians are steady.
 """
 
 from __future__ import annotations
 
+import time
 import warnings
 
 import numpy as np
 
-from evaluation.bench.study import BenchConfig, _demo, _policy
+from evaluation.bench.study import BenchConfig, _demo, _memory_case, _policy
 from spd_envs import manifold
 
 CFG = BenchConfig()
@@ -21,13 +25,30 @@ METHODS = [
     "gmr-1", "gmr-4", "gmr-7", "gmr-10", "spd-dmp", "euclidean-dmp", "cholesky-dmp",
     "log-euclidean-dmp", "sds-rm", "start-conditioned", "similarity-blend", "transfer-blend",
 ]
+#: The methods of the ``bench_scaling`` table: each once, GMR at 10 states.
+SCALING_METHODS = [m for m in METHODS if m not in ("gmr-1", "gmr-4", "gmr-7")]
+
+
+class _CPUTimed:
+    """asv settings shared by every timed benchmark: CPU time, many repeats.
+
+    ``repeat = (min, max, seconds)``: at least ``min`` samples per round, more
+    up to ``max`` while the round lasts under ``seconds``; ``rounds`` fresh
+    processes per revision, interleaved between the two of ``asv continuous``.
+    """
+
+    timer = staticmethod(time.process_time)
+    repeat = (7, 25, 4.0)
+    rounds = 3
+    sample_time = 0.02
+    warmup_time = 0.05
 
 
 def _quiet() -> None:
     warnings.simplefilter("ignore")
 
 
-class PaperDemo:
+class PaperDemo(_CPUTimed):
     """``bench_methods``: learning and reproduction of the paper's demonstration (400 x 2x2)."""
 
     params = [METHODS]
@@ -46,10 +67,10 @@ class PaperDemo:
         self.fitted.reproduce()
 
 
-class ScalingSamples:
+class ScalingSamples(_CPUTimed):
     """``bench_scaling``: learning and reproduction against the number of samples T."""
 
-    params = [METHODS, list(CFG.samples)]
+    params = [SCALING_METHODS, list(CFG.samples)]
     param_names = ["method", "T"]
     timeout = 300
 
@@ -65,10 +86,10 @@ class ScalingSamples:
         self.fitted.reproduce()
 
 
-class ScalingSize:
+class ScalingSize(_CPUTimed):
     """``bench_scaling``: learning and reproduction against the matrix size m."""
 
-    params = [METHODS, list(CFG.sizes)]
+    params = [SCALING_METHODS, list(CFG.sizes)]
     param_names = ["method", "m"]
     timeout = 300
 
@@ -87,26 +108,31 @@ class ScalingSize:
         self.fitted.reproduce()
 
 
-class BatchGoals:
-    """``bench_scaling`` (B): SPD-DMP reproducing B goals in one call (target: B = 1000)."""
+class BatchGoals(_CPUTimed):
+    """``bench_scaling`` (B): SPD-DMP reproducing B goals in one call (target: B = 1000).
 
-    params = [list(CFG.batches)]
+    ``"1 (m, m)"`` is the row of one goal of shape (m, m) beside the batch of one.
+    """
+
+    params = [["1 (m, m)", *map(str, CFG.batches)]]
     param_names = ["B"]
 
-    def setup(self, B: int) -> None:
+    def setup(self, B: str) -> None:
         self.dmp = _policy("spd-dmp").fit(_demo(CFG))
-        self.goals = manifold.random_spd(2, B, rng=0, cond=4.0, scale=100.0)
+        goals = manifold.random_spd(2, int(B.split()[0]), rng=0, cond=4.0, scale=100.0)
+        self.goals = goals[0] if B == "1 (m, m)" else goals
 
-    def time_reproduce(self, B: int) -> None:
+    def time_reproduce(self, B: str) -> None:
         self.dmp.reproduce(goal=self.goals)
 
 
-class RLASAShape:
+class RLASAShape(_CPUTimed):
     """The R-LASA targets: one shape (4 demonstrations x 1,000 samples)."""
 
     params = [["gmr-10", "transfer-blend", "sds-rm"]]
     param_names = ["method"]
-    timeout = 300
+    timeout = 600
+    repeat = (3, 10, 10.0)
 
     def setup(self, method: str) -> None:
         _quiet()
@@ -126,3 +152,23 @@ class RLASAShape:
             self.fitted.reproduce(self.demos[0].t)
         else:
             self.fitted.reproduce(self.demos[0].t, start=next(self.starts))
+
+
+class Memory:
+    """``bench_memory``: peak resident memory of the largest SPD-DMP and GMR cases.
+
+    asv's ``peakmem`` is the process's peak RSS, setup included (the table of
+    ``spd-eval bench`` also gives the growth over the case alone).
+    """
+
+    params = [["spd-dmp batch", "gmr-10 fit", "gmr-10 reproduce"]]
+    param_names = ["case"]
+    timeout = 300
+
+    def setup(self, case: str) -> None:
+        _quiet()
+        size = max(CFG.batches) if case == "spd-dmp batch" else max(CFG.samples)
+        self.call = _memory_case(case, size, CFG)
+
+    def peakmem_case(self, case: str) -> None:
+        self.call()

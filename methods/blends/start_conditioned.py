@@ -36,8 +36,8 @@ from methods.registry import register
 from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
-from spd_envs.geometry.kernels import sqrt_invsqrt, whitened_exp, whitened_log
-from spd_envs.manifold import check_spd, frechet_mean, is_spd
+from spd_envs.geometry.kernels import positive_definite, sqrt_invsqrt, whitened_exp, whitened_log
+from spd_envs.manifold import check_spd, frechet_mean
 
 __all__ = ["COINCIDE_RTOL", "MAX_EXCURSION", "PhaseCurves", "StartConditionedMean",
            "check_curves", "check_n_phase", "check_output", "phase_curves",
@@ -428,8 +428,15 @@ def check_output(X: NDArray[np.float64], method: str) -> NDArray[np.float64]:
 
     The models are SPD by construction; only an extrapolation so far that the
     matrix exponential overflows (or underflows to a singular matrix) fails.
+    ``X`` is symmetric by construction too (a congruence of a matrix function),
+    so only finiteness and the sign of the eigenvalues are tested.
     """
-    ok = is_spd(X)
+    ok = np.all(np.isfinite(X), axis=(-2, -1))
+    if not np.all(ok):
+        safe = np.where(ok[..., None, None], X, 1.0)
+        ok = ok & positive_definite(safe)
+    else:
+        ok = positive_definite(X)
     if not np.all(ok):
         k = int(np.argmin(np.reshape(ok, -1)))
         raise ValueError(

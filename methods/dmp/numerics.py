@@ -233,7 +233,7 @@ def ridge_weights(
     ndarray, shape (N, n)
     """
     gram = _gram(features)
-    gram[np.diag_indices_from(gram)] += regularization
+    gram.flat[:: gram.shape[0] + 1] += regularization  # the diagonal
     rhs = _gram(features, targets)
     try:
         return np.linalg.solve(gram, rhs)
@@ -260,14 +260,16 @@ def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     return apply(y, lambda w: 1.0 / np.sqrt(w), name=name)
 
 
-def _whitened_log2(y: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
+def _whitened_log2_pauli(yc: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
     """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for batches of 2x2 SPD matrices.
 
-    The arithmetic of the 2x2 kernel :func:`spd_envs.geometry.spd2.whitened_log_pauli`, on arrays:
-    about a third of the numpy calls of an inverse square root, a congruence
-    and a logarithm by :mod:`spd_envs.manifold`.
+    ``yc`` holds the Pauli coordinates of ``Y`` (:func:`spd2.pauli`, shape
+    (..., 3)), computed once for several ``G``. The arithmetic of the 2x2 kernel
+    :func:`spd_envs.geometry.spd2.whitened_log_pauli`, on arrays: about a third of
+    the numpy calls of an inverse square root, a congruence and a logarithm by
+    :mod:`spd_envs.manifold`.
     """
-    yc, gc = spd2.pauli(y), spd2.pauli(g)
+    gc = spd2.pauli(g)
     (h, lz, lx), _ = spd2.whitened_log_pauli(
         (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), spd2.ArrayOps
     )
@@ -279,7 +281,8 @@ def _whitened_logs(
 ) -> list[NDArray[np.float64]]:
     """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for each ``G`` of ``targets``."""
     if y.shape[-1] == 2:
-        return [_whitened_log2(y, g) for g in targets]
+        yc = spd2.pauli(y)  # shared by the targets
+        return [_whitened_log2_pauli(yc, g) for g in targets]
     inv_root = _inv_sqrt(y, "X")
     return [apply(congruence(inv_root, g), np.log, name="X") for g in targets]
 
@@ -555,12 +558,18 @@ def _rollout2_batched(
     az, azbz = alpha_z, alpha_z * beta_z
     out = np.empty((k + 1, 3) + y0.shape[:1])
     out[0] = y0.T
-    y, z = tuple(y0.T), tuple(z0.T)
+    # coordinates as contiguous rows (B,): a strided view of (B, 3) costs every
+    # array operation more; a forcing term shared by the batch as Python floats
+    y, z = tuple(np.ascontiguousarray(y0.T)), tuple(np.ascontiguousarray(z0.T))
+    goal_rows = np.ascontiguousarray(np.moveaxis(goals, -1, -2))
+    if forcing.ndim == 2:
+        forcing_rows = forcing.tolist()
+    else:
+        forcing_rows = np.ascontiguousarray(np.moveaxis(forcing, -1, -2))
     goal_per_step = goals.shape[0] == k
-    for j in range(k):
-        g = goals[j] if goal_per_step else goals[0]
-        f = tuple(np.moveaxis(forcing[j], -1, 0))
-        y, z = _step_pauli(y, z, tuple(g.T), f, s[j], az, azbz, spd2.ArrayOps)
+    for j, sl in enumerate(s.tolist()):
+        g = goal_rows[j] if goal_per_step else goal_rows[0]
+        y, z = _step_pauli(y, z, tuple(g), tuple(forcing_rows[j]), sl, az, azbz, spd2.ArrayOps)
         out[j + 1] = y
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
 

@@ -72,6 +72,17 @@ def eigvalsh(x: NDArray[np.float64], det: spd2.Det | None = None) -> NDArray[np.
     return np.linalg.eigvalsh(x)
 
 
+def positive_definite(x: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether finite symmetric matrices have only positive eigenvalues, shape ``(...)``.
+
+    For 2x2 :func:`spd2.positive_definite` (the sign of the smaller eigenvalue of
+    the closed form, not its value), :func:`numpy.linalg.eigvalsh` otherwise.
+    """
+    if x.shape[-1] == 2:
+        return spd2.positive_definite(x)
+    return np.linalg.eigvalsh(x).min(axis=-1) > 0
+
+
 def from_eig(w: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return the symmetric matrix ``V diag(w) V^T``."""
     out = (v * w[..., None, :]) @ np.swapaxes(v, -1, -2)

@@ -181,6 +181,18 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     return lo, hi, c2, s2, b / two_r
 
 
+def positive_definite(x: Array) -> Array:
+    """Whether symmetric 2x2 matrices are positive definite, shape ``(...)``.
+
+    Sylvester's criterion on the entries scaled as in :func:`eig`,
+    :math:`(a + d) / 2 > 0` and :math:`a d - b^2 > 0`: the sign of the smaller
+    eigenvalue ``lo`` of :func:`eig` (``dm / (mean + r)`` for a positive mean),
+    without the square root and divisions that give its value. NaN fails it.
+    """
+    a, b, d, _ = _scaled_entries(x)
+    return (0.5 * (a + d) > 0) & (_det_scaled(a, b, d) > 0)
+
+
 def eigvalsh(x: Array, det_x: Det | None = None) -> Array:
     """Eigenvalues in ascending order, shape ``(..., 2)`` (see :func:`eig`)."""
     lo, hi = eig(x, det_x)[:2]
@@ -486,20 +498,30 @@ class ArrayOps:
 
     sqrt, log, exp, hypot = np.sqrt, np.log, np.exp, np.hypot
 
+    # Each function tests for the common case, every element away from the
+    # removable singularity, where the np.where calls would return the plain
+    # formula: skipping them is bit-for-bit the same and saves a third of the calls.
+
     @staticmethod
     def unit(yz: NDArray, yx: NDArray, r: NDArray) -> tuple[NDArray, NDArray]:
         positive = r > 0.0
+        if positive.all():
+            return yz / r, yx / r
         safe = np.where(positive, r, 1.0)
         return np.where(positive, yz / safe, 1.0), np.where(positive, yx / safe, 0.0)
 
     @staticmethod
     def atanh_ratio(rm: NDArray, m0: NDArray) -> NDArray:
         positive = rm > 0.0
+        if positive.all():
+            return np.arctanh(rm / m0) / rm
         return np.where(positive, np.arctanh(rm / m0) / np.where(positive, rm, 1.0), 1.0 / m0)
 
     @staticmethod
     def sinh_ratio(xh: NDArray, xl: NDArray, re: NDArray) -> NDArray:
         positive = re > 0.0
+        if positive.all():
+            return 0.5 * (xh - xl) / re
         return np.where(positive, 0.5 * (xh - xl) / np.where(positive, re, 1.0), xh)
 
 

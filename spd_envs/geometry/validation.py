@@ -13,7 +13,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs._validation import positive_float, real_array
-from spd_envs.geometry.kernels import apply, batch_index, eigvalsh, raise_not_pd
+from spd_envs.geometry.kernels import (
+    apply,
+    batch_index,
+    eigvalsh,
+    positive_definite,
+    raise_not_pd,
+)
 
 __all__ = [
     "SYMMETRY_RTOL",
@@ -153,7 +159,7 @@ def is_spd(x: ArrayLike, *, rtol: float = SYMMETRY_RTOL) -> NDArray[np.bool_] | 
     asym, scale = _asymmetry(safe)
     symmetric = asym <= rtol * scale
     sym = 0.5 * (safe + np.swapaxes(safe, -1, -2))
-    positive = eigvalsh(sym).min(axis=-1) > 0
+    positive = positive_definite(sym)
     out = finite & symmetric & positive
     return bool(out) if out.ndim == 0 else out
 

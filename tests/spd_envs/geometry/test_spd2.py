@@ -194,3 +194,20 @@ def test_pauli_congruence_and_functions_match_the_matrix_products(seed, cond):
     # a multiple of the identity: the spread term vanishes exactly
     (coords,) = _spd2.pauli_functions(split(np.broadcast_to(2.0 * np.eye(2), (1, 2, 2))), (np.log,))
     np.testing.assert_array_equal(np.stack(coords, -1), [[np.log(2.0), 0.0, 0.0]])
+
+
+@given(seeds, conds, scales)
+def test_positive_definite_is_the_sign_of_the_closed_form_small_eigenvalue(seed, cond, scale):
+    # definite, indefinite, semi-definite and negative matrices of every scale; the
+    # reference is the exact determinant and trace (Sylvester's criterion in rationals)
+    rng = np.random.default_rng(seed)
+    x = mf.random_spd(2, 8, rng=rng, cond=cond, scale=scale)
+    shift = np.array([0.0, -1.0, -0.5, 0.5, -2.0, 0.0, 1.0, -1.0])[:, None, None]
+    x = x + shift * x[:, :1, :1] * np.eye(2)
+    x[5] = [[scale, scale], [scale, scale]]  # singular: not positive definite
+    got = _spd2.positive_definite(x)
+    exact = [exact_det(m) > 0 and Fraction(float(m[0, 0])) + Fraction(float(m[1, 1])) > 0
+             for m in x]
+    np.testing.assert_array_equal(got, exact)
+    assert list(got) == list(_spd2.eig(x)[0] > 0)
+    assert not _spd2.positive_definite(np.full((2, 2), np.nan))

@@ -29,16 +29,14 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from evaluation.harness import make_policy
+from evaluation.experiments.contact.trials import ContactTask, tuning_trial
 from evaluation.parallel import Trial
-from evaluation.settings import Settings
 from spd_envs import Demonstration
 
 __all__ = ["peg_demonstrations", "peg_misalignments", "run_peg", "peg_conditions"]
@@ -141,75 +139,29 @@ def run_peg(env: Any, profile: np.ndarray, tilt: float, misalignment: Sequence[f
                        MEASURES, "contact_force", trace)
 
 
-def _rows(env: Any, name: str, kind: str, profiles: dict, seed: int,
-          conditions: Sequence[tuple[str, float, tuple[float, float]]]) -> tuple[list, list]:
-    rows, traces = [], []
-    for i, (setting, tilt, offset) in enumerate(conditions):
-        entry = profiles.get((setting, round(tilt, 6)))
-        if entry is None:
-            continue
-        profile, goal_used = entry
-        show = offset == conditions[0][2] and setting != "goal switch"
-        result = run_peg(env, profile, tilt, offset, trace=show)
-        trace = result.pop("trace", None)
-        rows.append({"task": "peg", "method": name, "kind": kind, "seed": seed,
-                     "setting": setting, "tilt_deg": round(math.degrees(tilt), 3),
-                     "misalignment_mm": round(1000 * math.hypot(*offset), 3),
-                     "direction_deg": round(math.degrees(math.atan2(offset[1], offset[0])), 1),
-                     "goal_used": goal_used, **result})
-        if trace is not None:
-            forces, stiffness, path = trace
-            for k, (f, s, p) in enumerate(zip(forces, stiffness, path)):
-                traces.append({"method": name, "seed": seed, "setting": setting,
-                               "tilt_deg": round(math.degrees(tilt), 3), "k": k,
-                               "t": (k + 1) * env.policy_dt, "contact_force": f,
-                               **{f"K{i}{j}": s[i, j] for i in range(3) for j in range(3)},
-                               "x": p[0], "y": p[1], "z": p[2]})
-    return rows, traces
+def _misalignment_columns(misalignment: tuple[float, float]) -> dict[str, float]:
+    return {"misalignment_mm": round(1000 * math.hypot(*misalignment), 3),
+            "direction_deg": round(math.degrees(math.atan2(misalignment[1],
+                                                           misalignment[0])), 1)}
 
 
-def method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
-                 conditions: list) -> tuple[list, list, dict]:
-    """Fit ``spec`` on the peg demonstrations of ``seed`` and run it in every condition."""
-    from evaluation.experiments.contact.runner import learned_profiles
-
-    env = _env()
-    times = env.policy_dt * np.arange(env.horizon)
-    demos = peg_demonstrations(seed, times)
-    random_state = int(seed_seq.generate_state(1)[0])
-    tic = time.perf_counter()
-    policy = make_policy(spec, settings, random_state=random_state).fit(demos)
-    fit_s = time.perf_counter() - tic
-    profiles = learned_profiles(policy, times, demos, DEMO_TILT, conditions, rotation)
-    rows, traces = _rows(env, spec, "method", profiles, seed, conditions)
-    env.close()
-    return rows, traces, {"task": "peg", "method": spec, "seed": seed, "fit_s": fit_s}
+def _traced(misalignment: tuple[float, float],
+            conditions: Sequence[tuple[str, float, tuple[float, float]]]) -> bool:
+    return misalignment == conditions[0][2]
 
 
-def constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, seed: int,
-                   conditions: list) -> tuple[list, list, dict]:
-    """A constant reference (``stiffness``), or the task-aligned one when None."""
-    from evaluation.experiments.contact.runner import constant_profiles
-
-    env = _env()
-    profiles = constant_profiles(stiffness, aligned, env.horizon, conditions)
-    rows, traces = _rows(env, name, "reference", profiles, seed, conditions)
-    env.close()
-    return rows, traces, {"task": "peg", "method": name, "seed": seed, "fit_s": 0.0}
+def _rank(score: dict[str, float]) -> tuple[float, ...]:
+    """Highest success rate, then depth reached (up to the target), then lowest peak force."""
+    return score["success_rate"], min(score["max_depth"], 0.025), -score["peak_force"]
 
 
-def tuning_trial(seed_seq: Any, *, stiffness: np.ndarray,
-                 misalignments: Sequence[tuple[float, float]]) -> dict:
-    """A constant stiffness on the demonstrated hole at the grid search's misalignments."""
-    env = _env()
-    profile = np.repeat(stiffness[None], env.horizon, axis=0)
-    results = [run_peg(env, profile, DEMO_TILT, m) for m in misalignments]
-    env.close()
-    return {
-        "success_rate": float(np.mean([r["success"] for r in results])),
-        "max_depth": float(np.mean([r["max_depth"] for r in results])),
-        "peak_force": float(np.mean([r["peak_force"] for r in results])),
-    }
+#: The peg in hole, for the trials of :mod:`~evaluation.experiments.contact.trials`.
+PEG = ContactTask(
+    name="peg", make_env=_env, demonstrations=peg_demonstrations, demo_angle=DEMO_TILT,
+    rotation=rotation, aligned=aligned, run=run_peg, angle_column="tilt_deg",
+    force_column="contact_force", condition_columns=_misalignment_columns, traced=_traced,
+    tuning_measures=("max_depth", "peak_force"), rank=_rank, label={"task": "peg"},
+)
 
 
 def tuning_trials(constant_grid: Sequence[float], axis_grid: Sequence[float],
@@ -219,17 +171,9 @@ def tuning_trials(constant_grid: Sequence[float], axis_grid: Sequence[float],
     constants = [k * np.eye(3) for k in constant_grid]
     diagonals = [np.diag(v) for v in itertools.product(axis_grid, repeat=3)]
     trials = [Trial(f"contact/peg/tune/{i}", 0, tuning_trial,
-                    {"stiffness": k, "misalignments": misalignments})
+                    {"task": PEG, "stiffness": k, "conditions": misalignments})
               for i, k in enumerate(constants + diagonals)]
     return constants, diagonals, trials
-
-
-def best(candidates: list[np.ndarray], scores: list[dict]) -> tuple[np.ndarray, dict]:
-    """Highest success rate, then depth reached, then lowest peak force."""
-    order = max(range(len(candidates)), key=lambda i: (
-        scores[i]["success_rate"], min(scores[i]["max_depth"], 0.025), -scores[i]["peak_force"]
-    ))
-    return candidates[order], scores[order]
 
 
 def summary(episodes: pd.DataFrame, order: list[str]) -> pd.DataFrame:

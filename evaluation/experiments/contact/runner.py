@@ -58,12 +58,18 @@ import numpy as np
 import pandas as pd
 
 from evaluation.experiments.contact import peg
-from evaluation.harness import check_methods, make_policy
+from evaluation.experiments.contact.trials import (
+    ContactTask,
+    best,
+    constant_trial,
+    method_trial,
+    tuning_trial,
+)
+from evaluation.harness import check_methods
 from evaluation.parallel import Trial, run_trials
 from evaluation.registry import ExperimentResult
 from evaluation.settings import Settings
 from methods import registry as method_registry
-from methods.base import GoalSwitchingNotSupported
 from spd_envs import Demonstration
 
 __all__ = [
@@ -82,7 +88,6 @@ OFFSETS = (-0.01, 0.0, 0.01)
 K_MIN, K_MAX, REG = 300.0, 2000.0, 0.002
 N_MOTIONS = 6
 PACE_JITTER = 0.01
-SWITCH_TIME = 0.5
 STIFF, SOFT = 2000.0, 300.0
 CONSTANT_GRID = (200.0, 300.0, 500.0, 800.0, 1200.0, 2000.0, 3000.0)
 AXIS_GRID = (300.0, 800.0, 2000.0)
@@ -235,112 +240,32 @@ def run_profile(env: Any, profile: np.ndarray, angle: float, offset: float,
                        "normal_force", trace)
 
 
-def _episode_rows(env: Any, policy_name: str, kind: str, profiles: dict, seed: int,
-                  conditions: Sequence[tuple[str, float, float]]) -> tuple[list, list]:
-    rows, traces = [], []
-    for setting, angle, offset in conditions:
-        entry = profiles.get((setting, round(angle, 6)))
-        if entry is None:
-            continue
-        profile, goal_used = entry
-        show = offset == 0.01 and setting != "goal switch"
-        result = run_profile(env, profile, angle, offset, trace=show)
-        trace = result.pop("trace", None)
-        rows.append({"method": policy_name, "kind": kind, "seed": seed, "setting": setting,
-                     "angle_deg": round(math.degrees(angle), 3), "offset_mm": 1000 * offset,
-                     "goal_used": goal_used, **result})
-        if trace is not None:
-            forces, stiffness, path = trace
-            for k, (f, s, p) in enumerate(zip(forces, stiffness, path)):
-                traces.append({"method": policy_name, "seed": seed, "setting": setting,
-                               "angle_deg": round(math.degrees(angle), 3), "k": k,
-                               "t": (k + 1) * env.policy_dt, "normal_force": f,
-                               **{f"K{i}{j}": s[i, j] for i in range(3) for j in range(3)},
-                               "x": p[0], "y": p[1], "z": p[2]})
-    return rows, traces
-
-
-def learned_profiles(policy: Any, times: np.ndarray, demos: Sequence[Demonstration],
-                     demo_angle: float, conditions: Sequence[tuple[str, float, Any]],
-                     rotation: Callable[[float], np.ndarray]) -> dict:
-    """``{(setting, angle): (profile, goal_used)}`` of a fitted policy: the demonstrated
-    profile; at a new angle the goal (the demonstrations' mean last stiffness) rotated
-    by ``rotation(angle)``, or the demonstrated profile for a method without a goal
-    (``goal_used`` False); the goal switched to the rotated one at ``SWITCH_TIME`` where
-    the method supports it (absent otherwise)."""
-    goal = np.mean([d.X[-1] for d in demos], axis=0)
-    demo_key = ("demonstrated", round(demo_angle, 6))
-    profiles: dict = {demo_key: (policy.reproduce(times), True)}
-    for setting, angle, _ in conditions:
-        key = (setting, round(angle, 6))
-        if key in profiles:
-            continue
-        rot = rotation(angle)
-        new_goal = rot @ goal @ rot.T
-        if setting == "goal switch":
-            if type(policy).supports_goal_switching:
-                profiles[key] = (policy.reproduce(times, goal_switch=(SWITCH_TIME, new_goal)),
-                                 True)
-            continue
-        try:
-            profiles[key] = (policy.reproduce(times, goal=new_goal), True)
-        except GoalSwitchingNotSupported:
-            profiles[key] = (profiles[demo_key][0], False)
-    return profiles
-
-
-def constant_profiles(stiffness: np.ndarray | None, aligned: Callable[[float], np.ndarray],
-                      horizon: int, conditions: Sequence[tuple[str, float, Any]]) -> dict:
-    """``{(setting, angle): (profile, goal_used)}`` of a constant reference; ``None``:
-    the task-aligned ``aligned(angle)`` of each condition (``goal_used`` True)."""
-    profiles = {}
-    for setting, angle, _ in conditions:
-        k = aligned(angle) if stiffness is None else stiffness
-        profiles[(setting, round(angle, 6))] = (np.repeat(k[None], horizon, axis=0),
-                                               stiffness is None)
-    return profiles
-
-
-def _method_trial(seed_seq: Any, *, spec: str, seed: int, settings: Settings,
-                  conditions: list) -> tuple[list, list, dict]:
+def _slide_env() -> Any:
     from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
 
-    env = PandaSurfaceSlideEnv()
-    times = _policy_times(env)
-    demos = slide_demonstrations(seed, times)
-    random_state = int(seed_seq.generate_state(1)[0])
-    tic = time.perf_counter()
-    policy = make_policy(spec, settings, random_state=random_state).fit(demos)
-    fit_s = time.perf_counter() - tic
-    profiles = learned_profiles(policy, times, demos, DEMO_ANGLE, conditions, _rotation)
-    rows, traces = _episode_rows(env, spec, "method", profiles, seed, conditions)
-    env.close()
-    return rows, traces, {"task": "slide", "method": spec, "seed": seed, "fit_s": fit_s}
+    return PandaSurfaceSlideEnv()
 
 
-def _constant_trial(seed_seq: Any, *, name: str, stiffness: np.ndarray | None, seed: int,
-                    conditions: list) -> tuple[list, list, dict]:
-    from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
-
-    env = PandaSurfaceSlideEnv()
-    profiles = constant_profiles(stiffness, _aligned, env.horizon, conditions)
-    rows, traces = _episode_rows(env, name, "reference", profiles, seed, conditions)
-    env.close()
-    return rows, traces, {"task": "slide", "method": name, "seed": seed, "fit_s": 0.0}
+def _offset_columns(offset: float) -> dict[str, float]:
+    return {"offset_mm": 1000 * offset}
 
 
-def _tuning_trial(seed_seq: Any, *, stiffness: np.ndarray, offsets: Sequence[float]) -> dict:
-    from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
+def _traced(offset: float, conditions: Sequence[tuple[str, float, float]]) -> bool:
+    return offset == 0.01
 
-    env = PandaSurfaceSlideEnv()
-    profile = np.repeat(stiffness[None], env.horizon, axis=0)
-    results = [run_profile(env, profile, DEMO_ANGLE, o) for o in offsets]
-    env.close()
-    return {
-        "success_rate": float(np.mean([r["success"] for r in results])),
-        "in_band_fraction": float(np.mean([r["in_band_fraction"] for r in results])),
-        "tangential_rmse": float(np.mean([r["tangential_rmse"] for r in results])),
-    }
+
+def _rank(score: dict[str, float]) -> tuple[float, ...]:
+    """Highest success rate, then in-band fraction, then lowest tangential RMSE."""
+    return score["success_rate"], score["in_band_fraction"], -score["tangential_rmse"]
+
+
+#: The surface slide, for the trials of :mod:`~evaluation.experiments.contact.trials`.
+SLIDE = ContactTask(
+    name="slide", make_env=_slide_env, demonstrations=slide_demonstrations,
+    demo_angle=DEMO_ANGLE, rotation=_rotation, aligned=_aligned, run=run_profile,
+    angle_column="angle_deg", force_column="normal_force", condition_columns=_offset_columns,
+    traced=_traced, tuning_measures=("in_band_fraction", "tangential_rmse"), rank=_rank,
+)
 
 
 def _for_seed(result: tuple[list, list, dict], seed: int) -> tuple[list, list, dict]:
@@ -348,14 +273,6 @@ def _for_seed(result: tuple[list, list, dict], seed: int) -> tuple[list, list, d
     rows, traces, fit = result
     return ([{**r, "seed": seed} for r in rows], [{**r, "seed": seed} for r in traces],
             {**fit, "seed": seed})
-
-
-def _best(candidates: list[np.ndarray], scores: list[dict]) -> tuple[np.ndarray, dict]:
-    """Highest success rate, then in-band fraction, then lowest tangential RMSE."""
-    order = max(range(len(candidates)), key=lambda i: (
-        scores[i]["success_rate"], scores[i]["in_band_fraction"], -scores[i]["tangential_rmse"]
-    ))
-    return candidates[order], scores[order]
 
 
 def contact(
@@ -396,18 +313,20 @@ def contact(
     tune_offsets = (0.01,) if quick else (-0.01, 0.01)
     constants = [k * np.eye(3) for k in constant_grid]
     diagonals = [np.diag(v) for v in itertools.product(axis_grid, repeat=3)]
-    tuning = [Trial(f"contact/tune/{i}", 0, _tuning_trial,
-                    {"stiffness": k, "offsets": tune_offsets})
+    tuning = [Trial(f"contact/tune/{i}", 0, tuning_trial,
+                    {"task": SLIDE, "stiffness": k, "conditions": tune_offsets})
               for i, k in enumerate(constants + diagonals)]
     peg_constants, peg_diagonals, peg_tuning = peg.tuning_trials(
         constant_grid, QUICK_AXIS_GRID if quick else peg.AXIS_GRID, quick)
     scores = run_trials(tuning + peg_tuning, n_jobs=n_jobs, backend=backend,
                         scheduler=scheduler, progress=progress)
     peg_scores = scores[len(tuning):]
-    best_constant, constant_score = _best(constants, scores[: len(constants)])
-    best_diagonal, diagonal_score = _best(diagonals, scores[len(constants): len(tuning)])
-    peg_constant, peg_constant_score = peg.best(peg_constants, peg_scores[: len(peg_constants)])
-    peg_diagonal, peg_diagonal_score = peg.best(peg_diagonals, peg_scores[len(peg_constants):])
+    best_constant, constant_score = best(SLIDE, constants, scores[: len(constants)])
+    best_diagonal, diagonal_score = best(SLIDE, diagonals, scores[len(constants): len(tuning)])
+    peg_constant, peg_constant_score = best(peg.PEG, peg_constants,
+                                            peg_scores[: len(peg_constants)])
+    peg_diagonal, peg_diagonal_score = best(peg.PEG, peg_diagonals,
+                                            peg_scores[len(peg_constants):])
     tuned_s = time.perf_counter() - tic
 
     references = {
@@ -417,23 +336,25 @@ def contact(
         "best diagonal": best_diagonal,
         "task-aligned": None,
     }
-    trials = [Trial(f"contact/{spec}", s, _method_trial,
-                    {"spec": spec, "seed": s, "settings": settings, "conditions": conditions})
+    trials = [Trial(f"contact/{spec}", s, method_trial,
+                    {"task": SLIDE, "spec": spec, "seed": s, "settings": settings,
+                     "conditions": conditions})
               for spec in specs for s in seeds]
     # a slide reference's episodes do not depend on the seed (fixed stiffness, fixed
     # conditions): run once, reported under every seed
-    trials += [Trial(f"contact/{name}", seeds[0], _constant_trial,
-                     {"name": name, "stiffness": k, "seed": seeds[0], "conditions": conditions})
+    trials += [Trial(f"contact/{name}", seeds[0], constant_trial,
+                     {"task": SLIDE, "name": name, "stiffness": k, "seed": seeds[0],
+                      "conditions": conditions})
                for name, k in references.items()]
     n_slide = len(trials)
     # the peg's misalignments are drawn per seed: every trial runs per seed
     peg_conditions = {s: peg.peg_conditions(s, quick) for s in seeds}
-    trials += [Trial(f"contact/peg/{spec}", s, peg.method_trial,
-                     {"spec": spec, "seed": s, "settings": settings,
+    trials += [Trial(f"contact/peg/{spec}", s, method_trial,
+                     {"task": peg.PEG, "spec": spec, "seed": s, "settings": settings,
                       "conditions": peg_conditions[s]})
                for spec in specs for s in seeds]
-    trials += [Trial(f"contact/peg/{name}", s, peg.constant_trial,
-                     {"name": name, "seed": s, "conditions": peg_conditions[s],
+    trials += [Trial(f"contact/peg/{name}", s, constant_trial,
+                     {"task": peg.PEG, "name": name, "seed": s, "conditions": peg_conditions[s],
                       "stiffness": peg.stiffness_of(name, peg_constant, peg_diagonal)})
                for name in REFERENCES for s in seeds]
     results = run_trials(trials, n_jobs=n_jobs, backend=backend, scheduler=scheduler,

@@ -10,6 +10,7 @@ pytest.importorskip("mujoco")
 
 from evaluation import registry  # noqa: E402
 from evaluation.experiments.contact import runner as ce  # noqa: E402
+from evaluation.experiments.contact import trials  # noqa: E402
 from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv, surface_frame  # noqa: E402
 
 
@@ -107,11 +108,11 @@ def test_goal_switch_runs_only_where_the_method_supports_it():
 
     conditions = [("goal switch", ce.NEW_ANGLES[-1], 0.0)]
     ss = np.random.SeedSequence(0)
-    rows, _, _ = ce._method_trial(ss, spec="start-conditioned", seed=0,
-                                  settings=Settings.default(), conditions=conditions)
+    rows, _, _ = trials.method_trial(ss, task=ce.SLIDE, spec="start-conditioned", seed=0,
+                                     settings=Settings.default(), conditions=conditions)
     assert rows == []
-    rows, _, _ = ce._method_trial(ss, spec="spd-dmp", seed=0, settings=Settings.default(),
-                                  conditions=conditions)
+    rows, _, _ = trials.method_trial(ss, task=ce.SLIDE, spec="spd-dmp", seed=0,
+                                     settings=Settings.default(), conditions=conditions)
     assert [r["setting"] for r in rows] == ["goal switch"] and rows[0]["goal_used"]
 
 
@@ -119,8 +120,9 @@ def test_a_reference_is_run_once_and_reported_under_every_seed():
     # its episodes do not depend on the seed: the premise of running it once
     conditions = [("demonstrated", ce.DEMO_ANGLE, 0.01)]
     ss = np.random.SeedSequence(0)
-    runs = [ce._constant_trial(ss, name="constant soft", stiffness=300.0 * np.eye(3), seed=s,
-                               conditions=conditions) for s in (0, 1)]
+    runs = [trials.constant_trial(ss, task=ce.SLIDE, name="constant soft",
+                                  stiffness=300.0 * np.eye(3), seed=s, conditions=conditions)
+            for s in (0, 1)]
     rows = [[{k: v for k, v in r.items() if k != "seed"} for r in run[0]] for run in runs]
     assert rows[0] == rows[1]
     relabelled = ce._for_seed(runs[0], 7)

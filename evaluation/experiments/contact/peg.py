@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evaluation.experiments.contact.trials import ContactTask, tuning_trial
+from evaluation.experiments.contact.trials import ContactTask, by_setting, tuning_trial
 from evaluation.parallel import Trial
 from spd_envs import Demonstration
 
@@ -191,19 +191,8 @@ def summary(episodes: pd.DataFrame, order: list[str]) -> pd.DataFrame:
         refused=("refused", "sum"),
         goal_used=("goal_used", "all"),
     ).reset_index()
-    wide = table.pivot(index="method", columns="setting", values="success")
-    cols = [c for c in ("demonstrated", "new angle", "goal switch") if c in wide.columns]
-    wide = wide[cols].add_prefix("success ")
-    demo = table[table["setting"] == "demonstrated"].set_index("method")[
-        ["depth_mm", "time_to_insert", "peak_force", "mean_force", "energy_mJ"]
-    ].add_suffix(" (demo)")
-    new = table[table["setting"] == "new angle"].set_index("method")[["depth_mm", "peak_force"]]
-    refused = table.groupby("method")["refused"].sum()
-    goal = table[table["setting"] == "new angle"].set_index("method")["goal_used"]
-    out = wide.join(demo).join(new.add_suffix(" (new angle)")).join(refused).join(
-        goal.rename("rotated goal"))
-    out = out.reindex([m for m in order if m in out.index])
-    return out.reset_index().round(3)
+    return by_setting(table, ["depth_mm", "time_to_insert", "peak_force", "mean_force",
+                              "energy_mJ"], ["depth_mm", "peak_force"], order)
 
 
 def stiffness_of(name: str, best_constant: np.ndarray, best_diagonal: np.ndarray

@@ -61,6 +61,7 @@ from evaluation.experiments.contact import peg
 from evaluation.experiments.contact.trials import (
     ContactTask,
     best,
+    by_setting,
     constant_trial,
     method_trial,
     tuning_trial,
@@ -431,19 +432,8 @@ def _summary(episodes: pd.DataFrame, order: list[str]) -> pd.DataFrame:
         goal_used=("goal_used", "all"),
         episodes=("success", "size"),
     ).reset_index()
-    wide = table.pivot(index="method", columns="setting", values="success")
-    cols = [c for c in ("demonstrated", "new angle", "goal switch") if c in wide.columns]
-    wide = wide[cols].add_prefix("success ")
-    rest = table[table["setting"] == "demonstrated"].set_index("method")[
-        ["in_band", "rmse_mm", "mean_force", "peak_force", "energy_mJ"]
-    ].add_suffix(" (demo)")
-    new = table[table["setting"] == "new angle"].set_index("method")[["rmse_mm", "peak_force"]]
-    refused = table.groupby("method")["refused"].sum()
-    goal = table[table["setting"] == "new angle"].set_index("method")["goal_used"]
-    out = wide.join(rest).join(new.add_suffix(" (new angle)")).join(refused).join(
-        goal.rename("rotated goal"))
-    out = out.reindex([m for m in order if m in out.index])
-    return out.reset_index().round(3)
+    return by_setting(table, ["in_band", "rmse_mm", "mean_force", "peak_force", "energy_mJ"],
+                      ["rmse_mm", "peak_force"], order)
 
 
 def add_arguments(group: Any) -> None:

@@ -19,14 +19,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from evaluation.harness import make_policy
 from evaluation.settings import Settings
 from methods.base import GoalSwitchingNotSupported
 from spd_envs import Demonstration
 
-__all__ = ["ContactTask", "best", "constant_profiles", "constant_trial", "episode_rows",
-           "learned_profiles", "method_trial", "tuning_trial"]
+__all__ = ["ContactTask", "best", "by_setting", "constant_profiles", "constant_trial",
+           "episode_rows", "learned_profiles", "method_trial", "tuning_trial"]
 
 #: When the goal switches to the rotated one in the ``goal switch`` setting (s).
 SWITCH_TIME = 0.5
@@ -206,3 +207,23 @@ def best(task: ContactTask, candidates: list[np.ndarray],
     """The candidate ranked first by ``task.rank``, and its score."""
     order = max(range(len(candidates)), key=lambda i: task.rank(scores[i]))
     return candidates[order], scores[order]
+
+
+def by_setting(table: pd.DataFrame, demo_columns: Sequence[str], new_columns: Sequence[str],
+               order: Sequence[str]) -> pd.DataFrame:
+    """One row per method, in ``order``, of a table aggregated per method and setting
+    (with ``success``, ``refused`` and ``goal_used``): the success rate of each setting,
+    ``demo_columns`` in the demonstrated setting, ``new_columns`` at the new angles, the
+    actions refused and whether the rotated goal was used."""
+    wide = table.pivot(index="method", columns="setting", values="success")
+    cols = [c for c in ("demonstrated", "new angle", "goal switch") if c in wide.columns]
+    wide = wide[cols].add_prefix("success ")
+    demo = table[table["setting"] == "demonstrated"].set_index("method")[
+        list(demo_columns)].add_suffix(" (demo)")
+    new = table[table["setting"] == "new angle"].set_index("method")[list(new_columns)]
+    refused = table.groupby("method")["refused"].sum()
+    goal = table[table["setting"] == "new angle"].set_index("method")["goal_used"]
+    out = wide.join(demo).join(new.add_suffix(" (new angle)")).join(refused).join(
+        goal.rename("rotated goal"))
+    out = out.reindex([m for m in order if m in out.index])
+    return out.reset_index().round(3)

@@ -112,6 +112,15 @@ def _new_starts(method: str, demos: Any) -> Callable[[], object]:
     return lambda: fitted.reproduce(demos[0].t, start=next(starts))
 
 
+def _new_taus(demo: Any) -> Callable[[], object]:
+    """SPD-DMP's reproduction with a new tau (so a new grid of phases) at each call."""
+    import itertools
+
+    fitted = _study()._policy("spd-dmp").fit(demo)
+    taus = (fitted.tau_ * (1.0 + i * 2.0**-40) for i in itertools.count(1))
+    return lambda: fitted.reproduce(tau=next(taus))
+
+
 def _batch(b: int, batched: bool) -> Callable[[], object]:
     study = _study()
     dmp = study._policy("spd-dmp").fit(study._demo(study.BenchConfig()))
@@ -165,6 +174,8 @@ def _builders() -> dict[str, tuple[Case, Callable[[], Callable[[], object]]]]:
 
     add("spd-dmp fit, demo", "targets", 2.0, lambda: _refit("spd-dmp", demo()))
     add("spd-dmp reproduce, demo", "targets", 1.5, lambda: _reproduce("spd-dmp", demo()))
+    add("spd-dmp reproduce, demo, a new tau each call", "targets", 1.5,
+        lambda: _new_taus(demo()))
     add("spd-dmp 1000 goals batched", "targets", 1.5, lambda: _batch(1000, True))
     add("gmr-10 fit, demo", "targets", 2.0, lambda: _refit("gmr-10", demo()))
     add("gmr-10 reproduce, demo", "targets", 2.0, lambda: _reproduce("gmr-10", demo()))

@@ -796,7 +796,9 @@ def rollout(
             )
         except (OverflowError, ValueError, ZeroDivisionError):
             raise _diverged() from None
-        out = spd2.from_pauli(np.array(states))
+        # fromiter of the flattened states: np.array parses 400 tuples three times slower
+        flat = np.fromiter(itertools.chain.from_iterable(states), np.float64, 3 * len(states))
+        out = spd2.from_pauli(flat.reshape(-1, 3))
         if not np.all(np.isfinite(out[-1])):
             raise _diverged()
         return _mapped_back(out, root), np.array(z_end) @ spd2.PAULI_TO_MANDEL.T

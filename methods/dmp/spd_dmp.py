@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
@@ -397,7 +397,7 @@ class SPDDMP(Policy):
         grid, s, tau_run, goal_x, start_x, switch, batch = run
         alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
         phases = nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0])
-        forcing = self._forcing(phases, md)
+        forcing = md.forcing_at(phases)
         g = nx.to_frame(goal_x, md.inv_root)
         goals = np.broadcast_to(g, (1,) + batch + g.shape[-2:])
         if switch is not None and s.size:
@@ -601,6 +601,24 @@ class _Model:
     centers: NDArray[np.float64]
     widths: NDArray[np.float64]
     frame_weights: NDArray[np.float64]
+    #: The phases of the last reproduction and their forcing terms (see forcing_at).
+    memo: dict[str, Any] = field(default_factory=dict)
+
+    def forcing_at(self, phases: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The forcing terms at ``phases`` (read-only), reused while the phases repeat.
+
+        Reproductions on one grid (many goals or starts, one after the other)
+        share the same phases: their features, a quarter of a reproduction's
+        time, are computed once. The model is immutable, so the terms stay valid.
+        """
+        key = phases.tobytes()
+        last = self.memo.get("forcing")
+        if last is not None and last[0] == key:
+            return last[1]
+        forcing = SPDDMP._forcing(phases, self)
+        forcing.flags.writeable = False
+        self.memo["forcing"] = (key, forcing)
+        return forcing
 
     @property
     def start(self) -> NDArray[np.float64]:

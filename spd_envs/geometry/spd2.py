@@ -458,11 +458,15 @@ def pauli_functions(x: tuple, fns: tuple, *, positive: bool = True) -> list[tupl
     hi = x0 + r
     lo = _det_scaled(x0 + x1, x2, x0 - x1) / hi if positive else x0 - r
     spread = r > 0
-    half_gap = np.where(spread, 2.0 * r, 1.0)
+    # every r > 0 (the usual case): the np.where calls would return their first
+    # argument, so skipping them is bit-for-bit the same
+    everywhere = bool(spread.all())
+    half_gap = 2.0 * r if everywhere else np.where(spread, 2.0 * r, 1.0)
     out = []
     for fn in fns:
         f_hi, f_lo = fn(hi), fn(lo)
-        ratio = np.where(spread, f_hi - f_lo, 0.0) / half_gap
+        gap = f_hi - f_lo
+        ratio = (gap if everywhere else np.where(spread, gap, 0.0)) / half_gap
         out.append((0.5 * (f_hi + f_lo), ratio * x1, ratio * x2))
     return out
 

@@ -38,8 +38,8 @@ class _CPUTimed:
     """
 
     timer = staticmethod(time.process_time)
-    repeat = (7, 25, 4.0)
-    rounds = 3
+    repeat = (5, 20, 2.0)
+    rounds = 2
     sample_time = 0.02
     warmup_time = 0.05
 

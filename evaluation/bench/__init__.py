@@ -9,6 +9,10 @@
 - ``python -m evaluation.bench.vector_env``: the vectorized environment against sync
 - ``python -m evaluation.bench.sds_rm``: SDS-RM at the size of an R-LASA shape
 - ``python -m evaluation.bench.runs``: ``spd-eval --quick`` and ``spd-eval`` end to end
+- ``python -m evaluation.bench.against OLD_TREE``: the speed targets and the rows of
+  ``spd-eval bench`` in this tree and an older one, alternated, with their ratios
+- ``python -m evaluation.bench.floor``: SPD-DMP's rollout and the vectorized
+  environment's step against compiled loops of the same arithmetic
 - ``python -m evaluation.bench.ppo_threads``: PPO by torch thread count (extra ``rl``)
 """
 

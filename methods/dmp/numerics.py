@@ -260,29 +260,29 @@ def _inv_sqrt(y: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     return apply(y, lambda w: 1.0 / np.sqrt(w), name=name)
 
 
-def _whitened_log2_pauli(yc: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for batches of 2x2 SPD matrices.
-
-    ``yc`` holds the Pauli coordinates of ``Y`` (:func:`spd2.pauli`, shape
-    (..., 3)), computed once for several ``G``. The arithmetic of the 2x2 kernel
-    :func:`spd_envs.geometry.spd2.whitened_log_pauli`, on arrays: about a third of
-    the numpy calls of an inverse square root, a congruence and a logarithm by
-    :mod:`spd_envs.manifold`.
-    """
-    gc = spd2.pauli(g)
-    (h, lz, lx), _ = spd2.whitened_log_pauli(
-        (yc[..., 0], yc[..., 1], yc[..., 2]), (gc[..., 0], gc[..., 1], gc[..., 2]), spd2.ArrayOps
-    )
-    return spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1))
-
-
 def _whitened_logs(
     y: NDArray[np.float64], targets: Sequence[NDArray[np.float64]]
 ) -> list[NDArray[np.float64]]:
-    """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for each ``G`` of ``targets``."""
+    """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for each ``G`` of ``targets``.
+
+    For 2x2 the arithmetic of the kernel
+    :func:`spd_envs.geometry.spd2.whitened_log_pauli` on arrays, the structure of
+    ``Y`` (:func:`spd2.pauli_structure`) computed once for every ``G``: about a
+    third of the numpy calls of an inverse square root, a congruence and a
+    logarithm by :mod:`spd_envs.manifold`.
+    """
     if y.shape[-1] == 2:
-        yc = spd2.pauli(y)  # shared by the targets
-        return [_whitened_log2_pauli(yc, g) for g in targets]
+        yc = spd2.pauli(y)
+        y0 = yc[..., 0]
+        structure = spd2.pauli_structure((y0, yc[..., 1], yc[..., 2]), spd2.ArrayOps)
+        out = []
+        for g in targets:
+            gc = spd2.pauli(g)
+            h, lz, lx = spd2.whitened_log_by(
+                y0, structure, (gc[..., 0], gc[..., 1], gc[..., 2]), spd2.ArrayOps
+            )
+            out.append(spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1)))
+        return out
     inv_root = _inv_sqrt(y, "X")
     return [apply(congruence(inv_root, g), np.log, name="X") for g in targets]
 

@@ -25,6 +25,7 @@ eqs. (3), (12)-(15) and (17) of the paper, with the scaled velocity :math:`z` as
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -562,8 +563,12 @@ def _check_fit_memory(n_basis: int, rows: int) -> None:
     )
 
 
+@functools.lru_cache(maxsize=16)
 def _basis(n_basis: int, alpha_x: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`~methods.dmp.numerics.rbf_basis`, refusing an ``alpha_x`` it cannot represent."""
+    """:func:`~methods.dmp.numerics.rbf_basis`, refusing an ``alpha_x`` it cannot represent.
+
+    Cached (every fit and every rebuilt model asks for it), as read-only arrays.
+    """
     with np.errstate(over="ignore", divide="ignore", under="ignore"):
         centers, widths = nx.rbf_basis(n_basis, alpha_x)
     if not (np.all(centers > 0) and np.all(np.isfinite(widths)) and np.all(np.diff(centers))):
@@ -573,6 +578,7 @@ def _basis(n_basis: int, alpha_x: float) -> tuple[NDArray[np.float64], NDArray[n
             "basis functions collapse and their widths overflow; use a smaller alpha_x "
             "(the default is 4, a phase of 0.018 at the end of the movement)"
         )
+    centers.flags.writeable = widths.flags.writeable = False
     return centers, widths
 
 

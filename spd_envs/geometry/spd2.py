@@ -535,16 +535,29 @@ def whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
     Returns its coordinates ``(h, lz, lx)`` and the structure
     ``(r, cu, su, sqrt(det Y))`` of ``Y``, which the Exp step reuses.
     """
+    structure = pauli_structure(y, ops)
+    return whitened_log_by(y[0], structure, g, ops), structure[:4]
+
+
+def pauli_structure(y: tuple, ops: type) -> tuple:
+    """The eigen-structure ``(r, cu, su, sqrt(det Y), 1 / det Y)`` of ``Y``.
+
+    Eigenvalues ``y0 -+ r`` along the unit ``u = (cu, su)``; the part of
+    :func:`whitened_log_pauli` that depends on ``Y`` only, shared by several ``G``.
+    """
     y0, yz, yx = y
-    g0, gz, gx = g
-    # eigen-structure of Y: eigenvalues y0 -+ r along the unit u = (cu, su)
     r = ops.hypot(yz, yx)
     cu, su = ops.unit(yz, yx, r)
     det = (y0 + r) * (y0 - r)
-    sq = ops.sqrt(det)
+    return r, cu, su, ops.sqrt(det), 1.0 / det
+
+
+def whitened_log_by(y0: Any, structure: tuple, g: tuple, ops: type) -> tuple:
+    """:func:`whitened_log_pauli`'s ``(h, lz, lx)`` from the :func:`pauli_structure` of ``Y``."""
+    r, cu, su, sq, inv_det = structure
+    g0, gz, gx = g
     # M = Y^{-1/2} G Y^{-1/2}
     ug = cu * gz + su * gx
-    inv_det = 1.0 / det
     m0 = (y0 * g0 - r * ug) * inv_det
     tm = ((y0 - sq) * ug - r * g0) * inv_det
     mz = gz / sq + tm * cu
@@ -553,7 +566,7 @@ def whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
     rm = ops.hypot(mz, mx)
     h = 0.5 * (ops.log(m0 + rm) + ops.log(m0 - rm))
     kr = ops.atanh_ratio(rm, m0)
-    return (h, kr * mz, kr * mx), (r, cu, su, sq)
+    return h, kr * mz, kr * mx
 
 
 def sqrt_congruence_exp_pauli(y0: Any, structure: tuple, w: tuple, ops: type) -> tuple:

@@ -1,9 +1,11 @@
 """What the Panda contact environments share: the scene, the 1 kHz control loop
-under a stiffness action held over each policy step, the filtered contact wrench,
-faults, the energy of stiffness switches, rendering and the path figure."""
+under a stiffness action held over each policy step (in Python, or compiled by
+:mod:`spd_envs.robot.compiled_loop`), the filtered contact wrench, faults, the
+energy of stiffness switches, rendering and the path figure."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 from collections.abc import Mapping
@@ -14,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs.robot import compiled_loop
 from spd_envs.robot.impedance import CartesianImpedance, rotation_error
 from spd_envs.robot.kinematics import (
     N_JOINTS,
@@ -40,10 +43,6 @@ _UNBOUNDED = float(np.finfo(np.float32).max)
 _WRENCH_SENSOR = "spd_envs_tool_wrench_"
 _REDUCE_NETFORCE = 3
 _SENSOR_DIM = 9
-#: The Levi-Civita symbol: (a x b)_i = eps_ijk a_j b_k.
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-_LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
-_LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
 _BAD_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -120,7 +119,9 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
+        control_loop: str | None = None,
     ) -> None:
+        loop_choice = compiled_loop.resolve_control_loop(control_loop)
         self.model_path = str(default_model_path() if model_xml is None else model_xml)
         arm = load_model(model_xml)
         tip = site_id(arm, tip_site, path=self.model_path)
@@ -177,19 +178,24 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._tool = tool
         sensor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, _WRENCH_SENSOR + "0")
         adr = int(self.model.sensor_adr[sensor]) if self._tool_geoms else 0
+        self._sensor_adr = adr
         self._sensor_width = _SENSOR_DIM * len(self._tool_geoms)
         self._sensors = self.data.sensordata[adr : adr + self._sensor_width]
         ctrl_range = self.model.actuator_ctrlrange[:N_JOINTS]
-        self._torque_limit = np.where(
+        self._torque_limit = np.ascontiguousarray(np.where(
             self.model.actuator_ctrllimited[:N_JOINTS].astype(bool),
             np.minimum(-ctrl_range[:, 0], ctrl_range[:, 1]),
             np.inf,
-        )
+        ), dtype=np.float64)
         self._site_velocity = np.zeros(6)
         n = self.control_steps
         self._states = np.zeros((n, self.controller.state.size))
         self._torques = np.zeros((n, N_JOINTS))
         self._sensor_log = np.zeros((n, self._sensor_width))
+        self._filtered_log = np.zeros((n, 6))
+        # raw wrench of every control step, after filter_n rows of zeros (the filter's start)
+        self._raw = np.zeros((self._filter_n + self.n_control, 6))
+        self._buffer_sum = np.zeros(6)
         counts = np.minimum(np.arange(1, self.n_control + 1), self._filter_n)
         self._inverse_counts = (1.0 / counts)[:, None]
         #: end time (s) of every control step of the episode
@@ -212,6 +218,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._step = 0
         self._episode_ready = False
         self._clear_episode()
+        self._select_loop(loop_choice)
 
     # -- scene ---------------------------------------------------------------
 
@@ -266,6 +273,8 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         start, orientation = self._new_episode(options)
+        self.reference_position = np.ascontiguousarray(self.reference_position, np.float64)
+        self.reference_velocity = np.ascontiguousarray(self.reference_velocity, np.float64)
         d.mocap_pos[0] = self.task_position
         d.mocap_quat[0] = self.task_quaternion
         self.orientation = orientation
@@ -284,9 +293,8 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._step = 0
         self._k = 0
         self._stiffness = None
-        # raw wrench of every control step, after filter_n rows of zeros (the filter's start)
-        self._raw = np.zeros((self._filter_n + self.n_control, 6))
-        self._buffer_sum = np.zeros(6)
+        self._raw.fill(0.0)  # in place: the compiled loop points at these arrays
+        self._buffer_sum.fill(0.0)
         self._filtered = np.zeros(6)
         self.fault: str | None = None
         self._energy_injected = 0.0
@@ -359,16 +367,13 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._energy_positive += max(energy, 0.0)
         self._stiffness = stiffness
         self.controller._hold(stiffness)
-        warnings = d.warning
-        before = [warnings[i].number for i in _BAD_WARNINGS]
-        done, dissipated = self._control_loop(k0)
+        if self._loop is None:
+            done, dissipated, unstable = self._control_loop(k0)
+        else:
+            done, dissipated, unstable = self._compiled_control_loop(k0)
         self._k = k0 + done
         reward = self._record(k0, done) if done else 0.0
-        # MuJoCo resets the state after a bad qpos/qvel/qacc (and warns)
-        if self.fault is None and (
-            any(warnings[i].number != n for i, n in zip(_BAD_WARNINGS, before))
-            or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
-        ):
+        if self.fault is None and unstable:
             self.fault = "simulation unstable (MuJoCo reset the state: bad qpos/qvel/qacc)"
         self._step += 1
         terminated = self.fault is not None
@@ -389,17 +394,78 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._last_obs = obs
         return obs, reward / self.control_steps, terminated, truncated, info
 
-    def _control_loop(self, k0: int) -> tuple[int, float]:
-        """Run the control steps of one policy step from control step ``k0``.
+    # -- the control loop ----------------------------------------------------------
 
-        Each step only calls MuJoCo and the controller and copies three small
+    def _select_loop(self, choice: str) -> None:
+        """Load the compiled loop for ``choice`` (``auto``, ``python`` or ``c``)."""
+        self._loop: Any = None
+        #: why ``auto`` fell back to the Python loop (None: it did not)
+        self.control_loop_fallback: str | None = None
+        if choice != "python":
+            try:
+                lib = compiled_loop.load()
+            except compiled_loop.CompiledLoopUnavailable as exc:
+                if choice == "c":
+                    raise compiled_loop.CompiledLoopUnavailable(
+                        f"control_loop='c' was asked for, but {exc}"
+                    ) from None
+                self.control_loop_fallback = str(exc)
+                compiled_loop.warn_fallback(str(exc))
+            else:
+                self._loop = self._loop_context(lib)
+        #: the control loop in use: ``"c"`` (compiled) or ``"python"``
+        self.control_loop = "python" if self._loop is None else "c"
+
+    def _loop_context(self, lib: ctypes.CDLL) -> tuple[Any, ...]:
+        """The compiled loop's context: sizes and pointers to arrays that never move."""
+        ctrl = self.controller
+        ctx = compiled_loop.LoopContext()
+        ctx.m, ctx.d = self.model._address, self.data._address
+        ctx.nv, ctx.narm, ctx.nz = self.model.nv, N_JOINTS, ctrl.state.size
+        ctx.site, ctx.body = self.site, ctrl._body
+        ctx.sensor_adr, ctx.sensor_width = self._sensor_adr, self._sensor_width
+        ctx.filter_n, ctx.dt = self._filter_n, self.dt
+        arrays = {
+            "gains": ctrl._gains_t, "state": ctrl.state, "q_des": ctrl._q_des,
+            "q_null": ctrl._q_null, "tau": ctrl._tau, "jac": ctrl._jac,
+            "damping": ctrl._damping, "torque_limit": self._torque_limit,
+            "states": self._states, "torques": self._torques, "sensor_log": self._sensor_log,
+            "filtered": self._filtered_log, "raw": self._raw, "buffer_sum": self._buffer_sum,
+            "inverse_counts": self._inverse_counts,
+            "jminv": ctrl._jminv, "inverse_inertia": ctrl._inverse_inertia,
+            "ct_a": ctrl._ct_a, "t": ctrl._t, "c": ctrl._c, "ct": ctrl._ct, "k6": ctrl._k6,
+            "pt": ctrl._pt, "kappa": ctrl._kappa, "modal": ctrl._modal_damping,
+            "inertia": ctrl._inertia, "damping_jac": ctrl._damping_jac,
+            "inertia_jac": ctrl._inertia_jac, "projected": ctrl._projected,
+            "jminv_arm": np.zeros((6, N_JOINTS)), "joint_terms": ctrl._joint_terms,
+        }
+        for name, arr in arrays.items():
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous:
+                raise RuntimeError(f"the compiled loop needs {name} as contiguous float64")
+            setattr(ctx, name, arr.ctypes.data)
+        ctx.posture = int(ctrl._posture)
+        ctx.dsyevd = compiled_loop.dsyevd_pointer()
+        outputs = ctypes.c_double(0.0), ctypes.c_int(0), ctypes.c_int(0), ctypes.c_int(0)
+        # the arrays stay referenced here as long as the context points at them
+        return (lib.spd_policy_step, ctx, ctypes.pointer(ctx), outputs,
+                [ctypes.pointer(x) for x in outputs], [None, None], arrays)
+
+    def _control_loop(self, k0: int) -> tuple[int, float, bool]:
+        """Run the control steps of one policy step from control step ``k0`` in Python.
+
+        The reference the compiled loop (:meth:`_compiled_control_loop`) is tested
+        against. Each step only calls MuJoCo and the controller and copies three small
         arrays (the controller's state, the torques, the contact sensors) into the
         policy step's logs; the rest is computed from them afterwards in array
         operations (:meth:`_record`). The damper's dissipated energy is summed per
         block of steps between the controller's model updates. Returns the number
-        of control steps done and that energy (J).
+        of control steps done, that energy (J), and whether the simulation went
+        unstable (MuJoCo warned of a bad qpos/qvel/qacc, after which it resets the
+        state, or the state is not finite).
         """
         m, d, ctrl = self.model, self.data, self.controller
+        warnings = d.warning
+        before = [warnings[i].number for i in _BAD_WARNINGS]
         step1, step2, torque = mujoco.mj_step1, mujoco.mj_step2, ctrl.torque
         ref_x, ref_v = self.reference_position, self.reference_velocity
         orientation = self.orientation
@@ -429,37 +495,78 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 dissipated += dt * float(ctrl.damper_power(states[first:done]).sum())
             if done < last:
                 break
-        return done, dissipated
-
-    def _record(self, k0: int, done: int) -> float:
-        """From the logs of control steps ``k0 .. k0 + done``: the torque saturation,
-        the contact wrench about the tip and its running 25 ms average, the task
-        metrics; returns the sum of the steps' rewards."""
-        k1, n_filter = k0 + done, self._filter_n
-        states = self._states[:done]
         saturated = np.abs(self._torques[:done]) > self._torque_limit
-        self._saturated += np.count_nonzero(saturated.any(axis=1))
-        error = -states[:, :3]  # x - x_d, with x as the controller read it
-        tip = self.reference_position[k0:k1] + error
+        self._saturated += int(np.count_nonzero(saturated.any(axis=1)))
+        self._filter_wrench(k0, done)
+        unstable = any(warnings[i].number != n for i, n in zip(_BAD_WARNINGS, before)) or not (
+            np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+        )
+        return done, dissipated, unstable
+
+    def _compiled_control_loop(self, k0: int) -> tuple[int, float, bool]:
+        """:meth:`_control_loop` in one call of ``compiled_loop.c``: the control
+        steps, the controller's model updates, the torque saturation, the wrench
+        and its filter."""
+        ctrl = self.controller
+        policy_step, ctx, ctx_p, outputs, pointers, refs, _ = self._loop
+        dissipated, saturated, fault, unstable = outputs
+        ctx.damping_ratio = ctrl.damping_ratio
+        ctx.nullspace_stiffness = ctrl.nullspace_stiffness
+        ctx.nullspace_damping = ctrl.nullspace_damping
+        if self.orientation is not ctrl._orientation:
+            ctrl._set_orientation(self.orientation)
+        if refs[0] is not self.reference_position or refs[1] is not self.reference_velocity:
+            ref_x = np.ascontiguousarray(self.reference_position, np.float64)
+            ref_v = np.ascontiguousarray(self.reference_velocity, np.float64)
+            if ref_x.shape != (self.n_control, 3) or ref_v.shape != (self.n_control, 3):
+                raise ValueError(
+                    f"reference_position and reference_velocity must be ({self.n_control}, 3) "
+                    f"arrays; found {ref_x.shape} and {ref_v.shape}"
+                )
+            refs[:] = self.reference_position, self.reference_velocity, ref_x, ref_v
+            ctx.ref_x, ctx.ref_v = ref_x.ctypes.data, ref_v.ctypes.data
+        dissipated.value, saturated.value = 0.0, 0
+        done = policy_step(ctx_p, k0, self.control_steps, ctrl.update_every, *pointers)
+        if fault.value:
+            self.fault = "controller failed: singular Cartesian inertia (singular pose)"
+        ctrl._count = done
+        self._saturated += saturated.value
+        return done, dissipated.value, bool(unstable.value)
+
+    def _filter_wrench(self, k0: int, done: int) -> None:
+        """The contact wrench about the tip of control steps ``k0 .. k0 + done`` from
+        the sensors' log, and its running 25 ms average (``_filtered_log``)."""
+        if not done:
+            return
+        k1, n_filter = k0 + done, self._filter_n
+        tip = self.reference_position[k0:k1] + (-self._states[:done, :3])
         wrench = self._raw[n_filter + k0 : n_filter + k1]
         wrench[:] = 0.0
         sensors = self._sensor_log[:done]
-        if sensors.any():
-            for j in range(0, self._sensor_width, _SENSOR_DIM):
-                # the sensor reports the tool's force on the world: the tool's wrench is minus it
-                force = sensors[:, j : j + 3]
-                wrench[:, :3] -= force
-                wrench[:, 3:] -= sensors[:, j + 3 : j + 6]
-                wrench[:, 3:] -= np.einsum("ijk,nj,nk->ni", _LEVI_CIVITA,
-                                           sensors[:, j + 6 : j + 9] - tip, force)
+        for j in range(0, self._sensor_width, _SENSOR_DIM):
+            # the sensor reports the tool's force on the world: the tool's wrench is minus it
+            f = sensors[:, j : j + 3]
+            r = sensors[:, j + 6 : j + 9] - tip
+            wrench[:, :3] -= f
+            wrench[:, 3:] -= sensors[:, j + 3 : j + 6]
+            wrench[:, 3] -= r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1]
+            wrench[:, 4] -= r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2]
+            wrench[:, 5] -= r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
         # the running sum of the last n_filter wrenches: add the new one, subtract the oldest
         steps = np.empty((2 * done + 1, 6))
         steps[0] = self._buffer_sum
         steps[1::2] = wrench
         np.negative(self._raw[k0:k1], out=steps[2::2])
         totals = np.cumsum(steps, axis=0)[2::2]
-        self._buffer_sum = totals[-1].copy()
-        filtered = totals * self._inverse_counts[k0:k1]
+        self._buffer_sum[:] = totals[-1]
+        np.multiply(totals, self._inverse_counts[k0:k1], out=self._filtered_log[:done])
+
+    def _record(self, k0: int, done: int) -> float:
+        """The task metrics of control steps ``k0 .. k0 + done`` from the logs (the
+        tip error, the tip, the filtered wrench); returns the sum of the steps' rewards."""
+        error = -self._states[:done, :3]  # x - x_d, with x as the controller read it
+        tip = self.reference_position[k0 : k0 + done] + error
+        filtered = self._filtered_log[:done]
         self._filtered = filtered[-1].copy()
         return self._metrics(k0, error, tip, filtered)
 

@@ -273,6 +273,7 @@ class CartesianImpedance:
         self._data: Any = None
         self._count = 0
         self._stiffness_set = False
+        self._q_null = np.zeros(N_JOINTS)  # written in place: the compiled loop points at it
         if q_null is None:
             key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
             q_null = (model.key_qpos[key] if key >= 0 else model.qpos0)[:N_JOINTS]
@@ -285,7 +286,7 @@ class CartesianImpedance:
 
     @q_null.setter
     def q_null(self, value: ArrayLike) -> None:
-        self._q_null = self._vector(value, N_JOINTS, "q_null")
+        self._q_null[:] = self._vector(value, N_JOINTS, "q_null")
         # the state-independent part of W: -d_n qdot - k_n (q - q_n) on the arm's joints
         terms = self._joint_terms
         terms[:] = 0.0
@@ -398,12 +399,7 @@ class CartesianImpedance:
         mujoco.mju_mulMatMatT(self._inverse_inertia, jac, jminv)
         mujoco.mju_mulMatTMat(self._ct_a, self._c, self._inverse_inertia)
         mujoco.mju_mulMatMat(self._t, self._ct_a, self._c)
-        t, u, info = _dsyevd(self._t, compute_v=1, lower=1)
-        if info != 0 or not t[0] > 0.0:
-            raise np.linalg.LinAlgError(
-                "singular Cartesian inertia: J M^-1 J^T is not positive definite "
-                f"(smallest eigenvalue of C^T J M^-1 J^T C: {t[0]:.3g})"
-            )
+        t, u = self._modal_basis()
         pt, lam, damp = self._pt, self._inertia, self._damping
         mujoco.mju_mulMatMat(pt, u.T, self._ct)  # P^T = U^T C^T
         kappa = np.reciprocal(t, out=self._kappa)
@@ -427,6 +423,23 @@ class CartesianImpedance:
             mujoco.mju_addToScl(self._g_qvel_arm_flat, self._projected_flat, self.nullspace_damping)
             mujoco.mju_scl(self._g_qpos_flat, self._projected_flat, self.nullspace_stiffness)
         self._gains_t += self._joint_terms
+
+    def _modal_basis(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``t, U`` of :math:`C^T \\Lambda^{-1} C = U \\operatorname{diag}(t) U^T` (``_t``)."""
+        t, u, info = _dsyevd(self._t, compute_v=1, lower=1)
+        if info != 0 or not t[0] > 0.0:
+            raise np.linalg.LinAlgError(
+                "singular Cartesian inertia: J M^-1 J^T is not positive definite "
+                f"(smallest eigenvalue of C^T J M^-1 J^T C: {t[0]:.3g})"
+            )
+        return t, u
+
+    def _set_orientation(self, orientation: NDArray[np.float64]) -> None:
+        """Hold :math:`R_d` as the tip body's desired quaternion (``R_d R_s^T``)."""
+        desired = np.empty(4)
+        mujoco.mju_mat2Quat(desired, np.ascontiguousarray(orientation, float).reshape(9))
+        mujoco.mju_mulQuat(self._q_des, desired, self._site_quat_inv)
+        self._orientation = orientation
 
     def torque(
         self,
@@ -462,10 +475,7 @@ class CartesianImpedance:
         self._count += 1
         np.subtract(position, self._xpos, out=self._z_ep)
         if orientation is not self._orientation:
-            desired = np.empty(4)
-            mujoco.mju_mat2Quat(desired, np.ascontiguousarray(orientation, float).reshape(9))
-            mujoco.mju_mulQuat(self._q_des, desired, self._site_quat_inv)
-            self._orientation = orientation
+            self._set_orientation(orientation)
         # e_o = R_b (R_b^T R_d R_s^T as a rotation vector), MuJoCo's quaternion difference
         mujoco.mju_subQuat(self._e_local, self._q_des, self._body_quat)
         mujoco.mju_mulMatVec3(self._z_eo, self._body_mat, self._e_local)

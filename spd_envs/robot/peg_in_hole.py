@@ -177,7 +177,8 @@ class PandaPegInHoleEnv(PandaTaskEnv):
       drawn from; one number `r` draws from the disc of radius `r`.
     - `clearance=0.001` (m), `friction=0.6`, `chamfer=0.006` (m; 0 for a sharp edge).
     - `min_stiffness`, `max_stiffness`, `policy_dt`, `rotational_stiffness`,
-      `damping_ratio`, `model_xml`, `tip_site`, `render_mode`: as `PandaSurfaceSlide-v0`.
+      `damping_ratio`, `model_xml`, `tip_site`, `control_loop`, `render_mode`: as
+      `PandaSurfaceSlide-v0`.
 
     ## Version History
 

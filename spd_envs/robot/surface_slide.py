@@ -128,6 +128,11 @@ class PandaSurfaceSlideEnv(PandaTaskEnv):
     - `min_stiffness=50`, `max_stiffness=3000` (N/m), `policy_dt=0.04` (s),
       `rotational_stiffness=50` (N m/rad), `damping_ratio=1`.
     - `model_xml=None`, `tip_site="tip"`: a user's own arm model (see docs/robot.md).
+    - `control_loop=None`: `"auto"` (the default, or the environment variable
+      `SPD_ENVS_CONTROL_LOOP`) runs the control steps compiled
+      (`spd_envs.robot.compiled_loop`) where a C compiler builds them, else in
+      Python (`env.control_loop_fallback` says why); `"python"`; `"c"` (an error
+      naming the reason where it cannot build). Both give the same trajectory.
     - `render_mode=None` or `"rgb_array"` (MuJoCo's renderer; needs
       `MUJOCO_GL=egl` or `osmesa`); `path_figure()` draws the tip path with the
       stiffness ellipsoids with matplotlib only.

@@ -159,11 +159,17 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     else:
         dm = np.ldexp(det_x[0], det_x[1] - 2 * e)
     upper = mean >= 0
-    big = np.where(upper, mean + r, mean - r)
-    safe_big = np.where(big != 0, big, 1.0)
-    small = np.where(big != 0, dm / safe_big, 0.0)
-    lo = np.where(upper, small, big)
-    hi = np.where(upper, big, small)
+    big = mean + r
+    if upper.all() and big.all():
+        # every matrix with a positive trace (all SPD ones): each np.where below
+        # would pick the same operand everywhere, bit for bit
+        lo, hi = np.asarray(dm / big), np.asarray(big)  # 0-d arrays as np.where gives
+    else:
+        big = np.where(upper, big, mean - r)
+        safe_big = np.where(big != 0, big, 1.0)
+        small = np.where(big != 0, dm / safe_big, 0.0)
+        lo = np.where(upper, small, big)
+        hi = np.where(upper, big, small)
     if not np.isscalar(e) or e != 0:
         lo, hi = np.ldexp(lo, e), np.ldexp(hi, e)
     # cos^2 and sin^2 of the angle: the larger one is (r + |half|) / (2 r), the
@@ -278,7 +284,12 @@ def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
     r = np.sqrt(half * half + b * b)
     centre = 0.5 * log_det
     spread = r > 0
-    slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
+    if spread.all():  # the np.where calls would pick their first argument everywhere
+        slope = np.log(mean + r)
+        slope -= centre
+        slope /= r
+    else:
+        slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
     np.multiply(slope, w[:, 2], out=w[:, 2])
     half *= slope
     np.add(centre, half, out=w[:, 0])

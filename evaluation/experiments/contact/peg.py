@@ -50,11 +50,10 @@ ALIGNED = (300.0, 300.0, 2000.0)
 #: sigma_0 of the variability stiffness (m): the hole's clearance, the spread within
 #: which demonstrations agree.
 AGREEMENT = 0.001
-#: The peg's per-axis grid: {300, 2000}^3 (8 candidates; the slide's has 27), for the
-#: run's cost.
-AXIS_GRID = (300.0, 2000.0)
+#: The peg's per-axis grid: the slide's {300, 800, 2000}^3 (27 candidates).
+AXIS_GRID = (300.0, 800.0, 2000.0)
 #: Misalignments per setting and seed (default, ``quick``), and for the grid searches.
-N_MISALIGNMENTS, N_QUICK, N_TUNE = 2, 1, 2
+N_MISALIGNMENTS, N_QUICK, N_TUNE = 4, 1, 2
 MEASURES = ("success", "max_depth", "time_to_insert", "peak_force", "mean_force",
             "lateral_error", "energy_injected", "torque_saturated_steps", "fault")
 

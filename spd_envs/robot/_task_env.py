@@ -628,7 +628,9 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             except Exception as exc:  # noqa: BLE001 - MuJoCo raises several types without GL
                 raise gym.error.DependencyNotInstalled(
                     "rendering needs an OpenGL backend for MuJoCo: set MUJOCO_GL=egl (with "
-                    "libEGL) or MUJOCO_GL=osmesa (with libOSMesa); the path figure "
+                    "libEGL; on Debian apt-get install libegl1 libgl1-mesa-dri) or "
+                    "MUJOCO_GL=osmesa (with libOSMesa; apt-get install libosmesa6) before "
+                    "mujoco is imported; the path figure "
                     f"(path_figure()) needs only matplotlib ({type(exc).__name__}: {exc})"
                 ) from exc
         camera = mujoco.MjvCamera()

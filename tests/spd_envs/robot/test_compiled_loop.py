@@ -171,10 +171,8 @@ def test_builds_once_into_the_cache_and_reuses_it(fresh_cache):
 
 def test_parallel_workers_share_one_build(fresh_cache):
     code = textwrap.dedent("""
-        from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
-        env = PandaSurfaceSlideEnv(control_loop="c")
-        env.reset(seed=0)
-        print(env.step(900.0 * __import__("numpy").eye(3))[0][0])
+        from spd_envs.robot import compiled_loop
+        print(compiled_loop.load()._name)
     """)
     workers = [
         subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,

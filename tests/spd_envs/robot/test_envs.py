@@ -205,9 +205,7 @@ def test_arguments_and_model_errors(tmp_path):
         PandaSurfaceSlideEnv().step(500.0 * np.eye(3))
 
 
-# without OpenGL, MuJoCo's half-built Renderer fails again in its __del__
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-def test_path_figure_always_and_rgb_array_where_opengl_exists(slide):
+def test_path_figure_always(slide):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -216,14 +214,48 @@ def test_path_figure_always_and_rgb_array_where_opengl_exists(slide):
         slide.step(1000.0 * np.eye(3))
     fig = slide.path_figure(every=1)
     assert len(fig.axes[0].patches) == 5
-    env = PandaSurfaceSlideEnv(render_mode="rgb_array", width=64, height=48)
-    env.reset(seed=0)
-    try:
-        image = env.render()
-    except gym.error.DependencyNotInstalled as exc:
-        pytest.skip(f"no OpenGL backend for MuJoCo here: {exc}")
-    assert image.shape == (48, 64, 3) and image.dtype == np.uint8
-    env.close()
+
+
+_RENDER = """
+import numpy as np
+from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv
+env = PandaSurfaceSlideEnv(render_mode="rgb_array", width=64, height=48)
+env.reset(seed=0)
+first = env.render()
+again = env.render()
+for _ in range(10):
+    env.step(1000.0 * np.eye(3))
+moved = env.render()
+env.close()
+assert first.shape == (48, 64, 3) and first.dtype == np.uint8, (first.shape, first.dtype)
+assert first.std() > 10.0  # a scene, not a blank frame
+assert np.array_equal(first, again)  # the same state draws the same image
+assert np.any(first != moved)  # the arm moved 20 cm down and drew elsewhere
+print("rendered")
+"""
+
+
+def test_rgb_array_where_an_opengl_backend_exists():
+    """MuJoCo picks its OpenGL backend (MUJOCO_GL) when imported: each is tried in a
+    fresh interpreter, the user's MUJOCO_GL first, then EGL and OSMesa."""
+    import os
+    import subprocess
+    import sys
+
+    tried = {}
+    for backend in dict.fromkeys([os.environ.get("MUJOCO_GL"), "egl", "osmesa"]):
+        if not backend:
+            continue
+        env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
+        done = subprocess.run([sys.executable, "-c", _RENDER], capture_output=True,
+                              text=True, env=env, timeout=180)
+        if done.returncode == 0 and "rendered" in done.stdout:
+            return
+        tail = (done.stderr or done.stdout).strip().splitlines()
+        tried[backend] = tail[-1] if tail else f"exit status {done.returncode}"
+        if "AssertionError" in (done.stderr or ""):
+            pytest.fail(f"MUJOCO_GL={backend} rendered a wrong image: {done.stderr}")
+    pytest.skip(f"no OpenGL backend for MuJoCo here: {tried}")
 
 
 def test_env_card_example_runs():

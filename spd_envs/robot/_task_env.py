@@ -444,7 +444,7 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 raise RuntimeError(f"the compiled loop needs {name} as contiguous float64")
             setattr(ctx, name, arr.ctypes.data)
         ctx.posture = int(ctrl._posture)
-        ctx.dsyevd = compiled_loop.dsyevd_pointer()
+        ctx.dsyevd = lib.dsyevd_address
         outputs = ctypes.c_double(0.0), ctypes.c_int(0), ctypes.c_int(0), ctypes.c_int(0)
         # the arrays stay referenced here as long as the context points at them
         return (lib.spd_policy_step, ctx, ctypes.pointer(ctx), outputs,

@@ -1,8 +1,11 @@
 """The Panda environments' compiled control loop: build, cache and load.
 
-``compiled_loop.c`` (package data beside this module) runs a block of control
-steps in one call: ``mj_step1``, the impedance controller's state and torque,
-the policy step's logs, the contact wrench and its filter, ``mj_step2``. It is
+``compiled_loop.c`` (package data beside this module) runs the control steps of
+one policy step in one call: ``mj_step1``, the impedance controller's model
+update every ``update_every`` steps (LAPACK's ``dsyevd`` taken from
+:mod:`scipy.linalg.cython_lapack`), its state and torque, the policy step's
+logs, the torque saturation, ``mj_step2``, the contact wrench and its filter,
+the damper's power, MuJoCo's reset of a bad state. It is
 compiled on first use with the system's C compiler against the headers and the
 library of the installed ``mujoco`` wheel, and cached per user; the environments
 load it with :mod:`ctypes` (:func:`load`).
@@ -43,8 +46,10 @@ __all__ = [
     "CompiledLoopUnavailable",
     "LoopContext",
     "cache_dir",
+    "dsyevd_pointer",
     "load",
     "resolve_control_loop",
+    "warn_fallback",
 ]
 
 #: Environment variable selecting the control loop: ``auto``, ``python`` or ``c``.
@@ -285,6 +290,12 @@ def _open(target: Path, source: bytes, command: list[str]) -> ctypes.CDLL:
         ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int),
         ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int),
     ]
+    try:
+        lib.dsyevd_address = dsyevd_pointer()
+    except (ImportError, KeyError, AttributeError, OSError) as exc:
+        raise CompiledLoopUnavailable(
+            f"SciPy's LAPACK dsyevd is not reachable from C here ({type(exc).__name__}: {exc})"
+        ) from exc
     return lib
 
 

@@ -51,6 +51,7 @@ from spd_envs.geometry.kernels import (
     mat,
     sqrt_invsqrt,
     vec,
+    whitened_apply,
     whitened_log,
 )
 from spd_envs.geometry.kernels import congruence_matrix as kernel_congruence_matrix
@@ -395,7 +396,7 @@ def m_step(
     scatter = _scatter(weights, u)
     covariances = scatter + reg * np.eye(u.shape[-1])
     if previous is not None:
-        means_t, means_X, covariances, u = _safeguard(
+        means_t, means_X, covariances, u, _ = _safeguard(
             weights, reg, (means_t, means_X, covariances, u), scatter, previous, kept
         )
     return GMMParams(nk / n, means_t, means_X, covariances), kept, u
@@ -527,7 +528,8 @@ def _safeguard(
     decrease, hence (generalized EM) the likelihood either. ``scatter`` is the
     unloaded scatter :math:`S_k` at the Fréchet mean; :math:`Q_k` of each
     candidate comes from the scatters in closed form
-    (:func:`_expected_log_gaussian`).
+    (:func:`_expected_log_gaussian`). Returns the chosen means, covariances and
+    tangent coordinates, and which components went back to the previous mean.
     """
     means_t, means_X, cov_new, u = (np.array(a) for a in candidate)
     old, u_old = previous
@@ -544,7 +546,7 @@ def _safeguard(
     means_t = np.where(back, old_t, means_t)
     means_X = np.where(back[:, None, None], old_X, means_X)
     u = np.where(back[:, None, None], u_old, u)
-    return means_t, means_X, covariances, u
+    return means_t, means_X, covariances, u, back
 
 
 def _scatter(weights: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -570,6 +572,208 @@ def _expected_log_gaussian(
     trace = np.einsum("kij,kjl,kil->k", inv_chol, scatter, inv_chol)
     log_det = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)
     return -0.5 * (scatter.shape[-1] * _LOG_2PI + log_det + trace)
+
+
+# ---------------------------------------------------------------------------
+# EM on the pairs that matter (m >= 3)
+# ---------------------------------------------------------------------------
+
+#: Responsibilities at or below this are left out of the M-step of :func:`fit_gmm` (m >= 3).
+R_MIN = 1e-20
+#: The E-step of :func:`fit_gmm` (m >= 3) skips a (component, sample) pair whose
+#: log-density bound is this far below the sample's largest log-density:
+#: its responsibility is then below ``R_MIN``.
+_SKIP_MARGIN = float(-np.log(R_MIN))
+
+
+class _Tangents(NamedTuple):
+    """Tangent coordinates ``u`` (K, N, d) at the current means where ``known`` (K, N)."""
+
+    u: NDArray[np.float64]
+    known: NDArray[np.bool_]
+
+
+def _padded_pairs(active: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Each row's ``True`` columns, padded to the longest row: indices (K, P) and validity.
+
+    A row's padding repeats its first index (a real sample, weighted zero), so the
+    padded pairs can be decomposed with the others.
+    """
+    count = active.sum(axis=1)
+    width = max(int(count.max()), 1)
+    order = np.argsort(~active, axis=1, kind="stable")[:, :width]
+    valid = np.arange(width) < count[:, None]
+    return np.where(valid, order, order[:, :1]), valid
+
+
+def _logs_at(
+    inv_root: NDArray[np.float64], X: NDArray[np.float64], root_x: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``vec logm(M^{-1/2} X M^{-1/2})`` of paired ``inv_root`` :math:`M^{-1/2}` and ``X``."""
+    (logs,) = whitened_apply(inv_root, None, X, (np.log,), "X", point_factor=root_x)
+    return vec(logs)
+
+
+def _m_step_pairs(
+    t: NDArray[np.float64],
+    X: NDArray[np.float64],
+    log_x: NDArray[np.float64],
+    root_x: NDArray[np.float64],
+    resp: NDArray[np.float64],
+    *,
+    reg: float,
+    mean_max_iter: int,
+    mean_tol: float,
+    previous: tuple[GMMParams, _Tangents] | None,
+) -> tuple[GMMParams, _Tangents]:
+    r""":func:`m_step` on the pairs of responsibility above :data:`R_MIN`, for m >= 3.
+
+    The same priors, Fréchet means (the Gauss-Newton iteration of
+    :func:`spd_envs.manifold.frechet_mean`, from the weighted Log-Euclidean mean
+    without ``previous``, from the previous means with it, as
+    :func:`_warm_frechet_means`), covariances and safeguard, with every sum over
+    the samples of component ``k`` restricted to the samples :math:`n` with
+    :math:`r_{nk} >` ``R_MIN``: a left-out sample changes :math:`N_k`, the
+    Fréchet gradient and the scatter by a relative :math:`r_{nk} \|u_{kn}\|^2 /
+    N_k`, below round-off; the (whitened) logarithms, one eigendecomposition
+    each, are computed for those pairs only (a time-based mixture gives each
+    sample weight in a few components). ``log_x`` and ``root_x`` are
+    :math:`\mathrm{logm}` and :math:`X^{1/2}` of the samples; ``previous`` holds
+    the previous parameters and tangent coordinates (known at every pair of
+    positive responsibility, :func:`_e_step_pairs`).
+    """
+    n, m = t.size, X.shape[-1]
+    nk = resp.sum(axis=0)
+    kept = nk >= EMPTY_WEIGHT * n
+    if not np.all(kept):
+        warnings.warn(
+            f"mixture components {np.flatnonzero(~kept).tolist()} have no samples left "
+            f"(total responsibility < {EMPTY_WEIGHT:g} N) and were dropped; "
+            f"{int(kept.sum())} remain (use fewer states or another init)",
+            EmptyComponentWarning,
+            stacklevel=3,
+        )
+        resp, nk = resp[:, kept], nk[kept]
+    weights = resp.T / nk[:, None]
+    means_t = weights @ t
+    idx, valid = _padded_pairs(resp.T > R_MIN)
+    rows = np.arange(idx.shape[0])[:, None]
+    w = np.where(valid, weights[rows, idx], 0.0)
+    x_pairs, root_pairs = X[idx], root_x[idx]
+
+    def terms(k, factor, log_det):
+        # frechet_descent hands over the rows of its ``w`` of the components still
+        # iterating: given the component indices as ``w``, they select their samples
+        inv_f = np.linalg.inv(factor)[:, None]
+        (logs,) = whitened_apply(inv_f, None, x_pairs[k], (np.log,), "X",
+                                 point_factor=root_pairs[k])
+        step = np.einsum("kn,knij->kij", w[k], logs)
+        cost = np.einsum("kn,knij,knij->k", w[k], logs, logs)
+        return step, cost, logs
+
+    components = np.arange(idx.shape[0])
+    if previous is None:
+        total = w.sum(axis=1, keepdims=True)
+        mean_log = np.einsum("kn,knij->kij", w / total, log_x[idx])
+        factor = apply(0.5 * mean_log, np.exp, positive=False)
+        log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
+        step, cost, logs = terms(components, factor, log_det)
+    else:
+        old, old_tangents = previous
+        u_start = old_tangents.u[kept][rows, idx]
+        start = old.means_X[kept]
+        factor = apply(start, np.sqrt, name="means_X")
+        log_det = 0.5 * np.linalg.slogdet(start)[1]
+        logs = mat(u_start[..., 1:], m)
+        step = np.einsum("kn,knij->kij", w, logs)
+        cost = np.einsum("kn,kn->k", w, np.sum(u_start[..., 1:] ** 2, axis=-1))
+    factor, _, _, cost, gnorm, done, _, logs = frechet_descent(
+        X, None, components, factor, log_det, step, cost, logs,
+        max_iter=mean_max_iter, tol=mean_tol, terms=terms,
+    )
+    if previous is None:
+        _refuse_unconverged(done, gnorm / np.maximum(1.0, np.sqrt(cost)), mean_max_iter,
+                            mean_tol)
+    means_X = congruence(factor, np.eye(m))
+    _, inv_root = sqrt_invsqrt(means_X, "means_X")
+    u = np.concatenate([(t[idx] - means_t[:, None])[..., None],
+                        vec(congruence((inv_root @ factor)[:, None], logs))], axis=-1)
+    scatter = _scatter(w, u)
+    covariances = scatter + reg * np.eye(u.shape[-1])
+    back = np.zeros(idx.shape[0], dtype=bool)
+    if previous is not None:
+        u_old = np.zeros((kept.size,) + u.shape[1:])
+        u_old[kept] = u_start
+        means_t, means_X, covariances, u, back = _safeguard(
+            w, reg, (means_t, means_X, covariances, u), scatter, (old, u_old), kept
+        )
+    dense = np.zeros((idx.shape[0], n, u.shape[-1]))
+    known = np.zeros((idx.shape[0], n), dtype=bool)
+    fresh = np.flatnonzero(~back)
+    pick = valid[fresh]
+    k_rows = np.broadcast_to(fresh[:, None], pick.shape)[pick]
+    dense[k_rows, idx[fresh][pick]] = u[fresh][pick]
+    known[k_rows, idx[fresh][pick]] = True
+    if back.any():
+        # a component back at its previous mean keeps every coordinate known there
+        dense[back] = old_tangents.u[kept][back]
+        known[back] = old_tangents.known[kept][back]
+    return GMMParams(nk / n, means_t, means_X, covariances), _Tangents(dense, known)
+
+
+def _e_step_pairs(
+    t: NDArray[np.float64],
+    X: NDArray[np.float64],
+    root_x: NDArray[np.float64],
+    params: GMMParams,
+    tangents: _Tangents,
+) -> tuple[float, NDArray[np.float64], _Tangents]:
+    r""":func:`e_step` without the pairs whose responsibility is below :data:`R_MIN`.
+
+    The Mahalanobis term of :math:`\log \mathcal{N}(u_{kn}; 0, \Sigma_k)` is at
+    least its time part, :math:`u^T \Sigma^{-1} u \ge (t_n - \mu_k)^2 /
+    \Sigma_{k,tt}` (the Schur complement), so
+
+    .. math:: \log \pi_k + \log \mathcal{N}(u_{kn}; 0, \Sigma_k) \le b_{kn} =
+              \log \pi_k - \tfrac12 \big(d \log 2\pi + \log\det\Sigma_k
+              + (t_n - \mu_k)^2 / \Sigma_{k,tt}\big)
+
+    without the sample's matrix. The pairs whose tangent coordinates are
+    ``tangents.known`` are evaluated first; a pair with :math:`b_{kn}` more than
+    ``-log R_MIN`` below the largest of its sample's is skipped (responsibility
+    0, its true one being below ``R_MIN``; the log-likelihood changes by a
+    relative ``K R_MIN`` at most), the others get their coordinates (one
+    eigendecomposition each) and their exact value. Returns the average
+    log-likelihood, the responsibilities (N, K) and the updated tangents.
+    """
+    cov = params.covariances
+    d = cov.shape[-1]
+    chol = _cholesky(cov)
+    inv_chol = np.linalg.inv(chol)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(params.priors)
+    const = log_prior - 0.5 * (
+        d * _LOG_2PI + 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1))
+    bound = const[:, None] - 0.5 * (t[None, :] - params.means_t[:, None]) ** 2 / cov[:, :1, 0]
+    u, known = tangents.u.copy(), tangents.known.copy()
+    exact = np.full(known.shape, -np.inf)
+
+    def evaluate(pairs: NDArray[np.bool_]) -> None:
+        k, i = np.nonzero(pairs)
+        z = np.einsum("pij,pj->pi", inv_chol[k], u[k, i])
+        exact[k, i] = const[k] - 0.5 * np.einsum("pi,pi->p", z, z)
+
+    evaluate(known)
+    need = ~known & (bound > exact.max(axis=0) - _SKIP_MARGIN)
+    if need.any():
+        k, i = np.nonzero(need)
+        _, inv_root = sqrt_invsqrt(params.means_X, "means_X")
+        u[k, i, 0] = t[i] - params.means_t[k]
+        u[k, i, 1:] = _logs_at(inv_root[k], X[i], root_x[i])
+        known |= need
+        evaluate(need)
+    log_prob, resp = _normalized(exact.T)
+    return float(log_prob.mean()), resp, _Tangents(u, known)
 
 
 # ---------------------------------------------------------------------------
@@ -633,7 +837,11 @@ def fit_gmm(
     iteration runs :func:`m_step` (with its generalized-EM safeguard, so the
     log-likelihood never decreases) then :func:`e_step`, until the average
     log-likelihood changes by less than ``tol`` or ``max_iter`` iterations
-    have run (as :class:`sklearn.mixture.GaussianMixture`).
+    have run (as :class:`sklearn.mixture.GaussianMixture`). For ``m >= 3`` the
+    steps run on the (component, sample) pairs of responsibility above
+    :data:`R_MIN` (:func:`_m_step_pairs`, :func:`_e_step_pairs`): the same
+    iteration to round-off, with an eigendecomposition for a fraction of the
+    pairs (those of a time-based mixture lie in a few components each).
 
     Parameters
     ----------
@@ -690,14 +898,26 @@ def fit_gmm(
 
     resp = init_responsibilities(t, X, n_states, init, random_state)
     settings = dict(reg=reg, mean_max_iter=mean_max_iter, mean_tol=mean_tol)
-    params, _, u = m_step(t, X, resp, **settings)
-    loglik, resp, _ = e_step(t, X, params, u)
+    if X.shape[-1] == 2:
+        def m_and_e(resp, previous):
+            params, _, u = m_step(t, X, resp, previous=previous, **settings)
+            loglik, resp, _ = e_step(t, X, params, u)
+            return params, u, loglik, resp
+    else:
+        log_x, root_x = apply_many(X, (np.log, np.sqrt), name="X")
+
+        def m_and_e(resp, previous):
+            params, tangents = _m_step_pairs(t, X, log_x, root_x, resp, previous=previous,
+                                             **settings)
+            loglik, resp, tangents = _e_step_pairs(t, X, root_x, params, tangents)
+            return params, tangents, loglik, resp
+
+    params, u, loglik, resp = m_and_e(resp, None)
     history = [loglik]
     converged = False
     n_iter = 0
     for n_iter in range(1, max_iter + 1):
-        params, _, u = m_step(t, X, resp, previous=(params, u), **settings)
-        loglik, resp, _ = e_step(t, X, params, u)
+        params, u, loglik, resp = m_and_e(resp, (params, u))
         history.append(loglik)
         if abs(history[-1] - history[-2]) < tol:
             converged = True

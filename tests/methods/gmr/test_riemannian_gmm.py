@@ -511,3 +511,77 @@ def test_initial_m_step_raises_on_an_unconverged_mean():
     resp = np.ones((30, 1))
     with pytest.raises(ConvergenceError, match="mean_max_iter=1"):
         g.m_step(np.linspace(0.0, 1.0, 30), x, resp, reg=1e-6, mean_max_iter=1)
+
+
+# ------------------------------------------------------------ EM on the pairs that matter
+
+
+def _spread_data_3x3(seed: int = 0, n_demos: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Perturbed 3x3 rotating-stiffness demos, each also turned about another axis."""
+    rng = np.random.default_rng(seed)
+    t = 0.02 * np.arange(80)
+    ts, xs = [], []
+    for _ in range(n_demos):
+        lam = 100 * np.exp(0.2 * rng.standard_normal(3)) * np.array([4.0, 2.0, 1.0])
+        x = rotating_stiffness_profile(t, eigenvalues=lam,
+                                       angle=np.pi / 2 * (1 + 0.2 * rng.standard_normal()))
+        tilt = 0.3 * rng.standard_normal()
+        r = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+        xs.append(r @ x @ r.T)
+        ts.append(t)
+    return np.concatenate(ts), np.concatenate(xs)
+
+
+def _dense_em(t, x, n_states, *, reg, tol, max_iter):
+    """fit_gmm's iteration with the public m_step and e_step, every pair evaluated."""
+    resp = g.init_responsibilities(t, x, n_states, "time")
+    params, _, u = g.m_step(t, x, resp, reg=reg)
+    loglik, resp, _ = g.e_step(t, x, params, u)
+    history = [loglik]
+    for _ in range(max_iter):
+        params, _, u = g.m_step(t, x, resp, reg=reg, previous=(params, u))
+        loglik, resp, _ = g.e_step(t, x, params, u)
+        history.append(loglik)
+        if abs(history[-1] - history[-2]) < tol:
+            break
+    return params, np.asarray(history)
+
+
+@pytest.mark.parametrize("n_states", [3, 8])
+def test_fit_gmm_3x3_on_pairs_matches_every_pair(n_states):
+    """The pair-restricted EM of fit_gmm (m >= 3) against the plain one, iteration by iteration."""
+    t, x = _spread_data_3x3(3)
+    reference, history = _dense_em(t, x, n_states, reg=1e-4, tol=1e-4, max_iter=100)
+    fit = g.fit_gmm(t, x, n_states, reg=1e-4, tol=1e-4)
+    assert fit.n_iter == history.size - 1
+    np.testing.assert_allclose(fit.loglik, history, rtol=1e-11, atol=1e-11)
+    for got, want in zip(fit.params, reference):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_e_step_on_pairs_bound_and_skips():
+    """The time bound is above every exact log-density; skipped pairs have tiny responsibility."""
+    rng = np.random.default_rng(4)
+    t = np.linspace(0, 1.6, 80)
+    x = np.concatenate([rotating_stiffness_profile(
+        t, eigenvalues=100 * np.exp(0.2 * rng.standard_normal(3)) * np.array([4.0, 2.0, 1.0]),
+        angle=2 * np.pi * (1 + 0.1 * rng.standard_normal())) for _ in range(4)])
+    t = np.tile(t, 4)
+    p = g.fit_gmm(t, x, 10, reg=1e-4, tol=1e-4).params
+    u = g.tangent_coordinates(t, x, p.means_t, p.means_X)
+    exact = (g.log_gaussian(u, p.covariances) + np.log(p.priors)).T
+    d = p.covariances.shape[-1]
+    bound = np.log(p.priors)[:, None] - 0.5 * (
+        d * np.log(2 * np.pi) + np.linalg.slogdet(p.covariances)[1][:, None]
+        + (t - p.means_t[:, None]) ** 2 / p.covariances[:, :1, 0])
+    assert np.all(bound >= exact - 1e-9)
+    want_avg, want_resp, _ = g.e_step(t, x, p)
+    # as after an M-step: the coordinates known where the responsibilities were above R_MIN
+    known = want_resp.T > g.R_MIN
+    start = g._Tangents(np.where(known[..., None], u, 0.0), known)
+    avg, resp, tangents = g._e_step_pairs(t, x, kernels.apply(x, np.sqrt), p, start)
+    assert avg == pytest.approx(want_avg, rel=1e-13)
+    np.testing.assert_allclose(resp, want_resp, rtol=0, atol=1e-12)
+    skipped = ~tangents.known.T
+    assert skipped.mean() > 0.3 and np.all(want_resp[skipped] <= g.R_MIN)
+    np.testing.assert_allclose(tangents.u[tangents.known], u[tangents.known], atol=1e-12)

@@ -84,12 +84,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     q = panda.q_home
     x, jac = panda.tip_kinematics(q)
     m_now = mm.manipulability(jac)
-    jm_now = mm.manipulability_jacobian(jac)
+    jm_t = np.ascontiguousarray(mm.manipulability_jacobian(jac).T)
+    # the parts as the loop runs them (the translation ellipsoid's in-place stepper)
+    stepper = mm._TranslationStepper(mm.ManipulabilityController(mode="main"), 7)
+    out = np.empty(7)
     parts = {
         "kinematics (MuJoCo)": lambda: panda.tip_kinematics(q),
-        "ellipsoid and J_m": lambda: mm._translation_ellipsoid(jac, None),
-        "logarithm Log_M(M_d)": lambda: mm._log_map(m_now, desired),
-        "damped solve with J_m": lambda: mm._dls(jm_now, np.ones(6), 1e-3),
+        "ellipsoid and J_m": lambda: stepper._ellipsoid(jac),
+        "logarithm Log_M(M_d)": lambda: stepper._log_map(m_now, desired),
+        "damped solve with J_m": lambda: stepper._dls_t(jm_t, np.ones(6), out),
     }
     parts["3 x 3 matrix product (reference)"] = lambda: m_now @ desired
     print("one step's parts, per call (wall / CPU), medians over repeats of 1000 calls:")

@@ -54,6 +54,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
+try:  # the control loop's small products (optional: the module is pure numpy otherwise)
+    import mujoco
+except ImportError:  # pragma: no cover - exercised only without the robot extra
+    mujoco = None
+
 from spd_envs import manifold
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
 from spd_envs.geometry import kernels
@@ -547,7 +552,7 @@ class ManipulabilityController:
                           current)[0]
 
     def _step(self, q, jacobian, desired, position, target, target_velocity, dt,
-              current) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+              current=None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """:meth:`velocity` and the ellipsoid :math:`M(q)` (``current`` if given)."""
         parts = self._parts(q, jacobian, desired, position, target, target_velocity, current)
         qdot = self._solve(parts, None, None)
@@ -678,6 +683,192 @@ def _dls(a: NDArray[np.float64], b: NDArray[np.float64], lam: float) -> NDArray[
     return a.T @ x
 
 
+# --------------------------------------------------------------------------- fast loop
+
+
+class _TranslationStepper:
+    """:meth:`ManipulabilityController._step` for the translation ellipsoid, in place.
+
+    The same law as :meth:`ManipulabilityController._solve` (the tests compare the two)
+    on preallocated arrays, with MuJoCo's ``mju_*`` routines for the small products
+    and Cholesky solves (numpy's per-call overhead exceeds their arithmetic), the null
+    space projector applied to vectors rather than formed where the law allows, and
+    the joint limits checked on Python floats. A step whose joints would cross a limit,
+    or whose Gram matrix is not positive definite, is handed to the general
+    :meth:`~ManipulabilityController._step` (clamping, pseudo-inverse fall-backs).
+    """
+
+    def __init__(self, controller: ManipulabilityController, n: int) -> None:
+        self.c = controller
+        self.n = n
+        self.mode = controller.mode
+        self.geometric = controller.error == "geometric"
+        self.task_priority = controller.nullspace == "task-priority"
+        self.ww = controller._ww
+        self.mandel_gain = controller._mandel_gain
+        lam, lam_p = controller.damping, controller.position_damping
+        self.damping6 = (lam * lam) * np.eye(6).reshape(36)
+        self.damping3 = (lam_p * lam_p) * np.eye(3).reshape(9)
+        self.kp = controller.position_gain
+        self.kq = controller.posture_gain
+        self.rest = (None if controller.rest_posture is None
+                     else np.ascontiguousarray(controller.rest_posture, dtype=np.float64))
+        self.limits = (None if controller.lower is None
+                       else (controller.lower.tolist(), controller.upper.tolist()))
+        self.gram6 = np.empty((6, 6))
+        self.raw3 = np.empty((3, 3))
+        self.gram3 = np.empty((3, 3))
+        self.chol3 = np.empty((3, 3))
+        self.a = np.empty((6, n))
+        self.proj = np.empty((n, n))
+        self.j = np.empty((3, n))
+        self.em = np.empty(6)
+        self.x6 = np.empty(6)
+        self.x3 = np.empty(3)
+        self.w3 = np.empty(3)
+        self.xr = np.empty(3)
+        self.qdot = np.empty(n)
+        self.z = np.empty(n)
+        self.m = np.empty((3, 3))
+        self.mask = _sum_mask(n)
+        self.masked = np.empty((n, 6, n))
+        self.sums = np.empty((6 * n, 3))
+        self.bilinear = np.empty((n, 6, 18))
+        self.jm_t = np.empty((n, 6))
+        self.mv = np.empty((3, 3))
+        self.scaled = np.empty((3, 3))
+        self.diff = np.empty((3, 3))
+
+    def __call__(self, q, jacobian, desired, position, target, target_velocity, dt):
+        c = self.c
+        mode = self.mode
+        if mode == "posture":
+            if self.ww is None:
+                j = self.j
+                j[:] = jacobian[:3]
+                m = self.m
+                mujoco.mju_mulMatMatT(m, j, j)
+            else:
+                m = _manipulability(jacobian[:3], self.ww)
+        else:
+            m, jm_t = self._ellipsoid(jacobian)
+            if self.geometric:
+                diff = self._log_map(m, desired)
+            else:
+                diff = self.diff
+                np.subtract(desired, m, out=diff)
+            np.dot(diff.reshape(9), self.mandel_gain, out=self.em)
+        if mode == "main":
+            qdot = self._dls_t(jm_t, self.em, self.qdot)
+        else:
+            qdot = self._secondary(q, jacobian, position, target, target_velocity,
+                                   None if mode == "posture" else jm_t)
+        if qdot is None:
+            return c._step(q, jacobian, desired, position, target, target_velocity, dt, m)
+        nxt = q + qdot * dt
+        if self.limits is not None:
+            lower, upper = self.limits
+            for value, lo, hi in zip(nxt.tolist(), lower, upper):
+                if value > hi or value < lo:
+                    return c._step(q, jacobian, desired, position, target,
+                                   target_velocity, dt, m)
+        return qdot, m
+
+    def _ellipsoid(self, jac):
+        """:func:`_translation_ellipsoid` into the stepper's arrays (``np.dot`` with ``out``)."""
+        n = self.n
+        right = jac[:3].T if self.ww is None else jac[:3].T * self.ww[:, None]
+        np.multiply(self.mask, jac, out=self.masked)
+        sums = self.sums
+        np.dot(self.masked.reshape(6 * n, n), right, out=sums)
+        np.multiply(jac.T[:, :, None], sums.reshape(n, 1, 18), out=self.bilinear)
+        np.dot(self.bilinear.reshape(n, 108), _PRODUCT_RULE, out=self.jm_t)
+        m = self.m
+        np.add(sums[:3], sums[:3].T, out=m)
+        m *= 0.5
+        return m, self.jm_t
+
+    def _log_map(self, base, point):
+        """:func:`_log_map` into the stepper's arrays."""
+        w, v, info = lapack.dsygv(point, base)
+        if info or w[0] <= 0:
+            return _log_map(base, point)  # raises the error of the general function
+        mv, diff = self.mv, self.diff
+        np.dot(base, v, out=mv)
+        np.multiply(mv, np.log(w), out=self.scaled)
+        np.dot(self.scaled, mv.T, out=diff)
+        return diff
+
+    def _dls_t(self, a_t, b, out):
+        """:func:`_dls` of :math:`A` = ``a_t.T`` (``a_t`` (n, 6) contiguous), into ``out``."""
+        gram = self.gram6
+        mujoco.mju_mulMatTMat(gram, a_t, a_t)
+        gram.reshape(36)[:] += self.damping6
+        if mujoco.mju_cholFactor(gram, 0.0) < 6:
+            return None
+        mujoco.mju_cholSolve(self.x6, gram, b)
+        mujoco.mju_mulMatVec(out, a_t, self.x6)
+        return out
+
+    def _secondary(self, q, jacobian, position, target, target_velocity, jm_t):
+        """The tip task and the null space law of :meth:`ManipulabilityController._solve`."""
+        j, xr, qdot = self.j, self.xr, self.qdot
+        j[:] = jacobian[:3]
+        mujoco.mju_sub3(xr, target, position)
+        mujoco.mju_scl3(xr, xr, self.kp)
+        if target_velocity is not None:
+            mujoco.mju_addTo3(xr, target_velocity)
+        raw, gram, chol = self.raw3, self.gram3, self.chol3
+        mujoco.mju_mulMatMatT(raw, j, j)
+        chol[:] = raw
+        chol.reshape(9)[:] += self.damping3
+        gram[:] = raw
+        if mujoco.mju_cholFactor(chol, 0.0) < 3 or mujoco.mju_cholFactor(gram, 0.0) < 3:
+            return None
+        mujoco.mju_cholSolve(self.x3, chol, xr)
+        mujoco.mju_mulMatTVec(qdot, j, self.x3)  # J^+ x_r, damped
+        if jm_t is None:
+            z = self.z
+            np.subtract(self.rest, q, out=z)
+            z *= self.kq
+            return self._project_add(z, qdot)
+        if not self.task_priority:
+            z = self._dls_t(jm_t, self.em, self.z)
+            return None if z is None else self._project_add(z, qdot)
+        # task-priority: A = J_m N with N = I - J^T (J J^T)^{-1} J, formed explicitly
+        proj = self.proj
+        _, y, info = lapack.dposv(raw, j)
+        if info:
+            return None
+        np.matmul(j.T, y, out=proj)
+        np.negative(proj, out=proj)
+        proj.reshape(-1)[:: self.n + 1] += 1.0
+        a = self.a
+        mujoco.mju_mulMatTMat(a, jm_t, proj)
+        em = self.em
+        em -= jm_t.T @ qdot
+        gram6 = self.gram6
+        mujoco.mju_mulMatMatT(gram6, a, a)
+        gram6.reshape(36)[:] += self.damping6
+        if mujoco.mju_cholFactor(gram6, 0.0) < 6:
+            return None
+        mujoco.mju_cholSolve(self.x6, gram6, em)
+        z = self.z
+        mujoco.mju_mulMatTVec(z, a, self.x6)
+        qdot += z
+        return qdot
+
+    def _project_add(self, z, qdot):
+        """``qdot + (I - J^+ J) z`` with the exact :math:`J^+ = J^T (J J^T)^{-1}`."""
+        w3 = self.w3
+        mujoco.mju_mulMatVec(w3, self.j, z)
+        mujoco.mju_cholSolve(self.x3, self.gram3, w3)
+        qdot += z
+        mujoco.mju_mulMatTVec(z, self.j, self.x3)
+        qdot -= z
+        return qdot
+
+
 # --------------------------------------------------------------------------- the loop
 
 
@@ -780,13 +971,16 @@ def track(
     xs = np.empty((n_steps, 3))
     ms = np.empty((n_steps, r, r))
     step = controller._step
+    if (mujoco is not None and controller._translation and controller.damping > 0
+            and controller.position_damping > 0 and controller._tip_index == slice(0, 3)):
+        step = _TranslationStepper(controller, q.size)
     for k in range(n_steps):
         x, jac = kinematics(q)
         qs[k] = q
         xs[k] = x
         qdot, ms[k] = step(q, jac, None if des is None else des[k], x,
                            None if tgt is None else tgt[k], None if vel is None else vel[k],
-                           dt, None)
+                           dt)
         q = q + qdot * dt
     dist = (manifold.affine_invariant(des, ms) if des is not None
             else np.full(n_steps, np.nan))

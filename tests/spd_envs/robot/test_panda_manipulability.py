@@ -84,3 +84,62 @@ def test_main_task_on_the_panda_converges_with_the_damped_inverse(panda):
     assert final == pytest.approx(run.distance[-1], rel=1e-6)
     assert final < 0.01
     assert np.all(run.q >= panda.q_min) and np.all(run.q <= panda.q_max)
+
+
+# ------------------------------------------------------------------ the fast loop
+
+_LAWS = [
+    {"mode": "main", "error": "geometric"},
+    {"mode": "main", "error": "euclidean"},
+    {"mode": "secondary", "error": "geometric", "nullspace": "projected"},
+    {"mode": "secondary", "error": "euclidean", "nullspace": "projected"},
+    {"mode": "secondary", "error": "geometric", "nullspace": "task-priority"},
+    {"mode": "secondary", "error": "euclidean", "nullspace": "task-priority"},
+    {"mode": "posture"},
+]
+
+
+@pytest.mark.parametrize("law", _LAWS, ids=lambda law: "-".join(law.values()))
+@pytest.mark.parametrize("weighted", [False, True])
+def test_fast_step_is_the_general_step(panda, law, weighted):
+    """_TranslationStepper (mju_* products, in place) against the controller's numpy step."""
+    rng = np.random.default_rng(7)
+    weights = rng.uniform(0.5, 2.0, 7) if weighted else None
+    ctrl = mm.ManipulabilityController(**law, gain=10.0, damping=0.03, weights=weights,
+                                       rest_posture=panda.q_home)
+    step = mm._TranslationStepper(ctrl, 7)
+    desired = mm.manipulability(panda.jacobian(_configs(panda, 1, 8)[0]), weights=weights)
+    for q in _configs(panda, 5, 9):
+        x, jac = panda.tip_kinematics(q)
+        target, velocity = x + rng.normal(0, 0.01, 3), rng.normal(0, 0.1, 3)
+        want, m_want = ctrl._step(q, jac, desired, x, target, velocity, 1e-3)
+        got, m_got = step(q, jac, desired, x, target, velocity, 1e-3)
+        np.testing.assert_allclose(m_got, m_want, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("law", _LAWS, ids=lambda law: "-".join(law.values()))
+def test_fast_loop_is_the_general_loop_at_the_joint_limits(panda, law, monkeypatch):
+    """track with and without MuJoCo's routines, limits close enough to clamp joints.
+
+    Damped (0.03) and short (200 steps), where round-off does not grow into the
+    trajectory; the clamped steps go through the general step in both.
+    """
+    q0 = panda.q_home
+    lower, upper = q0 - 0.02, q0 + 0.02
+    ctrl = mm.ManipulabilityController(**law, gain=10.0, damping=0.03, rest_posture=q0 + 0.5,
+                                       lower=lower, upper=upper)
+    desired = mm.manipulability(panda.jacobian(np.asarray(
+        [-0.641, -0.050, 0.165, -1.031, 0.882, 1.672, 0.058])))
+    x0 = panda.tip_position(q0)
+    target = x0 + 0.02 * np.sin(np.linspace(0, np.pi, 200))[:, None] * np.array([0, 1, 1])
+    extra = {} if law["mode"] == "main" else {"target": target}
+    fast = mm.track(panda.tip_kinematics, q0, ctrl, n_steps=200, dt=1e-3, desired=desired,
+                    **extra)
+    monkeypatch.setattr(mm, "mujoco", None)
+    general = mm.track(panda.tip_kinematics, q0, ctrl, n_steps=200, dt=1e-3,
+                       desired=desired, **extra)
+    clamped = np.isclose(general.q, lower, atol=1e-12) | np.isclose(general.q, upper, atol=1e-12)
+    assert clamped.any()
+    np.testing.assert_allclose(fast.q, general.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.manipulability, general.manipulability, rtol=1e-9)

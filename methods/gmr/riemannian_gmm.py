@@ -362,17 +362,7 @@ def m_step(
         Tangent coordinates of the samples at the new means.
     """
     n = t.size
-    nk = resp.sum(axis=0)
-    kept = nk >= EMPTY_WEIGHT * n
-    if not np.all(kept):
-        warnings.warn(
-            f"mixture components {np.flatnonzero(~kept).tolist()} have no samples left "
-            f"(total responsibility < {EMPTY_WEIGHT:g} N) and were dropped; "
-            f"{int(kept.sum())} remain (use fewer states or another init)",
-            EmptyComponentWarning,
-            stacklevel=3,
-        )
-        resp, nk = resp[:, kept], nk[kept]
+    resp, nk, kept = _drop_empty(resp)
     weights = resp.T / nk[:, None]
     means_t = weights @ t
     if X.shape[-1] == 2:
@@ -400,6 +390,25 @@ def m_step(
             weights, reg, (means_t, means_X, covariances, u), scatter, previous, kept
         )
     return GMMParams(nk / n, means_t, means_X, covariances), kept, u
+
+
+def _drop_empty(
+    resp: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """The columns of ``resp`` (N, K) of total at least ``EMPTY_WEIGHT * N``, their totals
+    :math:`N_k`, and which they are; an :class:`EmptyComponentWarning` if any is dropped."""
+    nk = resp.sum(axis=0)
+    kept = nk >= EMPTY_WEIGHT * resp.shape[0]
+    if not np.all(kept):
+        warnings.warn(
+            f"mixture components {np.flatnonzero(~kept).tolist()} have no samples left "
+            f"(total responsibility < {EMPTY_WEIGHT:g} N) and were dropped; "
+            f"{int(kept.sum())} remain (use fewer states or another init)",
+            EmptyComponentWarning,
+            stacklevel=4,
+        )
+        resp, nk = resp[:, kept], nk[kept]
+    return resp, nk, kept
 
 
 def _warm_frechet_means(
@@ -643,17 +652,7 @@ def _m_step_pairs(
     positive responsibility, :func:`_e_step_pairs`).
     """
     n, m = t.size, X.shape[-1]
-    nk = resp.sum(axis=0)
-    kept = nk >= EMPTY_WEIGHT * n
-    if not np.all(kept):
-        warnings.warn(
-            f"mixture components {np.flatnonzero(~kept).tolist()} have no samples left "
-            f"(total responsibility < {EMPTY_WEIGHT:g} N) and were dropped; "
-            f"{int(kept.sum())} remain (use fewer states or another init)",
-            EmptyComponentWarning,
-            stacklevel=3,
-        )
-        resp, nk = resp[:, kept], nk[kept]
+    resp, nk, kept = _drop_empty(resp)
     weights = resp.T / nk[:, None]
     means_t = weights @ t
     idx, valid = _padded_pairs(resp.T > R_MIN)

@@ -159,11 +159,17 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     else:
         dm = np.ldexp(det_x[0], det_x[1] - 2 * e)
     upper = mean >= 0
-    big = np.where(upper, mean + r, mean - r)
-    safe_big = np.where(big != 0, big, 1.0)
-    small = np.where(big != 0, dm / safe_big, 0.0)
-    lo = np.where(upper, small, big)
-    hi = np.where(upper, big, small)
+    big = mean + r
+    if upper.all() and big.all():
+        # every matrix with a positive trace (all SPD ones): each np.where below
+        # would pick the same operand everywhere, bit for bit
+        lo, hi = np.asarray(dm / big), np.asarray(big)  # 0-d arrays as np.where gives
+    else:
+        big = np.where(upper, big, mean - r)
+        safe_big = np.where(big != 0, big, 1.0)
+        small = np.where(big != 0, dm / safe_big, 0.0)
+        lo = np.where(upper, small, big)
+        hi = np.where(upper, big, small)
     if not np.isscalar(e) or e != 0:
         lo, hi = np.ldexp(lo, e), np.ldexp(hi, e)
     # cos^2 and sin^2 of the angle: the larger one is (r + |half|) / (2 r), the
@@ -179,6 +185,18 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     c2 = np.where(flip, across, along)
     s2 = np.where(flip, along, across)
     return lo, hi, c2, s2, b / two_r
+
+
+def positive_definite(x: Array) -> Array:
+    """Whether symmetric 2x2 matrices are positive definite, shape ``(...)``.
+
+    Sylvester's criterion on the entries scaled as in :func:`eig`,
+    :math:`(a + d) / 2 > 0` and :math:`a d - b^2 > 0`: the sign of the smaller
+    eigenvalue ``lo`` of :func:`eig` (``dm / (mean + r)`` for a positive mean),
+    without the square root and divisions that give its value. NaN fails it.
+    """
+    a, b, d, _ = _scaled_entries(x)
+    return (0.5 * (a + d) > 0) & (_det_scaled(a, b, d) > 0)
 
 
 def eigvalsh(x: Array, det_x: Det | None = None) -> Array:
@@ -266,7 +284,12 @@ def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
     r = np.sqrt(half * half + b * b)
     centre = 0.5 * log_det
     spread = r > 0
-    slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
+    if spread.all():  # the np.where calls would pick their first argument everywhere
+        slope = np.log(mean + r)
+        slope -= centre
+        slope /= r
+    else:
+        slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
     np.multiply(slope, w[:, 2], out=w[:, 2])
     half *= slope
     np.add(centre, half, out=w[:, 0])
@@ -446,11 +469,15 @@ def pauli_functions(x: tuple, fns: tuple, *, positive: bool = True) -> list[tupl
     hi = x0 + r
     lo = _det_scaled(x0 + x1, x2, x0 - x1) / hi if positive else x0 - r
     spread = r > 0
-    half_gap = np.where(spread, 2.0 * r, 1.0)
+    # every r > 0 (the usual case): the np.where calls would return their first
+    # argument, so skipping them is bit-for-bit the same
+    everywhere = bool(spread.all())
+    half_gap = 2.0 * r if everywhere else np.where(spread, 2.0 * r, 1.0)
     out = []
     for fn in fns:
         f_hi, f_lo = fn(hi), fn(lo)
-        ratio = np.where(spread, f_hi - f_lo, 0.0) / half_gap
+        gap = f_hi - f_lo
+        ratio = (gap if everywhere else np.where(spread, gap, 0.0)) / half_gap
         out.append((0.5 * (f_hi + f_lo), ratio * x1, ratio * x2))
     return out
 
@@ -486,20 +513,30 @@ class ArrayOps:
 
     sqrt, log, exp, hypot = np.sqrt, np.log, np.exp, np.hypot
 
+    # Each function tests for the common case, every element away from the
+    # removable singularity, where the np.where calls would return the plain
+    # formula: skipping them is bit-for-bit the same and saves a third of the calls.
+
     @staticmethod
     def unit(yz: NDArray, yx: NDArray, r: NDArray) -> tuple[NDArray, NDArray]:
         positive = r > 0.0
+        if positive.all():
+            return yz / r, yx / r
         safe = np.where(positive, r, 1.0)
         return np.where(positive, yz / safe, 1.0), np.where(positive, yx / safe, 0.0)
 
     @staticmethod
     def atanh_ratio(rm: NDArray, m0: NDArray) -> NDArray:
         positive = rm > 0.0
+        if positive.all():
+            return np.arctanh(rm / m0) / rm
         return np.where(positive, np.arctanh(rm / m0) / np.where(positive, rm, 1.0), 1.0 / m0)
 
     @staticmethod
     def sinh_ratio(xh: NDArray, xl: NDArray, re: NDArray) -> NDArray:
         positive = re > 0.0
+        if positive.all():
+            return 0.5 * (xh - xl) / re
         return np.where(positive, 0.5 * (xh - xl) / np.where(positive, re, 1.0), xh)
 
 
@@ -509,16 +546,29 @@ def whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
     Returns its coordinates ``(h, lz, lx)`` and the structure
     ``(r, cu, su, sqrt(det Y))`` of ``Y``, which the Exp step reuses.
     """
+    structure = pauli_structure(y, ops)
+    return whitened_log_by(y[0], structure, g, ops), structure[:4]
+
+
+def pauli_structure(y: tuple, ops: type) -> tuple:
+    """The eigen-structure ``(r, cu, su, sqrt(det Y), 1 / det Y)`` of ``Y``.
+
+    Eigenvalues ``y0 -+ r`` along the unit ``u = (cu, su)``; the part of
+    :func:`whitened_log_pauli` that depends on ``Y`` only, shared by several ``G``.
+    """
     y0, yz, yx = y
-    g0, gz, gx = g
-    # eigen-structure of Y: eigenvalues y0 -+ r along the unit u = (cu, su)
     r = ops.hypot(yz, yx)
     cu, su = ops.unit(yz, yx, r)
     det = (y0 + r) * (y0 - r)
-    sq = ops.sqrt(det)
+    return r, cu, su, ops.sqrt(det), 1.0 / det
+
+
+def whitened_log_by(y0: Any, structure: tuple, g: tuple, ops: type) -> tuple:
+    """:func:`whitened_log_pauli`'s ``(h, lz, lx)`` from the :func:`pauli_structure` of ``Y``."""
+    r, cu, su, sq, inv_det = structure
+    g0, gz, gx = g
     # M = Y^{-1/2} G Y^{-1/2}
     ug = cu * gz + su * gx
-    inv_det = 1.0 / det
     m0 = (y0 * g0 - r * ug) * inv_det
     tm = ((y0 - sq) * ug - r * g0) * inv_det
     mz = gz / sq + tm * cu
@@ -527,7 +577,7 @@ def whitened_log_pauli(y: tuple, g: tuple, ops: type) -> tuple[tuple, tuple]:
     rm = ops.hypot(mz, mx)
     h = 0.5 * (ops.log(m0 + rm) + ops.log(m0 - rm))
     kr = ops.atanh_ratio(rm, m0)
-    return (h, kr * mz, kr * mx), (r, cu, su, sq)
+    return h, kr * mz, kr * mx
 
 
 def sqrt_congruence_exp_pauli(y0: Any, structure: tuple, w: tuple, ops: type) -> tuple:

@@ -37,6 +37,7 @@ from spd_envs import Demonstration
 from spd_envs._validation import positive_float
 from spd_envs.demonstration import check_times
 from spd_envs.geometry.kernels import positive_definite, sqrt_invsqrt, whitened_exp, whitened_log
+from spd_envs.geometry.spd2 import _CANCELLATION
 from spd_envs.manifold import check_spd, frechet_mean
 
 __all__ = ["COINCIDE_RTOL", "MAX_EXCURSION", "PhaseCurves", "StartConditionedMean",
@@ -431,6 +432,8 @@ def check_output(X: NDArray[np.float64], method: str) -> NDArray[np.float64]:
     ``X`` is symmetric by construction too (a congruence of a matrix function),
     so only finiteness and the sign of the eigenvalues are tested.
     """
+    if X.shape[-1] == 2 and _clearly_positive_definite(X):
+        return X
     ok = np.all(np.isfinite(X), axis=(-2, -1))
     if not np.all(ok):
         safe = np.where(ok[..., None, None], X, 1.0)
@@ -446,6 +449,24 @@ def check_output(X: NDArray[np.float64], method: str) -> NDArray[np.float64]:
             "demonstration that starts near it"
         )
     return X
+
+
+def _clearly_positive_definite(X: NDArray[np.float64]) -> bool:
+    """Whether every symmetric 2x2 ``X`` passes Sylvester's criterion with room to spare.
+
+    ``a > 0`` and ``a d - b^2`` positive with fewer bits cancelled than where
+    :func:`spd_envs.geometry.spd2.positive_definite` corrects the determinant,
+    on entries it does not rescale (``2**-400 < max < 2**400``): that test then
+    computes the same determinant and accepts them too (NaN and inf fail here).
+    A fifth of its cost; anything else goes to it.
+    """
+    a, b, d = X[..., 0, 0], X[..., 0, 1], X[..., 1, 1]
+    with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN fail the test
+        p = a * d
+        # p > 2**-800 puts max(a, d) above 2**-400
+        ok = (a > 0.0) & (p > 2.0**-800) & (p - b * b > _CANCELLATION * p)
+    ok &= (a < 2.0**400) & (d < 2.0**400) & (np.abs(b) < 2.0**400)
+    return bool(np.all(ok))
 
 
 register("start-conditioned", StartConditionedMean, label="Start-conditioned mean")

@@ -253,6 +253,22 @@ def congruence(a: Array, x: Array) -> Array:
     return out
 
 
+def congruence_matrix(a: Array) -> Array:
+    """The Mandel matrix ``C`` of :math:`X \\mapsto A X A^T`, ``vec(A X A^T) = C vec(X)``.
+
+    For ``A = [[p, q], [r, s]]`` and ``vec X = (x11, x22, sqrt(2) x12)``,
+    ``C = [[p^2, q^2, sqrt(2) p q], [r^2, s^2, sqrt(2) r s],
+    [sqrt(2) p r, sqrt(2) q s, p s + q r]]``; shape (..., 3, 3).
+    """
+    p, q, r, s = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
+    root2 = math.sqrt(2.0)
+    out = np.empty(a.shape[:-2] + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = p * p, q * q, root2 * p * q
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = r * r, s * s, root2 * r * s
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = root2 * p * r, root2 * q * s, p * s + q * r
+    return out
+
+
 def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
     """Mandel vectors of :math:`\\mathrm{logm}(A X A^T)` from those of ``X``, by component.
 
@@ -276,24 +292,43 @@ def log_congruent(cong: Array, x_vec: Array, log_det: Array) -> Array:
     ndarray, shape (K, 3, N)
         The Mandel vectors as columns.
     """
-    w = cong @ x_vec
-    half = 0.5 * (w[:, 0] - w[:, 1])
-    mean = 0.5 * (w[:, 0] + w[:, 1])
-    b = w[:, 2] * _SQRT_HALF
+    return log_mandel(cong @ x_vec, log_det)
+
+
+def log_mandel(w: Array, log_det: Array) -> Array:
+    """Mandel vectors of :math:`\\mathrm{logm}\\, W` from those of SPD ``W``, in place.
+
+    The formula of :func:`log_congruent` on ``w`` of shape (..., 3, N) (the
+    Mandel vectors as columns, overwritten by the result) and ``log_det`` of
+    shape (..., N), :math:`\\log\\det W` known more accurately than from the
+    entries.
+    """
+    w0, w1, w2 = w[..., 0, :], w[..., 1, :], w[..., 2, :]
+    # three temporaries, the rows of w as scratch once read: the arithmetic of
+    # the formula, in the same order
+    half = np.subtract(w0, w1)
+    half *= 0.5
+    mean = np.add(w0, w1)
+    mean *= 0.5
+    r = np.multiply(w2, _SQRT_HALF)
+    r *= r
+    np.multiply(half, half, out=w0)
+    r += w0
     # not np.hypot, many times slower; nothing overflows in the kernels' range
-    r = np.sqrt(half * half + b * b)
-    centre = 0.5 * log_det
-    spread = r > 0
-    if spread.all():  # the np.where calls would pick their first argument everywhere
-        slope = np.log(mean + r)
+    np.sqrt(r, out=r)
+    centre = np.multiply(log_det, 0.5, out=w1)
+    if (r > 0).all():  # the np.where calls below would pick their first argument everywhere
+        slope = np.add(mean, r, out=mean)
+        np.log(slope, out=slope)
         slope -= centre
         slope /= r
     else:
+        spread = r > 0
         slope = np.where(spread, np.log(mean + r) - centre, 1.0) / np.where(spread, r, mean)
-    np.multiply(slope, w[:, 2], out=w[:, 2])
+    w2 *= slope
     half *= slope
-    np.add(centre, half, out=w[:, 0])
-    np.subtract(centre, half, out=w[:, 1])
+    np.add(centre, half, out=w0)
+    np.subtract(centre, half, out=w1)
     return w
 
 

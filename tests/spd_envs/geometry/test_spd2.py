@@ -167,6 +167,30 @@ def test_log_congruent_matches_the_exact_log_of_the_congruent_matrix(seed, cond,
                                atol=1e-12 * max(1.0, np.abs(ref).max()))
 
 
+def test_congruence_matrix_maps_mandel_vectors_of_the_congruence():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(5, 2, 2))
+    x = mf.random_spd(2, 5, rng=4, cond=1e3)
+    got = np.einsum("kij,kj->ki", _spd2.congruence_matrix(a), mf.vec(x))
+    np.testing.assert_allclose(got, mf.vec(a @ x @ np.swapaxes(a, -1, -2)), rtol=1e-13,
+                               atol=1e-13 * np.abs(x).max())
+
+
+@given(seeds, st.sampled_from([1.0, 1e2, 1e4]))
+def test_log_mandel_is_the_log_congruent_of_the_identity_and_works_in_place(seed, cond):
+    from spd_envs.geometry.kernels import vec
+
+    x = mf.random_spd(2, 6, rng=seed, cond=cond)
+    x[:, 1, 0] = x[:, 0, 1]
+    rows = vec(x).T.copy()
+    log_det = np.log(np.linalg.det(x))
+    want = _spd2.log_congruent(np.eye(3)[None], rows, log_det[None])[0]
+    got = _spd2.log_mandel(rows, log_det)
+    assert got is rows  # the rows are overwritten by the result
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got.T, mf.vec(mf.logm(x)), rtol=0, atol=1e-12 * np.log(cond + 2))
+
+
 def test_log_congruent_of_multiples_of_the_identity_is_exact():
     from spd_envs.geometry.kernels import vec
 

@@ -544,18 +544,29 @@ def _safeguard(
     old, u_old = previous
     u_old = u_old[kept]
     old_t, old_X, old_cov = old.means_t[kept], old.means_X[kept], old.covariances[kept]
-    scatter_old = _scatter(weights, u_old)
-    refit_cov = scatter_old + reg * np.eye(u.shape[-1])
-    covs = (cov_new, old_cov, refit_cov, old_cov)
-    scatters = (scatter, scatter, scatter_old, scatter_old)
-    q = np.stack([_expected_log_gaussian(s, c) for s, c in zip(scatters, covs)])
-    choice = np.argmax(q, axis=0)  # the first maximum on ties
-    covariances = np.choose(choice[:, None, None], covs)
-    back = choice >= 2
+    covariances, back = _safeguard_choice(reg, scatter, _scatter(weights, u_old), cov_new, old_cov)
     means_t = np.where(back, old_t, means_t)
     means_X = np.where(back[:, None, None], old_X, means_X)
     u = np.where(back[:, None, None], u_old, u)
     return means_t, means_X, covariances, u, back
+
+
+def _safeguard_choice(
+    reg: float,
+    scatter: NDArray[np.float64],
+    scatter_old: NDArray[np.float64],
+    cov_new: NDArray[np.float64],
+    old_cov: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The covariances :func:`_safeguard` keeps and which components go back to their
+    previous means, from the unloaded scatters at the Fréchet and the previous means."""
+    k, d = scatter.shape[:2]
+    refit_cov = scatter_old + reg * np.eye(d)
+    covs = np.stack((cov_new, old_cov, refit_cov, old_cov))
+    scatters = np.stack((scatter, scatter, scatter_old, scatter_old))
+    q = _expected_log_gaussian(scatters.reshape(-1, d, d), covs.reshape(-1, d, d)).reshape(4, k)
+    choice = np.argmax(q, axis=0)  # the first maximum on ties
+    return covs[choice, np.arange(k)], choice >= 2
 
 
 def _scatter(weights: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -587,9 +598,9 @@ def _expected_log_gaussian(
 # EM on the pairs that matter (m >= 3)
 # ---------------------------------------------------------------------------
 
-#: Responsibilities at or below this are left out of the M-step of :func:`fit_gmm` (m >= 3).
+#: Responsibilities at or below this are left out of the M-step of :func:`fit_gmm`.
 R_MIN = 1e-20
-#: The E-step of :func:`fit_gmm` (m >= 3) skips a (component, sample) pair whose
+#: The E-step of :func:`fit_gmm` skips a (component, sample) pair whose
 #: log-density bound is this far below the sample's largest log-density:
 #: its responsibility is then below ``R_MIN``.
 _SKIP_MARGIN = float(-np.log(R_MIN))
@@ -776,6 +787,257 @@ def _e_step_pairs(
 
 
 # ---------------------------------------------------------------------------
+# EM on time windows (2x2)
+# ---------------------------------------------------------------------------
+
+
+class _Sorted2x2(NamedTuple):
+    """2x2 samples in time order and what the windowed EM computes of them once per fit.
+
+    ``t`` (N,) sorted times, ``x_vec`` (3, N) the Mandel vectors as columns,
+    ``log_det`` (N,) :math:`\\log\\det X` (:func:`spd2.det`), ``log_x`` (N, 4)
+    the entries of :math:`\\mathrm{logm} X` (the Log-Euclidean start of the Fréchet means).
+    """
+
+    t: NDArray[np.float64]
+    x_vec: NDArray[np.float64]
+    log_det: NDArray[np.float64]
+    log_x: NDArray[np.float64]
+
+
+def _sorted_2x2(t: NDArray[np.float64], X: NDArray[np.float64]) -> _Sorted2x2:
+    """The :class:`_Sorted2x2` of samples already in time order."""
+    mantissa, exponent = spd2.det(X)
+    return _Sorted2x2(t, np.ascontiguousarray(vec(X).T), np.log(mantissa) + exponent * _LOG_2,
+                      apply(X, np.log, name="X").reshape(-1, 4))
+
+
+class _Windows(NamedTuple):
+    """Tangent coordinates on one window of the time-sorted samples per component.
+
+    Component ``k`` has the samples ``lo[k] <= n < hi[k]`` and ``u[k]``, shape
+    (d, hi[k] - lo[k]), their tangent coordinates at its mean :math:`M_k` (time,
+    then the whitened Mandel coordinates); ``whiten`` (K, 3, 3) is the Mandel
+    congruence matrix of :math:`M_k^{-1/2}` and ``log_det`` (K,) :math:`\\log\\det
+    M_k`. After an E-step, ``reach_lo[k] <= n < reach_hi[k]`` is the span of the
+    samples its time bound could not skip (empty: equal bounds).
+    """
+
+    lo: NDArray[np.intp]
+    hi: NDArray[np.intp]
+    u: list[NDArray[np.float64]]
+    whiten: NDArray[np.float64]
+    log_det: NDArray[np.float64]
+    reach_lo: NDArray[np.intp] | None = None
+    reach_hi: NDArray[np.intp] | None = None
+
+
+def _whitened_logs(
+    samples: _Sorted2x2, spans: list, whiten: NDArray[np.float64], log_det: NDArray[np.float64]
+) -> list[NDArray[np.float64]]:
+    """``vec logm(M_k^{-1/2} X_n M_k^{-1/2})`` (3, b - a) of each span ``(k, a, b)``,
+    from the ``whiten`` and ``log_det`` of :class:`_Windows` (one :func:`spd2.log_mandel`)."""
+    if not spans:
+        return []
+    rows = np.concatenate([whiten[k] @ samples.x_vec[:, a:b] for k, a, b in spans], axis=1)
+    lengths = [b - a for _, a, b in spans]
+    log_det_x = np.concatenate([samples.log_det[a:b] for _, a, b in spans])
+    log_det_x -= np.repeat(log_det[[k for k, _, _ in spans]], lengths)
+    logs = spd2.log_mandel(rows, log_det_x)
+    at = np.cumsum([0] + lengths)
+    return [logs[:, i:j] for i, j in zip(at[:-1], at[1:])]
+
+
+def _m_step_windows(
+    samples: _Sorted2x2,
+    resp: NDArray[np.float64],
+    *,
+    reg: float,
+    mean_max_iter: int,
+    mean_tol: float,
+    previous: tuple[GMMParams, _Windows] | None,
+) -> tuple[GMMParams, _Windows]:
+    r""":func:`m_step` of 2x2 samples on a window of responsibilities above :data:`R_MIN`.
+
+    Component ``k``'s sums over the samples run over the time-sorted samples
+    from the first to the last of responsibility above ``R_MIN`` (a window that
+    holds every pair :func:`_m_step_pairs` keeps, and some of its left-out
+    ones), else the same steps as :func:`m_step`: priors, the Fréchet means of
+    :func:`_frechet_means_2x2` (from the weighted Log-Euclidean mean, the same
+    line-searched Gauss-Newton iteration on Mandel vectors), covariances and the
+    safeguard. Each window is a slice of the samples: the logarithms of a
+    component are one (3, 3) matrix product of a slice and the closed form of
+    :func:`spd2.log_mandel` (one call for all components), without gathers.
+    The tangent coordinates at the new means also cover the samples the
+    previous E-step could not skip (its ``reach``), so that the next E-step
+    rarely has to compute any. The rotation :math:`Q = M^{-1/2} F` of the
+    final factor :math:`F = M^{1/2} Q` is its polar factor
+    (:func:`spd2.polar_rotation`). ``previous`` holds the previous parameters
+    and their windows (:func:`_e_step_windows`, which cover every pair of
+    positive responsibility).
+    """
+    t = samples.t
+    n = t.size
+    resp, nk, kept = _drop_empty(resp)
+    weights = resp.T / nk[:, None]
+    means_t = weights @ t
+    active = resp.T > R_MIN
+    lo = active.argmax(axis=1)
+    hi = n - active[:, ::-1].argmax(axis=1)
+    counts = hi - lo
+    start = np.concatenate([[0], np.cumsum(counts)])
+    cols = [slice(a, b) for a, b in zip(lo, hi)]
+    # the normalized weights and Log-Euclidean start of _frechet_means_2x2
+    w = weights / weights.sum(axis=-1, keepdims=True)
+    w_flat = np.concatenate([w[k, c] for k, c in enumerate(cols)])
+    mean_log = (w @ samples.log_x).reshape(-1, 2, 2)
+    factor = apply(0.5 * mean_log, np.exp, positive=False)
+    log_det = 0.5 * np.trace(mean_log, axis1=-2, axis2=-1)
+    log_det_flat = np.concatenate([samples.log_det[c] for c in cols])
+
+    def terms(ks, factor, log_det):
+        # frechet_descent hands over the rows of its ``w`` of the components still
+        # iterating: given the component indices as ``w``, they select their windows
+        cong = spd2.congruence_matrix(np.linalg.inv(factor))
+        rows = np.concatenate([c @ samples.x_vec[:, cols[k]] for c, k in zip(cong, ks)], axis=1)
+        if ks.size == lo.size:
+            at, w_at, log_det_x = start, w_flat, log_det_flat
+        else:
+            pick = np.concatenate([np.arange(start[k], start[k + 1]) for k in ks])
+            at = np.concatenate([[0], np.cumsum(counts[ks])])
+            w_at, log_det_x = w_flat[pick], log_det_flat[pick]
+        log_det_x = log_det_x - np.repeat(2.0 * log_det, counts[ks])
+        logs = spd2.log_mandel(rows, log_det_x)
+        squares = np.einsum("in,in->n", logs, logs, out=log_det_x)
+        squares *= w_at
+        cost = np.add.reduceat(squares, at[:-1])
+        blocks = np.empty(ks.size, dtype=object)  # frechet_descent keeps them by component
+        step = np.empty((ks.size, 3))
+        for j, (a, b) in enumerate(zip(at[:-1], at[1:])):
+            blocks[j] = logs[:, a:b]
+            step[j] = blocks[j] @ w_at[a:b]
+        return mat(step, 2), cost, blocks
+
+    components = np.arange(lo.size)
+    step, cost, logs = terms(components, factor, log_det)
+    factor, log_det, _, cost, gnorm, done, _, logs = frechet_descent(
+        None, None, components, factor, log_det, step, cost, logs,
+        max_iter=mean_max_iter, tol=mean_tol, terms=terms,
+    )
+    if previous is None:
+        _refuse_unconverged(done, gnorm / np.maximum(1.0, np.sqrt(cost)), mean_max_iter,
+                            mean_tol)
+    means_X = congruence(factor, np.eye(2))
+    rotation = spd2.polar_rotation(factor)
+    to_mean = spd2.congruence_matrix(rotation)
+    whiten = to_mean @ spd2.congruence_matrix(np.linalg.inv(factor))
+    log_det_mean = 2.0 * log_det
+    # the windows of the tangent coordinates: the previous E-step's reach too
+    out_lo, out_hi = lo, hi
+    if previous is not None and previous[1].reach_lo is not None:
+        reach_lo, reach_hi = previous[1].reach_lo[kept], previous[1].reach_hi[kept]
+        reached = reach_hi > reach_lo
+        out_lo = np.where(reached, np.minimum(lo, reach_lo), lo)
+        out_hi = np.where(reached, np.maximum(hi, reach_hi), hi)
+    spans = [(k, a, b) for k in components
+             for a, b in ((out_lo[k], lo[k]), (hi[k], out_hi[k])) if b > a]
+    extra = iter(_whitened_logs(samples, spans, whiten, log_det_mean))
+    u, inner = [], []
+    for k in components:
+        u.append(np.empty((4, out_hi[k] - out_lo[k])))
+        np.subtract(t[out_lo[k]:out_hi[k]], means_t[k], out=u[k][0])
+        a, b = lo[k] - out_lo[k], hi[k] - out_lo[k]
+        np.matmul(to_mean[k], logs[k], out=u[k][1:, a:b])
+        if a > 0:
+            u[k][1:, :a] = next(extra)
+        if b < u[k].shape[1]:
+            u[k][1:, b:] = next(extra)
+        inner.append(u[k][:, a:b])
+    # the scatter of m_step: its weights, not those renormalized for the Fréchet mean
+    weights_at = [weights[k, c] for k, c in enumerate(cols)]
+    scatter = np.stack([(b * wk) @ b.T for b, wk in zip(inner, weights_at)])
+    covariances = scatter + reg * np.eye(4)
+    windows = _Windows(out_lo, out_hi, u, whiten, log_det_mean)
+    if previous is not None:
+        old, old_windows = previous
+        old_k = np.flatnonzero(kept)
+        # a window of positive responsibility lies in the previous one
+        u_old = [old_windows.u[j][:, a - old_windows.lo[j]:b - old_windows.lo[j]]
+                 for j, a, b in zip(old_k, lo, hi)]
+        scatter_old = np.stack([(b * wk) @ b.T for b, wk in zip(u_old, weights_at)])
+        covariances, back = _safeguard_choice(reg, scatter, scatter_old, covariances,
+                                              old.covariances[kept])
+        if back.any():
+            # a component back at its previous mean keeps every coordinate known there
+            means_t = np.where(back, old.means_t[kept], means_t)
+            means_X = np.where(back[:, None, None], old.means_X[kept], means_X)
+            windows = _Windows(
+                np.where(back, old_windows.lo[old_k], out_lo),
+                np.where(back, old_windows.hi[old_k], out_hi),
+                [old_windows.u[j] if b else uk for j, b, uk in zip(old_k, back, u)],
+                np.where(back[:, None, None], old_windows.whiten[old_k], whiten),
+                np.where(back, old_windows.log_det[old_k], log_det_mean))
+    return GMMParams(nk / n, means_t, means_X, covariances), windows
+
+
+def _e_step_windows(
+    samples: _Sorted2x2, params: GMMParams, windows: _Windows
+) -> tuple[float, NDArray[np.float64], _Windows]:
+    r""":func:`_e_step_pairs` of 2x2 samples on windows of the time-sorted samples.
+
+    The pairs of the windows are evaluated first; a window then grows to cover
+    every sample whose time bound :math:`b_{kn}` is within ``-log R_MIN`` of the
+    sample's largest log-density (the pairs :func:`_e_step_pairs` would
+    evaluate, and the samples between them; their span is the windows'
+    ``reach``), its new samples getting their coordinates at the mean
+    (:func:`_whitened_logs`) and their exact value. Returns the average
+    log-likelihood, the responsibilities (N, K, zero outside the windows) and
+    the grown windows.
+    """
+    t = samples.t
+    cov = params.covariances
+    k_count, d = cov.shape[:2]
+    chol = _cholesky(cov)
+    inv_chol = np.linalg.inv(chol)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(params.priors)
+    const = log_prior - 0.5 * (
+        d * _LOG_2PI + 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1))
+    exact = np.full((k_count, t.size), -np.inf)
+
+    def evaluate(k: int, lo: int, hi: int, u: NDArray[np.float64]) -> None:
+        z = inv_chol[k] @ u
+        exact[k, lo:hi] = const[k] - 0.5 * np.einsum("in,in->n", z, z)
+
+    lo, hi = windows.lo, windows.hi
+    for k in range(k_count):
+        evaluate(k, lo[k], hi[k], windows.u[k])
+    bound = t[None, :] - params.means_t[:, None]
+    bound *= bound
+    bound *= -0.5 / cov[:, :1, 0]
+    bound += const[:, None]
+    need = bound > exact.max(axis=0) - _SKIP_MARGIN
+    some = need.any(axis=1)
+    reach_lo = np.where(some, need.argmax(axis=1), 0)
+    reach_hi = np.where(some, t.size - need[:, ::-1].argmax(axis=1), 0)
+    new_lo = np.where(some, np.minimum(lo, reach_lo), lo)
+    new_hi = np.where(some, np.maximum(hi, reach_hi), hi)
+    spans = [(k, a, b) for k in range(k_count)
+             for a, b in ((new_lo[k], lo[k]), (hi[k], new_hi[k])) if b > a]
+    u = list(windows.u)
+    for (k, a, b), logs in zip(spans, _whitened_logs(samples, spans, windows.whiten,
+                                                      windows.log_det)):
+        piece = np.empty((4, b - a))
+        np.subtract(t[a:b], params.means_t[k], out=piece[0])
+        piece[1:] = logs
+        evaluate(k, a, b, piece)
+        u[k] = np.concatenate([piece, u[k]] if b <= lo[k] else [u[k], piece], axis=1)
+    log_prob, resp = _normalized(exact.T)
+    return float(log_prob.mean()), resp, windows._replace(
+        lo=new_lo, hi=new_hi, u=u, reach_lo=reach_lo, reach_hi=reach_hi)
+
+
+# ---------------------------------------------------------------------------
 # Initialization and EM
 # ---------------------------------------------------------------------------
 
@@ -836,11 +1098,14 @@ def fit_gmm(
     iteration runs :func:`m_step` (with its generalized-EM safeguard, so the
     log-likelihood never decreases) then :func:`e_step`, until the average
     log-likelihood changes by less than ``tol`` or ``max_iter`` iterations
-    have run (as :class:`sklearn.mixture.GaussianMixture`). For ``m >= 3`` the
-    steps run on the (component, sample) pairs of responsibility above
-    :data:`R_MIN` (:func:`_m_step_pairs`, :func:`_e_step_pairs`): the same
-    iteration to round-off, with an eigendecomposition for a fraction of the
-    pairs (those of a time-based mixture lie in a few components each).
+    have run (as :class:`sklearn.mixture.GaussianMixture`). The steps run on
+    the (component, sample) pairs of responsibility above :data:`R_MIN`: for
+    ``m >= 3`` those pairs (:func:`_m_step_pairs`, :func:`_e_step_pairs`), for
+    2x2 samples one window of the time-sorted samples per component, from its
+    first to its last such pair (:func:`_m_step_windows`,
+    :func:`_e_step_windows`). It is the same iteration to round-off, with a
+    logarithm for a fraction of the pairs (those of a time-based mixture lie in
+    a few components each).
 
     Parameters
     ----------
@@ -898,10 +1163,14 @@ def fit_gmm(
     resp = init_responsibilities(t, X, n_states, init, random_state)
     settings = dict(reg=reg, mean_max_iter=mean_max_iter, mean_tol=mean_tol)
     if X.shape[-1] == 2:
+        order = np.argsort(t, kind="stable")
+        samples = _sorted_2x2(t[order], X[order])
+        resp = resp[order]
+
         def m_and_e(resp, previous):
-            params, _, u = m_step(t, X, resp, previous=previous, **settings)
-            loglik, resp, _ = e_step(t, X, params, u)
-            return params, u, loglik, resp
+            params, windows = _m_step_windows(samples, resp, previous=previous, **settings)
+            loglik, resp, windows = _e_step_windows(samples, params, windows)
+            return params, windows, loglik, resp
     else:
         log_x, root_x = apply_many(X, (np.log, np.sqrt), name="X")
 

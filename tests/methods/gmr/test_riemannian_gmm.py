@@ -532,9 +532,9 @@ def _spread_data_3x3(seed: int = 0, n_demos: int = 5) -> tuple[np.ndarray, np.nd
     return np.concatenate(ts), np.concatenate(xs)
 
 
-def _dense_em(t, x, n_states, *, reg, tol, max_iter):
+def _dense_em(t, x, n_states, *, reg, tol, max_iter, init="time"):
     """fit_gmm's iteration with the public m_step and e_step, every pair evaluated."""
-    resp = g.init_responsibilities(t, x, n_states, "time")
+    resp = g.init_responsibilities(t, x, n_states, init, random_state=0)
     params, _, u = g.m_step(t, x, resp, reg=reg)
     loglik, resp, _ = g.e_step(t, x, params, u)
     history = [loglik]
@@ -585,3 +585,63 @@ def test_e_step_on_pairs_bound_and_skips():
     skipped = ~tangents.known.T
     assert skipped.mean() > 0.3 and np.all(want_resp[skipped] <= g.R_MIN)
     np.testing.assert_allclose(tangents.u[tangents.known], u[tangents.known], atol=1e-12)
+
+
+def _safeguard_backs(monkeypatch):
+    """Count the components the safeguard sends back to their previous means."""
+    backs = []
+    choice = g._safeguard_choice
+
+    def counting(*args):
+        covariances, back = choice(*args)
+        backs.append(int(back.sum()))
+        return covariances, back
+
+    monkeypatch.setattr(g, "_safeguard_choice", counting)
+    return backs
+
+
+@pytest.mark.parametrize("n_states, init", [(3, "time"), (8, "time"), (5, "kmeans")])
+def test_fit_gmm_2x2_on_windows_matches_every_pair(n_states, init, monkeypatch):
+    """The windowed EM of fit_gmm (2x2) against the plain one, iteration by iteration."""
+    t, x = _spread_data(0)
+    shuffle = np.random.default_rng(1).permutation(t.size)  # fit_gmm sorts by time itself
+    t, x = t[shuffle], x[shuffle]
+    reference, history = _dense_em(t, x, n_states, reg=1e-4, tol=1e-4, max_iter=100,
+                                   init=init)
+    backs = _safeguard_backs(monkeypatch)
+    fit = g.fit_gmm(t, x, n_states, reg=1e-4, tol=1e-4, init=init, random_state=0)
+    assert fit.n_iter == history.size - 1
+    np.testing.assert_allclose(fit.loglik, history, rtol=1e-11, atol=1e-11)
+    for got, want in zip(fit.params, reference):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    if n_states == 8:
+        assert sum(backs) > 0  # the safeguard's return to previous means is exercised
+
+
+def test_e_step_on_windows_skips_only_negligible_pairs():
+    """The windows cover every responsibility above R_MIN; what they leave out is below it."""
+    t, x = _spread_data(2)
+    p = g.fit_gmm(t, x, 10, reg=1e-4, tol=1e-4).params
+    u = g.tangent_coordinates(t, x, p.means_t, p.means_X)
+    want_avg, want_resp, _ = g.e_step(t, x, p, u)
+    order = np.argsort(t, kind="stable")
+    samples = g._sorted_2x2(t[order], x[order])
+    # as after an M-step: each window from the first to the last responsibility above R_MIN
+    active = want_resp[order].T > g.R_MIN
+    lo = active.argmax(axis=1)
+    hi = t.size - active[:, ::-1].argmax(axis=1)
+    start = g._Windows(lo, hi, [np.swapaxes(u[k, order[a:b]], 0, 1)
+                                for k, (a, b) in enumerate(zip(lo, hi))],
+                       g.congruence_matrix(invsqrtm(p.means_X)),
+                       np.linalg.slogdet(p.means_X)[1])
+    avg, resp, windows = g._e_step_windows(samples, p, start)
+    assert avg == pytest.approx(want_avg, rel=1e-13)
+    np.testing.assert_allclose(resp, want_resp[order], rtol=0, atol=1e-12)
+    inside = np.zeros((p.priors.size, t.size), dtype=bool)
+    for k, (a, b) in enumerate(zip(windows.lo, windows.hi)):
+        assert np.all(windows.lo <= lo) and np.all(windows.hi >= hi)
+        inside[k, a:b] = True
+        np.testing.assert_allclose(windows.u[k], np.swapaxes(u[k, order[a:b]], 0, 1),
+                                   atol=1e-12)
+    assert (~inside).mean() > 0.2 and np.all(want_resp[order].T[~inside] <= g.R_MIN)

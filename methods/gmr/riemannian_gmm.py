@@ -731,6 +731,19 @@ def _m_step_pairs(
     return GMMParams(nk / n, means_t, means_X, covariances), _Tangents(dense, known)
 
 
+def _log_density_terms(params: GMMParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r""":math:`L_k^{-1}` (:math:`\Sigma_k = L_k L_k^T`) and :math:`\log \pi_k - \tfrac12 (d
+    \log 2\pi + \log\det \Sigma_k)`: the log-density of a pair is the latter minus
+    :math:`\tfrac12 \|L_k^{-1} u\|^2`."""
+    cov = params.covariances
+    chol = _cholesky(cov)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(params.priors)
+    const = log_prior - 0.5 * (cov.shape[-1] * _LOG_2PI
+                               + 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1))
+    return np.linalg.inv(chol), const
+
+
 def _e_step_pairs(
     t: NDArray[np.float64],
     X: NDArray[np.float64],
@@ -757,13 +770,7 @@ def _e_step_pairs(
     log-likelihood, the responsibilities (N, K) and the updated tangents.
     """
     cov = params.covariances
-    d = cov.shape[-1]
-    chol = _cholesky(cov)
-    inv_chol = np.linalg.inv(chol)
-    with np.errstate(divide="ignore"):
-        log_prior = np.log(params.priors)
-    const = log_prior - 0.5 * (
-        d * _LOG_2PI + 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1))
+    inv_chol, const = _log_density_terms(params)
     bound = const[:, None] - 0.5 * (t[None, :] - params.means_t[:, None]) ** 2 / cov[:, :1, 0]
     u, known = tangents.u.copy(), tangents.known.copy()
     exact = np.full(known.shape, -np.inf)
@@ -996,13 +1003,8 @@ def _e_step_windows(
     """
     t = samples.t
     cov = params.covariances
-    k_count, d = cov.shape[:2]
-    chol = _cholesky(cov)
-    inv_chol = np.linalg.inv(chol)
-    with np.errstate(divide="ignore"):
-        log_prior = np.log(params.priors)
-    const = log_prior - 0.5 * (
-        d * _LOG_2PI + 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1))
+    k_count = cov.shape[0]
+    inv_chol, const = _log_density_terms(params)
     exact = np.full((k_count, t.size), -np.inf)
 
     def evaluate(k: int, lo: int, hi: int, u: NDArray[np.float64]) -> None:

@@ -798,6 +798,12 @@ def _e_step_pairs(
 # ---------------------------------------------------------------------------
 
 
+#: From this many samples on, :func:`fit_gmm` runs the windowed steps on 2x2 samples;
+#: below, the plain ones are faster (their fewer numpy calls outweigh the pairs
+#: left out: about 600 samples at 10 states on R-LASA shapes).
+_WINDOWED_MIN_SAMPLES = 800
+
+
 class _Sorted2x2(NamedTuple):
     """2x2 samples in time order and what the windowed EM computes of them once per fit.
 
@@ -1105,9 +1111,10 @@ def fit_gmm(
     ``m >= 3`` those pairs (:func:`_m_step_pairs`, :func:`_e_step_pairs`), for
     2x2 samples one window of the time-sorted samples per component, from its
     first to its last such pair (:func:`_m_step_windows`,
-    :func:`_e_step_windows`). It is the same iteration to round-off, with a
-    logarithm for a fraction of the pairs (those of a time-based mixture lie in
-    a few components each).
+    :func:`_e_step_windows`; from 800 samples on, below which :func:`m_step`
+    and :func:`e_step` on every pair are faster). It is the same iteration to
+    round-off, with a logarithm for a fraction of the pairs (those of a
+    time-based mixture lie in a few components each).
 
     Parameters
     ----------
@@ -1164,7 +1171,12 @@ def fit_gmm(
 
     resp = init_responsibilities(t, X, n_states, init, random_state)
     settings = dict(reg=reg, mean_max_iter=mean_max_iter, mean_tol=mean_tol)
-    if X.shape[-1] == 2:
+    if X.shape[-1] == 2 and t.size < _WINDOWED_MIN_SAMPLES:
+        def m_and_e(resp, previous):
+            params, _, u = m_step(t, X, resp, previous=previous, **settings)
+            loglik, resp, _ = e_step(t, X, params, u)
+            return params, u, loglik, resp
+    elif X.shape[-1] == 2:
         order = np.argsort(t, kind="stable")
         samples = _sorted_2x2(t[order], X[order])
         resp = resp[order]

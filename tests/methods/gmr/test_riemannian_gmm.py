@@ -610,6 +610,7 @@ def test_fit_gmm_2x2_on_windows_matches_every_pair(n_states, init, monkeypatch):
     reference, history = _dense_em(t, x, n_states, reg=1e-4, tol=1e-4, max_iter=100,
                                    init=init)
     backs = _safeguard_backs(monkeypatch)
+    monkeypatch.setattr(g, "_WINDOWED_MIN_SAMPLES", 0)  # the data has fewer samples
     fit = g.fit_gmm(t, x, n_states, reg=1e-4, tol=1e-4, init=init, random_state=0)
     assert fit.n_iter == history.size - 1
     np.testing.assert_allclose(fit.loglik, history, rtol=1e-11, atol=1e-11)
@@ -645,3 +646,16 @@ def test_e_step_on_windows_skips_only_negligible_pairs():
         np.testing.assert_allclose(windows.u[k], np.swapaxes(u[k, order[a:b]], 0, 1),
                                    atol=1e-12)
     assert (~inside).mean() > 0.2 and np.all(want_resp[order].T[~inside] <= g.R_MIN)
+
+
+def test_fit_gmm_2x2_takes_the_windows_from_800_samples(monkeypatch):
+    t, x = _spread_data(5, n_demos=14)  # 840 samples
+    reference, history = _dense_em(t, x, 10, reg=1e-4, tol=1e-4, max_iter=100)
+    calls = []
+    windowed = g._m_step_windows
+    monkeypatch.setattr(g, "_m_step_windows", lambda *a, **k: calls.append(1) or windowed(*a, **k))
+    fit = g.fit_gmm(t, x, 10, reg=1e-4, tol=1e-4)
+    assert len(calls) == fit.n_iter + 1 == history.size
+    np.testing.assert_allclose(fit.loglik, history, rtol=1e-11, atol=1e-11)
+    small = g.fit_gmm(t[:790], x[:790], 10, reg=1e-4, tol=1e-4)
+    assert len(calls) == fit.n_iter + 1 and small.n_iter > 0  # the plain steps below 800

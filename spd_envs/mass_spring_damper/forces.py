@@ -131,9 +131,12 @@ class SmoothRandomForce(ForceProfile):
             for r in rngs
         ]
         coef, freq, phase = (np.stack(d) for d in zip(*draws))  # (K, dim, j) each
-        # time last, so that sin runs over contiguous memory: half the cost at K = 256
-        arg = 2.0 * math.pi * freq[..., None] * times + phase[..., None]
-        return self.amplitude * np.einsum("kdj,kdjt->ktd", coef, np.sin(arg))
+        # time last, so that sin runs over contiguous memory: half the cost at K = 256;
+        # in place, because each temporary of this size is a fresh mmap (page faults)
+        arg = np.multiply((2.0 * math.pi) * freq[..., None], times)
+        arg += phase[..., None]
+        np.sin(arg, out=arg)
+        return self.amplitude * np.einsum("kdj,kdjt->ktd", coef, arg)
 
 
 class PulseForce(ForceProfile):

@@ -40,6 +40,22 @@ def test_smooth_random_force_is_seeded():
     assert a.shape == (401, 3) and np.array_equal(a, b)
 
 
+def test_smooth_random_force_is_the_sum_of_its_drawn_sinusoids():
+    # f_d(t) = A sum_j c_dj sin(2 pi f_dj t + phi_dj), with the draws replayed from the
+    # same generator in the documented order: amplitudes, frequencies, phases
+    profile = SmoothRandomForce(amplitude=3.0, n_components=4)
+    f = profile.sample(np.random.default_rng(7), TIMES, 2)
+    rng = np.random.default_rng(7)
+    c = rng.normal(0.0, math.sqrt(2.0 / 4), (2, 4))
+    freq = rng.uniform(0.2, 2.0, (2, 4))
+    phase = rng.uniform(0.0, 2.0 * math.pi, (2, 4))
+    expected = np.zeros((TIMES.size, 2))
+    for d in range(2):
+        for j in range(4):
+            expected[:, d] += c[d, j] * np.sin(2.0 * math.pi * freq[d, j] * TIMES + phase[d, j])
+    np.testing.assert_allclose(f, 3.0 * expected, rtol=1e-12, atol=1e-12)
+
+
 def test_pulses():
     profile = PulseForce(amplitude=20.0, width=0.1, times=[0.5, 2.0], directions=[[1, 0], [0, 2]])
     f = profile.sample(np.random.default_rng(0), TIMES, 2)

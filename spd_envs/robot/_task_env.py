@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from spd_envs import native
 from spd_envs.robot import compiled_loop
 from spd_envs.robot.impedance import CartesianImpedance, rotation_error
 from spd_envs.robot.kinematics import (
@@ -398,21 +399,13 @@ class PandaTaskEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     def _select_loop(self, choice: str) -> None:
         """Load the compiled loop for ``choice`` (``auto``, ``python`` or ``c``)."""
-        self._loop: Any = None
         #: why ``auto`` fell back to the Python loop (None: it did not)
-        self.control_loop_fallback: str | None = None
-        if choice != "python":
-            try:
-                lib = compiled_loop.load()
-            except compiled_loop.CompiledLoopUnavailable as exc:
-                if choice == "c":
-                    raise compiled_loop.CompiledLoopUnavailable(
-                        f"control_loop='c' was asked for, but {exc}"
-                    ) from None
-                self.control_loop_fallback = str(exc)
-                compiled_loop.warn_fallback(str(exc))
-            else:
-                self._loop = self._loop_context(lib)
+        self.control_loop_fallback: str | None
+        lib, self.control_loop_fallback = native.select(
+            choice, compiled_loop.load, argument="control_loop",
+            warn=compiled_loop.warn_fallback, error=compiled_loop.CompiledLoopUnavailable,
+        )
+        self._loop: Any = None if lib is None else self._loop_context(lib)
         #: the control loop in use: ``"c"`` (compiled) or ``"python"``
         self.control_loop = "python" if self._loop is None else "c"
 

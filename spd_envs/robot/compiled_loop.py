@@ -17,31 +17,25 @@ environment's ``control_loop_fallback`` and one :class:`UserWarning`);
 ``"python"`` the Python loop; ``"c"`` the compiled loop or a
 :class:`CompiledLoopUnavailable` error naming the reason.
 
-The cache: ``$SPD_ENVS_CACHE_DIR``, else ``$XDG_CACHE_HOME/spd-dmp``, else
-``~/.cache/spd-dmp``; one shared library per hash of the source, the MuJoCo
-version, the platform and the compiler command, written to a temporary file
-and renamed into place (parallel workers never see half a file), the compile
-itself under a file lock so that they do not all compile it.
+Building, caching and the selection are :mod:`spd_envs.native`'s (the cache in
+``$SPD_ENVS_CACHE_DIR``, else ``$XDG_CACHE_HOME/spd-dmp``, else
+``~/.cache/spd-dmp``, keyed by the source, the MuJoCo version, the platform and
+the compiler command); this module adds MuJoCo's headers and library, the
+struct's layout and LAPACK's ``dsyevd``.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shlex
-import shutil
-import subprocess
-import sys
-import sysconfig
-import tempfile
-import threading
-import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from spd_envs import native
+from spd_envs.native import CACHE_DIR_ENV, cache_dir
+
 __all__ = [
+    "CACHE_DIR_ENV",
     "CONTROL_LOOP_ENV",
     "CompiledLoopUnavailable",
     "LoopContext",
@@ -54,17 +48,14 @@ __all__ = [
 
 #: Environment variable selecting the control loop: ``auto``, ``python`` or ``c``.
 CONTROL_LOOP_ENV = "SPD_ENVS_CONTROL_LOOP"
-#: Environment variable naming the cache directory of the compiled loop.
-CACHE_DIR_ENV = "SPD_ENVS_CACHE_DIR"
-CHOICES = ("auto", "python", "c")
+CHOICES = native.CHOICES
 SOURCE = "compiled_loop.c"
 #: The C source's ``SPD_LOOP_ABI``: the layout of :class:`LoopContext`.
 ABI = 4
-# no -ffast-math, and no fused multiply-adds: the loop must round as numpy does
-FLAGS = ("-O2", "-std=c99", "-shared", "-fPIC", "-ffp-contract=off")
+FLAGS = native.DEFAULT_FLAGS
 
 
-class CompiledLoopUnavailable(RuntimeError):
+class CompiledLoopUnavailable(native.NativeUnavailable):
     """The compiled control loop cannot be built or loaded here (the message says why)."""
 
 
@@ -126,38 +117,7 @@ class LoopContext(ctypes.Structure):
 
 def resolve_control_loop(value: str | None) -> str:
     """The control loop asked for: ``value``, else ``$SPD_ENVS_CONTROL_LOOP``, else ``auto``."""
-    source = "control_loop"
-    if value is None:
-        value = os.environ.get(CONTROL_LOOP_ENV) or "auto"
-        source = f"the environment variable {CONTROL_LOOP_ENV}"
-    if not isinstance(value, str) or value.lower() not in CHOICES:
-        raise ValueError(
-            f"{source} must be one of {', '.join(map(repr, CHOICES))}; found {value!r}"
-        )
-    return value.lower()
-
-
-def cache_dir() -> Path:
-    """Directory of the compiled loop's cache (see the module's docstring)."""
-    if os.environ.get(CACHE_DIR_ENV):
-        return Path(os.environ[CACHE_DIR_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "spd-dmp"
-
-
-def _compiler() -> list[str]:
-    if os.environ.get("CC"):
-        command = shlex.split(os.environ["CC"])
-        if command and shutil.which(command[0]):
-            return command
-        raise CompiledLoopUnavailable(
-            f"the C compiler named by $CC ({os.environ['CC']!r}) was not found"
-        )
-    for name in ("cc", "gcc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return [path]
-    raise CompiledLoopUnavailable("no C compiler found (looked for $CC, cc, gcc and clang)")
+    return native.resolve_choice(value, argument="control_loop", env_var=CONTROL_LOOP_ENV)
 
 
 def _mujoco_paths() -> tuple[Any, Path, Path]:
@@ -173,54 +133,6 @@ def _mujoco_paths() -> tuple[Any, Path, Path]:
     return mujoco, include, libraries[0]
 
 
-def _build(path: Path, source: bytes, command: list[str]) -> None:
-    """Compile ``source`` with ``command`` to ``path``: a temporary file, then a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
-        src = Path(tmp) / SOURCE
-        src.write_bytes(source)
-        out = Path(tmp) / path.name
-        try:
-            names = {"{source}": str(src), "{output}": str(out)}
-            done = subprocess.run(
-                [names.get(arg, arg) for arg in command], capture_output=True, text=True,
-                timeout=120,
-            )
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise CompiledLoopUnavailable(f"the C compiler {command[0]!r} failed: {exc}") from exc
-        if done.returncode != 0 or not out.is_file():
-            tail = (done.stderr or done.stdout).strip()[-800:]
-            raise CompiledLoopUnavailable(
-                f"compiling {SOURCE} failed (exit status {done.returncode}): {tail}"
-            )
-        os.replace(out, path)
-
-
-def _locked(lock_path: Path) -> Any:
-    """An exclusive lock on ``lock_path`` (a no-op where ``fcntl`` is missing)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        import contextlib
-
-        return contextlib.nullcontext()
-
-    class _Lock:
-        def __enter__(self) -> None:
-            self._file = open(lock_path, "a")
-            fcntl.flock(self._file, fcntl.LOCK_EX)
-
-        def __exit__(self, *exc: object) -> None:
-            fcntl.flock(self._file, fcntl.LOCK_UN)
-            self._file.close()
-
-    return _Lock()
-
-
-_loaded: dict[tuple[str, ...], ctypes.CDLL | CompiledLoopUnavailable] = {}
-_lock = threading.Lock()
-
-
 def load() -> ctypes.CDLL:
     """The compiled loop's library, built into the cache first if needed.
 
@@ -230,52 +142,19 @@ def load() -> ctypes.CDLL:
         With the reason: not POSIX, no compiler, no MuJoCo headers or library,
         a compile or load failure, or a library of another layout.
     """
-    if os.name != "posix":
-        raise CompiledLoopUnavailable(
-            f"the compiled loop is built on POSIX systems only, not {os.name!r}"
-        )
     mujoco, include, library = _mujoco_paths()
-    # the library after the source: linkers resolve symbols left to right
-    command = [*_compiler(), *FLAGS, f"-I{include}", "{source}", "-o", "{output}",
-               str(library), f"-Wl,-rpath,{library.parent}", "-lm"]
-    source = resources.files("spd_envs.robot").joinpath(SOURCE).read_bytes()
-    key = hashlib.sha256(
-        b"\0".join([
-            source, mujoco.__version__.encode(), sysconfig.get_platform().encode(),
-            sys.implementation.name.encode(), " ".join(command).encode(),
-        ])
-    ).hexdigest()[:20]
-    target = cache_dir() / f"compiled_loop-{key}{'.dylib' if sys.platform == 'darwin' else '.so'}"
-    memo = (str(target),)
-    with _lock:
-        found = _loaded.get(memo)
-        if found is None:
-            try:
-                found = _open(target, source, command)
-            except CompiledLoopUnavailable as exc:
-                found = exc
-            _loaded[memo] = found
-    if isinstance(found, CompiledLoopUnavailable):
-        raise found
-    return found
+    return native.load_library(
+        "compiled_loop",
+        resources.files("spd_envs.robot").joinpath(SOURCE).read_bytes(),
+        flags=(*FLAGS, f"-I{include}"),
+        link=(str(library), f"-Wl,-rpath,{library.parent}", "-lm"),
+        key=(mujoco.__version__,),
+        configure=_configure,
+        error=CompiledLoopUnavailable,
+    )
 
 
-def _open(target: Path, source: bytes, command: list[str]) -> ctypes.CDLL:
-    if not target.is_file():
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with _locked(target.parent / ".compiled_loop.lock"):
-                if not target.is_file():  # another worker may have built it meanwhile
-                    _build(target, source, command)
-        except OSError as exc:
-            raise CompiledLoopUnavailable(
-                f"the cache directory {target.parent} is not writable ({exc}); "
-                f"set {CACHE_DIR_ENV} to a writable directory"
-            ) from exc
-    try:
-        lib = ctypes.CDLL(str(target))
-    except OSError as exc:
-        raise CompiledLoopUnavailable(f"loading {target} failed: {exc}") from exc
+def _configure(lib: ctypes.CDLL, target: Path) -> None:
     lib.spd_loop_abi.restype = ctypes.c_int
     lib.spd_loop_size.restype = ctypes.c_int
     if lib.spd_loop_abi() != ABI or lib.spd_loop_size() != ctypes.sizeof(LoopContext):
@@ -296,7 +175,6 @@ def _open(target: Path, source: bytes, command: list[str]) -> ctypes.CDLL:
         raise CompiledLoopUnavailable(
             f"SciPy's LAPACK dsyevd is not reachable from C here ({type(exc).__name__}: {exc})"
         ) from exc
-    return lib
 
 
 def dsyevd_pointer() -> int:
@@ -312,18 +190,7 @@ def dsyevd_pointer() -> int:
     return int(pointer(capsule, name(capsule)))
 
 
-_warned: set[str] = set()
-
-
 def warn_fallback(reason: str) -> None:
     """The warning of ``auto`` falling back to the Python loop (once per reason and process)."""
-    if reason in _warned:
-        return
-    _warned.add(reason)
-    warnings.warn(
-        f"spd_envs.robot: the compiled control loop is unavailable ({reason}); using the "
-        f"Python loop (same results, slower). Set {CONTROL_LOOP_ENV}=python to choose it "
-        "and silence this warning.",
-        UserWarning,
-        stacklevel=3,
-    )
+    native.warn_fallback("spd_envs.robot: the compiled control loop", reason,
+                         env_var=CONTROL_LOOP_ENV, instead="the Python loop", stacklevel=4)

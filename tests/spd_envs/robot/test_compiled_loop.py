@@ -12,6 +12,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from spd_envs import native  # noqa: E402
 from spd_envs.robot import compiled_loop  # noqa: E402
 from spd_envs.robot.peg_in_hole import PandaPegInHoleEnv, hole_frame  # noqa: E402
 from spd_envs.robot.surface_slide import PandaSurfaceSlideEnv, surface_frame  # noqa: E402
@@ -151,8 +152,8 @@ def test_faults_are_handled_alike(slides, tmp_path, monkeypatch):
 def fresh_cache(tmp_path, monkeypatch):
     """An empty cache directory, and no library loaded in this process for it."""
     monkeypatch.setenv(compiled_loop.CACHE_DIR_ENV, str(tmp_path / "cache"))
-    monkeypatch.setattr(compiled_loop, "_loaded", {})
-    monkeypatch.setattr(compiled_loop, "_warned", set())
+    monkeypatch.setattr(native, "_loaded", {})
+    monkeypatch.setattr(native, "_warned", set())
     return tmp_path / "cache"
 
 
@@ -164,7 +165,7 @@ def test_builds_once_into_the_cache_and_reuses_it(fresh_cache):
     assert not [p for p in built if p.name.startswith(".build-")]  # no temporary left
     library = fresh_cache / names[0]
     stamp = library.stat().st_mtime_ns
-    compiled_loop._loaded.clear()
+    native._loaded.clear()
     assert PandaSurfaceSlideEnv(control_loop="c").control_loop == "c"
     assert library.stat().st_mtime_ns == stamp  # loaded, not rebuilt
 
@@ -216,6 +217,6 @@ def test_an_unwritable_cache_says_which_variable_to_set(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv(compiled_loop.CACHE_DIR_ENV, str(blocker / "cache"))
-    monkeypatch.setattr(compiled_loop, "_loaded", {})
+    monkeypatch.setattr(native, "_loaded", {})
     with pytest.raises(compiled_loop.CompiledLoopUnavailable, match="SPD_ENVS_CACHE_DIR"):
         compiled_loop.load()

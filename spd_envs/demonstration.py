@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from spd_envs._validation import real_array
 from spd_envs.manifold import check_spd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["Demonstration", "check_times"]
 
@@ -133,6 +136,8 @@ class Demonstration:
         Columns: ``t``; ``X_ij`` for the upper triangle ``i <= j`` (0-based);
         then ``position_k``, ``velocity_k``, ``force_k`` where recorded.
         """
+        import pandas as pd  # here, not at module level: it is half of `import spd_envs`
+
         columns: dict[str, NDArray[np.float64]] = {"t": self.t}
         rows, cols = np.triu_indices(self.dim)
         for i, j in zip(rows, cols):

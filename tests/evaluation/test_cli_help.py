@@ -118,6 +118,25 @@ def test_the_top_level_help_imports_no_experiment_code():
     assert out == "[]"
 
 
+@pytest.mark.parametrize("name", ["reproduce", "compare", "lasa", "rlasa", "generalize",
+                                  "contact", "manipulability"])
+def test_an_experiments_help_imports_neither_its_runner_nor_the_table_and_physics_libraries(
+        name):
+    # the help needs only the options and the default methods (cli.py beside the runner)
+    runner = "evaluation.experiments.paper.runner" if name in ("reproduce", "compare") else (
+        f"evaluation.experiments.{name}.runner")
+    heavy = ["pandas", "scipy", "sklearn", "matplotlib", "mujoco", "evaluation.harness",
+             "evaluation.datasets.lasa", runner]
+    out = prints(textwrap.dedent(f"""
+        import contextlib, io, sys
+        from evaluation import cli
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert cli.main([{name!r}, "--help"]) == 0
+        print([m for m in {heavy!r} if m in sys.modules])
+    """))
+    assert out == "[]"
+
+
 def test_a_registered_reference_is_imported_only_when_used(isolated_registries, tmp_path,
                                                            monkeypatch, capsys):
     (tmp_path / "lazy_study.py").write_text(textwrap.dedent("""

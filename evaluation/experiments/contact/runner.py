@@ -47,7 +47,6 @@ held in its place.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import time
@@ -58,6 +57,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.experiments.contact import peg
+from evaluation.experiments.contact.cli import add_arguments, default_methods, options
 from evaluation.experiments.contact.trials import (
     ContactTask,
     best,
@@ -70,7 +70,6 @@ from evaluation.harness import check_methods
 from evaluation.parallel import Trial, run_trials
 from evaluation.registry import ExperimentResult
 from evaluation.settings import Settings
-from methods import registry as method_registry
 from spd_envs import Demonstration
 
 __all__ = [
@@ -96,18 +95,6 @@ QUICK_CONSTANT_GRID = (300.0, 2000.0)
 QUICK_AXIS_GRID = (300.0, 2000.0)
 REFERENCES = ("constant stiff", "constant soft", "best constant", "best diagonal",
               "task-aligned")
-
-
-def default_methods(settings: Settings | None = None, quick: bool = False) -> list[str]:
-    """Every registered method (GMR and SDS-RM with 3 states / components); with
-    ``quick``, SPD-DMP and the Euclidean DMP."""
-    if quick:
-        return ["spd-dmp", "euclidean-dmp"]
-    specs = []
-    for name in method_registry.available():
-        entry = method_registry.entry(name)
-        specs.append(f"{name}-3" if entry.spec_param else name)
-    return specs
 
 
 #: The default methods when this module was imported.
@@ -434,12 +421,3 @@ def _summary(episodes: pd.DataFrame, order: list[str]) -> pd.DataFrame:
     ).reset_index()
     return by_setting(table, ["in_band", "rmse_mm", "mean_force", "peak_force", "energy_mJ"],
                       ["rmse_mm", "peak_force"], order)
-
-
-def add_arguments(group: Any) -> None:
-    """The contact experiment has no options of its own beyond ``--quick``."""
-
-
-def options(args: argparse.Namespace) -> dict[str, Any]:
-    """``quick`` from the command line."""
-    return {"quick": bool(args.quick)}

@@ -47,7 +47,6 @@ time, on the first ``timing_shapes`` shapes.
 
 from __future__ import annotations
 
-import argparse
 import inspect
 import time
 import warnings
@@ -58,11 +57,12 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import lasa as lasa_data
+from evaluation.experiments.lasa.cli import DEFAULT_FIGURE_SHAPES, default_methods
 from evaluation.harness import check_methods, make_policy
 from evaluation.metrics import error_table
 from evaluation.parallel import Trial, run_trials, trial_seed_sequence
 from evaluation.registry import ExperimentResult
-from evaluation.settings import DMP_METHODS, Settings
+from evaluation.settings import Settings
 from evaluation.timing import time_call
 from spd_envs import Demonstration, manifold
 from spd_envs._validation import distinct_choices
@@ -77,17 +77,6 @@ __all__ = [
     "row_method",
     "run_lasa",
 ]
-
-#: Shapes drawn by :func:`figure_lasa_ellipses` when selected (a smooth S, sharp
-#: corners, loops).
-DEFAULT_FIGURE_SHAPES: tuple[str, ...] = ("Sshape", "Zshape", "heee")
-
-
-def default_methods(settings: Settings) -> list[str]:
-    """The methods compared by default: the four DMPs, then GMR with each number of
-    states of ``settings.lasa_gmr_states``."""
-    return list(DMP_METHODS) + [f"gmr-{k}" for k in settings.lasa_gmr_states]
-
 
 #: :func:`default_methods` under the default settings (GMR with 4, 7, 10 states).
 DEFAULT_METHODS: tuple[str, ...] = tuple(default_methods(Settings.default()))
@@ -556,68 +545,3 @@ def lasa(
     """
     return run_lasa(shapes, kinds, demos, seed=int(list(seeds)[0]), methods=methods,
                     settings=settings, **kwargs)
-
-
-# --------------------------------------------------------------------------- spd-eval lasa
-
-KIND_CHOICES = ("manipulability", "stiffness")
-
-
-def _demo_index(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a demonstration index 0-6, found {text!r}"
-        ) from None
-    if not 0 <= value <= 6:
-        raise argparse.ArgumentTypeError(f"demonstration indices are 0-6, found {value}")
-    return value
-
-
-def add_arguments(group: Any) -> None:
-    """Add ``--shapes``, ``--kind``, ``--demos`` and ``--samples`` to ``group``."""
-    group.add_argument("--shapes", nargs="+", metavar="SHAPE",
-                       help="LASA shapes (default: all 30; with --quick: Sshape Zshape heee)")
-    group.add_argument("--kind", nargs="+", choices=KIND_CHOICES, metavar="KIND",
-                       help="manipulability and/or stiffness (default: both)")
-    group.add_argument("--demos", nargs="+", type=_demo_index, metavar="K",
-                       help="demonstrations used, 0-6 (default: all 7)")
-    group.add_argument("--samples", type=int, metavar="T",
-                       help="samples per demonstration after resampling (default: 100, "
-                       "with --quick: 60; the DMPs' default gains need about 60 or more)")
-
-
-def options(args: argparse.Namespace) -> dict[str, Any]:
-    """Validated keyword arguments of :func:`lasa` from the parsed command line.
-
-    Raises
-    ------
-    ImportError
-        Without the optional extra ``lasa`` (the message gives the install command).
-    ValueError
-        On an unknown shape, repeated values or too few samples.
-    """
-    names = lasa_data.shape_names()
-    shapes = args.shapes
-    if shapes is not None:
-        unknown = [s for s in shapes if s not in names]
-        if unknown or len(set(shapes)) != len(shapes):
-            raise ValueError(
-                f"--shapes must be distinct LASA shapes from {names}; found {shapes}"
-            )
-    elif args.quick:
-        shapes = list(DEFAULT_FIGURE_SHAPES)
-    for flag, values in (("--kind", args.kind), ("--demos", args.demos)):
-        if values is not None and len(set(values)) != len(values):
-            raise ValueError(f"{flag} values must be distinct; found {values}")
-    samples = args.samples if args.samples is not None else (60 if args.quick else 100)
-    if samples < 3:
-        raise ValueError(f"--samples must be >= 3; found {samples}")
-    return {
-        "shapes": shapes,
-        "kinds": args.kind,
-        "demos": args.demos,
-        "n_samples": samples,
-        "timing_repeat": 1 if args.quick else 3,
-    }

@@ -45,7 +45,6 @@ On the Panda-LASA benchmark (:mod:`evaluation.datasets.panda_lasa`), four parts:
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -54,12 +53,19 @@ import numpy as np
 import pandas as pd
 
 from evaluation.datasets import panda_lasa as data
+from evaluation.experiments.manipulability.cli import (
+    DEFAULT_SAMPLES,
+    QUICK_SAMPLES,
+    add_arguments,
+    default_methods,
+    options,
+)
 from evaluation.experiments.rlasa.protocols import (
     held_out_splits,
     monotone_pairing,
     pairing_scale,
 )
-from evaluation.experiments.rlasa.runner import _label, _non_spd, default_methods, rollout
+from evaluation.experiments.rlasa.runner import _label, _non_spd, rollout
 from evaluation.harness import check_methods, make_policy
 from evaluation.parallel import Trial, run_trials
 from evaluation.registry import ExperimentResult
@@ -107,9 +113,6 @@ TUNING_SHAPES: tuple[str, ...] = data.SHAPES[::6]
 #: control period when fewer steps are run); the eligible gain nearest the demonstrated
 #: ellipsoids (mean distance) is chosen, the one with the smallest tip error if none is.
 TIP_RMSE_LIMIT_MM = 1.0
-#: Samples per demonstration the methods learn on (of 1,000), default and quick.
-DEFAULT_SAMPLES = 100
-QUICK_SAMPLES = 50
 #: Gains and damping of the tracking controllers (1/s; lambda in m^2/rad and m/rad);
 #: ``gain`` (K_m) is the tuned one's default.
 GAINS = {"gain": 50.0, "position_gain": 8.0, "damping": 0.03, "position_damping": 1e-3}
@@ -688,34 +691,3 @@ def manipulability(
         f"laws at each K_m of {list(MAIN_GAIN_GRID)} (1 kHz, lambda = 1e-3, joint limits "
         "clamped)")
     return out
-
-
-# --------------------------------------------------------------------------- command line
-
-
-def add_arguments(group: Any) -> None:
-    """``--shapes`` (shared with lasa and rlasa) and ``--samples``."""
-    try:
-        group.add_argument("--shapes", nargs="+", metavar="SHAPE",
-                           help="shapes (default: per experiment; 'all' for the 30 in the "
-                           "manipulability experiment)")
-    except argparse.ArgumentError:
-        pass  # lasa and rlasa define --shapes over the same names
-    try:
-        group.add_argument("--samples", type=int, metavar="N",
-                           help="samples per demonstration (manipulability: the methods "
-                           f"learn on N of 1000, default {DEFAULT_SAMPLES}, with --quick "
-                           f"{QUICK_SAMPLES})")
-    except argparse.ArgumentError:
-        pass  # lasa defines --samples too: samples per demonstration, the same meaning
-
-
-def options(args: argparse.Namespace) -> dict[str, Any]:
-    """Keyword options of :func:`manipulability` from the parsed command line."""
-    shapes = getattr(args, "shapes", None)
-    if shapes is not None and shapes != ["all"]:
-        for s in shapes:
-            data._check_shape(s)
-    return {"shapes": shapes, "samples": getattr(args, "samples", None),
-            "quick": bool(getattr(args, "quick", False)),
-            "first_seed_only": getattr(args, "seeds", None) is None}

@@ -9,9 +9,11 @@ from evaluation.settings import DMP_METHODS
 __all__ = ["compare", "goal_switch", "reproduce"]
 
 _RUNNER = "evaluation.experiments.paper.runner"
+_CLI = "evaluation.experiments.paper.cli"
 _FIGURES = "evaluation.experiments.paper.figures"
 __getattr__, __dir__ = lazy_attributes(__name__, {
-    name: f"{_RUNNER}:{name}" for name in ("compare", "goal_switch", "method_names", "reproduce")
+    **{name: f"{_RUNNER}:{name}" for name in ("compare", "goal_switch", "reproduce")},
+    "method_names": f"{_CLI}:method_names",
 })
 
 register_experiment(
@@ -32,7 +34,7 @@ register_experiment(
               "--out goal-switch-results"],
 )
 register_experiment(
-    "compare", f"{_RUNNER}:compare", in_all=True, default_methods=f"{_RUNNER}:method_names",
+    "compare", f"{_RUNNER}:compare", in_all=True, default_methods=f"{_CLI}:method_names",
     help="SPD-DMP vs GMM/GMR with 1, 4, 7, 10 states and the baseline DMPs, Table I "
     "(Fig. 5)",
     figures=[("fig5_compare_errors", f"{_FIGURES}:figure_compare_errors", False)],

@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from evaluation.episode import make_env, run_episode, stiffness_columns
+from evaluation.experiments.paper.cli import method_names
 from evaluation.harness import (
     check_methods,
     demonstration,
@@ -62,12 +63,6 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- building blocks
-
-
-def method_names(settings: Settings) -> list[str]:
-    """The default methods of :func:`compare`: ``gmr-<states>`` for each number of
-    states of ``settings.gmr_states``, then the DMPs of :data:`DMP_METHODS`."""
-    return [f"gmr-{k}" for k in settings.gmr_states] + list(DMP_METHODS)
 
 
 def rotate_goal(goal: np.ndarray, angle: float) -> np.ndarray:

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from evaluation.experiments.rlasa.cli import PROTOCOLS
 from evaluation.experiments.rlasa.dataset import SHAPES
 from methods.blends.alignment import as_trajectory as _as_vectors
 from methods.blends.alignment import monotone_pairing
@@ -51,8 +52,6 @@ __all__ = [
     "wins",
 ]
 
-#: Protocol names, in table order.
-PROTOCOLS: tuple[str, ...] = ("riemannianflow", "sdsrm", "held-out")
 #: The shapes SDS-RM reports: the first 26 (no Multi_Models).
 SDSRM_SHAPES: tuple[str, ...] = SHAPES[:26]
 #: SDS-RM keeps every 10th sample.

@@ -37,7 +37,6 @@ the trials; with ``n_jobs > 1`` they run beside the other trials.
 
 from __future__ import annotations
 
-import argparse
 import inspect
 import time
 from collections.abc import Callable, Sequence
@@ -46,8 +45,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evaluation.datasets import lasa
 from evaluation.experiments.rlasa import dataset as data
+from evaluation.experiments.rlasa.cli import QUICK_SHAPES, add_arguments, default_methods, options
 from evaluation.experiments.rlasa.protocols import (
     PROTOCOLS,
     PUBLISHED_SOURCE,
@@ -80,8 +79,6 @@ __all__ = [
     "rollout",
 ]
 
-#: Shapes of ``quick=True``: a smooth S, loops, and several patterns from several starts.
-QUICK_SHAPES: tuple[str, ...] = ("Sshape", "heee", "Multi_Models_1")
 #: Largest number of steps of a state-driven rollout.
 MAX_STEPS = 1000
 #: A state-driven rollout has converged within this Log-Euclidean distance of the goal
@@ -91,20 +88,6 @@ PUBLISHED_LABEL = "RiemannianFlow (published)"
 
 
 # --------------------------------------------------------------------------- methods
-
-
-def default_methods(settings: Settings | None = None) -> list[str]:
-    """Every registered method, as a spec: a family's default made explicit (``gmr-10``).
-
-    ``settings`` is not used: the method's own defaults give the spec (the bare
-    name where the factory's parameters do not show the family's parameter).
-    """
-    specs = []
-    for name in registry.available():
-        param = registry.entry(name).spec_param
-        value = None if param is None else registry.make(name).get_params().get(param)
-        specs.append(name if value is None else f"{name}-{value}")
-    return specs
 
 
 def _label(spec: str) -> str:
@@ -518,39 +501,3 @@ def rlasa(
         "(state-driven: up to 1000 steps)"
     )
     return out
-
-
-# --------------------------------------------------------------------------- command line
-
-
-def add_arguments(group: Any) -> None:
-    """``--shapes`` and ``--protocol`` of ``spd-eval rlasa``."""
-    try:
-        group.add_argument("--shapes", nargs="+", metavar="SHAPE",
-                           help="R-LASA shapes (default: all 30; with --quick: "
-                           + " ".join(QUICK_SHAPES) + ")")
-    except argparse.ArgumentError:
-        pass  # lasa defines --shapes too, over the same 30 LASA names: one option serves both
-    group.add_argument("--protocol", nargs="+", choices=PROTOCOLS, metavar="PROTOCOL",
-                       help="riemannianflow, sdsrm and/or held-out (default: all)")
-
-
-def options(args: argparse.Namespace) -> dict[str, Any]:
-    """Keyword options of :func:`rlasa` from the parsed command line.
-
-    Raises
-    ------
-    ValueError
-        On an unknown or repeated shape or protocol.
-    ImportError
-        Without the ``lasa`` extra.
-    """
-    lasa.check_installed()  # before any work: the shapes are drawn from the LASA dataset
-    shapes = getattr(args, "shapes", None)
-    protocols = getattr(args, "protocol", None)
-    if shapes is not None:
-        distinct_choices(shapes, data.SHAPES, "--shapes", data.SHAPES)
-    if protocols is not None:
-        distinct_choices(protocols, PROTOCOLS, "--protocol", PROTOCOLS)
-    return {"shapes": shapes, "protocols": protocols, "quick": bool(getattr(args, "quick", False)),
-            "first_seed_only": getattr(args, "seeds", None) is None}

@@ -686,6 +686,12 @@ def _dls(a: NDArray[np.float64], b: NDArray[np.float64], lam: float) -> NDArray[
 # --------------------------------------------------------------------------- fast loop
 
 
+#: Smallest pivot ``mju_cholFactor`` accepts: it counts pivots below ``mindiag`` as rank
+#: lost, so at 0 an exactly zero pivot passes (and the solve divides by it); LAPACK's
+#: ``dposv`` refuses pivots <= 0.
+_PIVOT = float(np.finfo(np.float64).tiny)
+
+
 class _TranslationStepper:
     """:meth:`ManipulabilityController._step` for the translation ellipsoid, in place.
 
@@ -804,7 +810,7 @@ class _TranslationStepper:
         gram = self.gram6
         mujoco.mju_mulMatTMat(gram, a_t, a_t)
         gram.reshape(36)[:] += self.damping6
-        if mujoco.mju_cholFactor(gram, 0.0) < 6:
+        if mujoco.mju_cholFactor(gram, _PIVOT) < 6:
             return None
         mujoco.mju_cholSolve(self.x6, gram, b)
         mujoco.mju_mulMatVec(out, a_t, self.x6)
@@ -823,7 +829,7 @@ class _TranslationStepper:
         chol[:] = raw
         chol.reshape(9)[:] += self.damping3
         gram[:] = raw
-        if mujoco.mju_cholFactor(chol, 0.0) < 3 or mujoco.mju_cholFactor(gram, 0.0) < 3:
+        if mujoco.mju_cholFactor(chol, _PIVOT) < 3 or mujoco.mju_cholFactor(gram, _PIVOT) < 3:
             return None
         mujoco.mju_cholSolve(self.x3, chol, xr)
         mujoco.mju_mulMatTVec(qdot, j, self.x3)  # J^+ x_r, damped
@@ -850,7 +856,7 @@ class _TranslationStepper:
         gram6 = self.gram6
         mujoco.mju_mulMatMatT(gram6, a, a)
         gram6.reshape(36)[:] += self.damping6
-        if mujoco.mju_cholFactor(gram6, 0.0) < 6:
+        if mujoco.mju_cholFactor(gram6, _PIVOT) < 6:
             return None
         mujoco.mju_cholSolve(self.x6, gram6, em)
         z = self.z

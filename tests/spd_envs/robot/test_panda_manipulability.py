@@ -143,3 +143,24 @@ def test_fast_loop_is_the_general_loop_at_the_joint_limits(panda, law, monkeypat
     assert clamped.any()
     np.testing.assert_allclose(fast.q, general.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.manipulability, general.manipulability, rtol=1e-9)
+
+
+def test_fast_loop_refuses_a_singular_tip_jacobian():
+    """A planar arm under the translation tip task: J J^T has an exactly zero pivot.
+
+    The in-place step must hand such a step to the general step (pseudo-inverse
+    projector), not divide by the zero pivot.
+    """
+    from spd_envs.robot.planar import PlanarArm
+
+    arm = PlanarArm((4.0, 4.0, 4.0, 4.0))
+    q0 = np.array([-np.pi / 2, np.pi / 6, np.pi / 2, 1.4])
+    x0 = arm.kinematics(q0)[0]
+    ctrl = mm.ManipulabilityController(mode="posture", rest_posture=q0 + 0.3, damping=0.03)
+    fast = mm.track(arm.kinematics, q0, ctrl, n_steps=20, dt=0.01, target=x0)
+    stepper = mm._TranslationStepper(ctrl, 4)
+    x, jac = arm.kinematics(q0)
+    want = ctrl._step(q0, jac, None, x, x0, None, 0.01)[0]
+    np.testing.assert_array_equal(stepper(q0, jac, None, x, x0, None, 0.01)[0], want)
+    assert np.all(np.isfinite(fast.q))
+    assert np.abs(fast.q[-1] - q0).max() > 0.01  # it moved towards the posture

@@ -1,5 +1,5 @@
 """Helpers several test modules share: the repository's paths, a corrupted saved
-policy, a Python snippet run in a fresh interpreter."""
+policy, a Python snippet run in a fresh interpreter, the manipulability tracking laws."""
 
 from __future__ import annotations
 
@@ -11,6 +11,17 @@ import numpy as np
 
 #: The repository's root folder.
 ROOT = Path(__file__).resolve().parents[1]
+
+#: Every law of ``spd_envs.robot.manipulability.ManipulabilityController`` (its keywords).
+TRACKING_LAWS = [
+    {"mode": "main", "error": "geometric"},
+    {"mode": "main", "error": "euclidean"},
+    {"mode": "secondary", "error": "geometric", "nullspace": "projected"},
+    {"mode": "secondary", "error": "euclidean", "nullspace": "projected"},
+    {"mode": "secondary", "error": "geometric", "nullspace": "task-priority"},
+    {"mode": "secondary", "error": "euclidean", "nullspace": "task-priority"},
+    {"mode": "posture"},
+]
 
 
 def corrupted_save(policy, path: Path, **arrays) -> Path:

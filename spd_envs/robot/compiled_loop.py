@@ -27,6 +27,7 @@ struct's layout and LAPACK's ``dsyevd``.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ __all__ = [
     "LoopContext",
     "cache_dir",
     "dsyevd_pointer",
+    "lapack_pointer",
+    "load_mujoco_kernel",
     "load",
     "resolve_control_loop",
     "warn_fallback",
@@ -142,14 +145,21 @@ def load() -> ctypes.CDLL:
         With the reason: not POSIX, no compiler, no MuJoCo headers or library,
         a compile or load failure, or a library of another layout.
     """
+    return load_mujoco_kernel("compiled_loop", _configure)
+
+
+def load_mujoco_kernel(name: str, configure: Callable[[ctypes.CDLL, Path], None]) -> ctypes.CDLL:
+    """The kernel ``<name>.c`` of this package (:func:`spd_envs.native.load_library`),
+    compiled against the headers and the library of the installed ``mujoco`` wheel
+    (its version in the cache key); errors are :class:`CompiledLoopUnavailable`."""
     mujoco, include, library = _mujoco_paths()
     return native.load_library(
-        "compiled_loop",
-        resources.files("spd_envs.robot").joinpath(SOURCE).read_bytes(),
+        name,
+        resources.files("spd_envs.robot").joinpath(f"{name}.c").read_bytes(),
         flags=(*FLAGS, f"-I{include}"),
         link=(str(library), f"-Wl,-rpath,{library.parent}", "-lm"),
         key=(mujoco.__version__,),
-        configure=_configure,
+        configure=configure,
         error=CompiledLoopUnavailable,
     )
 
@@ -180,9 +190,15 @@ def _configure(lib: ctypes.CDLL, target: Path) -> None:
 def dsyevd_pointer() -> int:
     """Address of LAPACK's ``dsyevd`` as SciPy exports it (``scipy.linalg.cython_lapack``):
     the routine ``scipy.linalg.lapack.dsyevd`` calls, so both loops decompose alike."""
+    return lapack_pointer("dsyevd")
+
+
+def lapack_pointer(routine: str) -> int:
+    """Address of the LAPACK ``routine`` (e.g. ``"dsygv"``) of :mod:`scipy.linalg.cython_lapack`,
+    the one :mod:`scipy.linalg.lapack` calls: a kernel calling it computes as numpy's path."""
     from scipy.linalg import cython_lapack
 
-    capsule = cython_lapack.__pyx_capi__["dsyevd"]
+    capsule = cython_lapack.__pyx_capi__[routine]
     name = ctypes.pythonapi.PyCapsule_GetName
     name.restype, name.argtypes = ctypes.c_char_p, [ctypes.py_object]
     pointer = ctypes.pythonapi.PyCapsule_GetPointer

@@ -59,9 +59,10 @@ try:  # the control loop's small products (optional: the module is pure numpy ot
 except ImportError:  # pragma: no cover - exercised only without the robot extra
     mujoco = None
 
-from spd_envs import manifold
+from spd_envs import manifold, native
 from spd_envs._validation import finite_float, one_of, positive_float, real_array
 from spd_envs.geometry import kernels
+from spd_envs.robot import compiled_loop, compiled_tracking
 
 __all__ = [
     "ERRORS",
@@ -894,6 +895,11 @@ class TrackingResult:
         desired ellipsoid of the step (NaN in ``"posture"`` mode without a desired one).
     position_error : ndarray, shape (T,)
         :math:`\\|x_d - x\\|` over the tip task's rows, metres (NaN without a tip task).
+    control_loop : str
+        The loop that ran: ``"c"`` (the compiled step) or ``"python"``.
+    control_loop_fallback : str or None
+        Why ``"auto"`` ran the numpy loop (no compiler, a controller the compiled step
+        does not cover...); None otherwise.
     """
 
     t: NDArray[np.float64]
@@ -902,6 +908,8 @@ class TrackingResult:
     manipulability: NDArray[np.float64]
     distance: NDArray[np.float64]
     position_error: NDArray[np.float64]
+    control_loop: str = "python"
+    control_loop_fallback: str | None = None
 
 
 def _per_step(value: ArrayLike | None, name: str, n_steps: int, shape: tuple[int, ...]):
@@ -927,6 +935,7 @@ def track(
     desired: ArrayLike | None = None,
     target: ArrayLike | None = None,
     target_velocity: ArrayLike | None = None,
+    control_loop: str | None = None,
 ) -> TrackingResult:
     """Integrate the controller's joint velocity, :math:`q \\leftarrow q + \\dot q\\, dt`.
 
@@ -946,6 +955,17 @@ def track(
     target, target_velocity : array_like, shape (3,) or (n_steps, 3), optional
         :math:`x_d` and :math:`\\dot x_d` of the tip task (``target`` required
         unless ``mode="main"``); a constant target is held.
+    control_loop : {"auto", "python", "c"}, optional
+        The loop, as the robot environments' switch (None: the environment variable
+        ``SPD_ENVS_CONTROL_LOOP``, else ``"auto"``). ``"c"``: the compiled step of
+        :mod:`spd_envs.robot.compiled_tracking` (the translation ellipsoid and tip task,
+        damped inverses), with a :class:`~spd_envs.robot.kinematics.PandaModel`'s
+        ``tip_kinematics`` MuJoCo's kinematics in the same call; the steps it does not
+        take (a joint clamped at its limit, a singular Gram matrix) go through the
+        controller's numpy step; :class:`~spd_envs.robot.compiled_loop.CompiledLoopUnavailable`
+        where it cannot run. ``"python"``: the numpy loop, the reference (equal to
+        round-off, the products summed in another order). ``"auto"``: the compiled step
+        where it applies and builds (one warning if it does not build), else numpy.
 
     Returns
     -------
@@ -976,11 +996,105 @@ def track(
     qs = np.empty((n_steps, q.size))
     xs = np.empty((n_steps, 3))
     ms = np.empty((n_steps, r, r))
+    loop, fallback = _compiled_tracker(control_loop, controller, kinematics, qs, xs, ms, dt,
+                                       des, tgt, vel)
+    if loop is not None:
+        _track_compiled(loop, kinematics, q, controller, qs, xs, ms, dt, des, tgt, vel)
+    else:
+        _track_python(kinematics, q, controller, qs, xs, ms, dt, des, tgt, vel)
+    dist = (manifold.affine_invariant(des, ms) if des is not None
+            else np.full(n_steps, np.nan))
+    rows = list(controller._tip_rows)
+    perr = (np.linalg.norm(tgt[:, rows] - xs[:, rows], axis=1)
+            if tgt is not None and controller.mode != "main" else np.full(n_steps, np.nan))
+    return TrackingResult(t=dt * np.arange(n_steps), q=qs, position=xs, manipulability=ms,
+                          distance=np.asarray(dist), position_error=perr,
+                          control_loop="python" if loop is None else "c",
+                          control_loop_fallback=fallback)
+
+
+def _compiled_tracker(control_loop, controller, kinematics, qs, xs, ms, dt, des, tgt, vel):
+    """The compiled step's :class:`~spd_envs.robot.compiled_tracking.Tracker` for this run,
+    or None and the reason for the numpy loop (None if asked for): ``control_loop``
+    resolved as the robot environments' switch."""
+    choice = compiled_loop.resolve_control_loop(control_loop)
+    if choice == "python":
+        return None, None
+    if mujoco is None:
+        reason = "the robot extra (mujoco) is not installed"
+    else:
+        why = compiled_tracking.unsupported(controller, qs.shape[1])
+        reason = (None if why is None
+                  else f"the compiled tracking step cannot run this controller: {why}")
+    if reason is not None:
+        if choice == "c":
+            raise compiled_loop.CompiledLoopUnavailable(
+                f"control_loop='c' was asked for, but {reason}")
+        return None, reason
+    lib, reason = native.select(choice, compiled_tracking.load, argument="control_loop",
+                                warn=_warn_fallback,
+                                error=compiled_loop.CompiledLoopUnavailable)
+    if lib is None:
+        return None, reason
+    from spd_envs.robot.kinematics import N_JOINTS, PandaModel
+
+    arm = getattr(kinematics, "__self__", None)
+    if (isinstance(arm, PandaModel) and getattr(kinematics, "__func__", None)
+            is PandaModel.tip_kinematics and qs.shape[1] == N_JOINTS):
+        return compiled_tracking.Tracker(lib, controller, qs, xs, ms, dt, des, tgt, vel,
+                                         model=arm.model, data=arm.data,
+                                         site=arm.site), None
+    return compiled_tracking.Tracker(lib, controller, qs, xs, ms, dt, des, tgt, vel), None
+
+
+def _warn_fallback(reason: str) -> None:
+    native.warn_fallback("spd_envs.robot: the compiled tracking step", reason,
+                         env_var=compiled_loop.CONTROL_LOOP_ENV, instead="the numpy step",
+                         stacklevel=5)
+
+
+def _track_compiled(loop, kinematics, q, controller, qs, xs, ms, dt, des, tgt, vel) -> None:
+    """The loop of :func:`track` with the compiled step; the steps it leaves in numpy.
+
+    With the Panda's kinematics the kernel runs until a step it does not take; else
+    each step calls ``kinematics`` in Python, then the kernel.
+    """
+    n_steps = qs.shape[0]
+
+    def general(k, x, jac):
+        return controller._step(qs[k], jac, None if des is None else des[k], x,
+                                None if tgt is None else tgt[k],
+                                None if vel is None else vel[k], dt, ms[k].copy())
+
+    if loop.ctx.m:
+        qs[0] = q
+        k = loop.run(0)
+        while k < n_steps:
+            qdot, ms[k] = general(k, xs[k].copy(), loop.jac.copy())
+            if k + 1 < n_steps:
+                qs[k + 1] = qs[k] + qdot * dt
+            k = loop.run(k + 1) if k + 1 < n_steps else n_steps
+        return
+    jac_c, step = loop.jac, loop.step
+    for k in range(n_steps):
+        x, jac = kinematics(q)
+        qs[k] = q
+        xs[k] = x
+        jac_c[:] = jac
+        if step(k):
+            q = loop.next.copy()
+        else:
+            qdot, ms[k] = general(k, x, jac)
+            q = q + qdot * dt
+
+
+def _track_python(kinematics, q, controller, qs, xs, ms, dt, des, tgt, vel) -> None:
+    """The loop of :func:`track` in Python: the in-place stepper or the general step."""
     step = controller._step
     if (mujoco is not None and controller._translation and controller.damping > 0
             and controller.position_damping > 0 and controller._tip_index == slice(0, 3)):
         step = _TranslationStepper(controller, q.size)
-    for k in range(n_steps):
+    for k in range(qs.shape[0]):
         x, jac = kinematics(q)
         qs[k] = q
         xs[k] = x
@@ -988,10 +1102,3 @@ def track(
                            None if tgt is None else tgt[k], None if vel is None else vel[k],
                            dt)
         q = q + qdot * dt
-    dist = (manifold.affine_invariant(des, ms) if des is not None
-            else np.full(n_steps, np.nan))
-    rows = list(controller._tip_rows)
-    perr = (np.linalg.norm(tgt[:, rows] - xs[:, rows], axis=1)
-            if tgt is not None and controller.mode != "main" else np.full(n_steps, np.nan))
-    return TrackingResult(t=dt * np.arange(n_steps), q=qs, position=xs, manipulability=ms,
-                          distance=np.asarray(dist), position_error=perr)

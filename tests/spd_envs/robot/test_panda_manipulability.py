@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from helpers import TRACKING_LAWS
 
 pytest.importorskip("mujoco")
 
@@ -88,15 +89,7 @@ def test_main_task_on_the_panda_converges_with_the_damped_inverse(panda):
 
 # ------------------------------------------------------------------ the fast loop
 
-_LAWS = [
-    {"mode": "main", "error": "geometric"},
-    {"mode": "main", "error": "euclidean"},
-    {"mode": "secondary", "error": "geometric", "nullspace": "projected"},
-    {"mode": "secondary", "error": "euclidean", "nullspace": "projected"},
-    {"mode": "secondary", "error": "geometric", "nullspace": "task-priority"},
-    {"mode": "secondary", "error": "euclidean", "nullspace": "task-priority"},
-    {"mode": "posture"},
-]
+_LAWS = TRACKING_LAWS
 
 
 @pytest.mark.parametrize("law", _LAWS, ids=lambda law: "-".join(law.values()))

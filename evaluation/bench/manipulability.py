@@ -5,7 +5,8 @@ the median wall and CPU time over repeats of ``S`` seconds of control at 1 kHz
 (:func:`spd_envs.robot.manipulability.track`: the arm's kinematics from MuJoCo, the
 ellipsoid, the manipulability Jacobian, the logarithm, the damped inverses and the
 joint clamping at every step) for each controller, in the compiled loop
-(``control_loop="c"``, the default where it builds) and the numpy loop
+(``control_loop="c"``, the default where it builds: with the Panda's own kinematics
+function, and per step after a kinematics function in Python) and the numpy loop
 (``"python"``), their repeats alternated, with the real-time factors, and the cost
 of one step's parts in each.
 """
@@ -52,8 +53,10 @@ def _timed_alternating(fns: Sequence[Callable[[], object]],
     return [(float(np.median(w)), float(np.median(c))) for w, c in zip(wall, cpu)]
 
 
-#: The loops timed: the compiled step (MuJoCo's kinematics in the same call) and numpy's.
-LOOPS = ("c", "python")
+#: The loops timed: the compiled step with MuJoCo's kinematics in the same call (``c``),
+#: the compiled step called once per step after a kinematics function in Python
+#: (``c/step``, as for any other arm) and the numpy loop (``python``).
+LOOPS = ("c", "c/step", "python")
 CONTROLLERS = {
     "geometric main": {"mode": "main", "error": "geometric"},
     "euclidean main": {"mode": "main", "error": "euclidean"},
@@ -89,9 +92,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         extra = {} if kwargs["mode"] == "main" else {"target": target}
         runs = []
         for loop in LOOPS:
-            def run(ctrl=ctrl, extra=extra, loop=loop):
-                return mm.track(panda.tip_kinematics, panda.q_home, ctrl, n_steps=n_steps,
-                                dt=1.0 / RATE, desired=desired, control_loop=loop, **extra)
+            kinematics = (panda.tip_kinematics if loop != "c/step"
+                          else lambda q: panda.tip_kinematics(q))
+
+            def run(ctrl=ctrl, extra=extra, kinematics=kinematics, loop=loop[:1]):
+                return mm.track(kinematics, panda.q_home, ctrl, n_steps=n_steps,
+                                dt=1.0 / RATE, desired=desired,
+                                control_loop="python" if loop == "p" else "c", **extra)
             runs.append(run)
         for loop, (wall, cpu) in zip(LOOPS, _timed_alternating(runs, args.repeat)):
             print(f"{name:<36} {loop:<7} {wall:>9.4f} {cpu:>8.4f} "

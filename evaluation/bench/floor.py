@@ -1,13 +1,14 @@
 """How far the hot loops are from the floor: ``python -m evaluation.bench.floor``.
 
 The floor of a loop is the time of the same arithmetic in a compiled loop, with
-no Python or numpy call per step: two C functions, compiled here with the
-system's C compiler (``cc -O2 -ffp-contract=off``) and called through
-:mod:`ctypes`.
+no Python or numpy call per step, compiled with the system's C compiler
+(``cc -O2 -ffp-contract=off``) and called through :mod:`ctypes`.
 
 - SPD-DMP's reproduction of the paper's demonstration (400 samples, 2x2): the
-  scalar loop of :func:`methods.dmp.numerics._rollout2` written in C, against the
-  package's ``SPDDMP.reproduce()`` and against its Python loop alone.
+  package's own compiled loop (:mod:`methods.dmp.compiled_rollout`, the scalar
+  loop of :func:`methods.dmp.numerics._rollout2` in C) called directly, against
+  ``SPDDMP.reproduce()`` with each kernel (``kernel="python"``, the reference,
+  and ``kernel="c"``) and against the Python loop alone.
 - The vectorized environment (``gym.make_vec``, ``vectorization_mode=
   "vector_entry_point"``, critical damping, a new stiffness batch every step as
   in ``spd-eval bench``): the modal step of every environment (eigenvalues of
@@ -18,8 +19,8 @@ system's C compiler (``cc -O2 -ffp-contract=off``) and called through
 Each compiled result is checked against the package's (the states to a
 relative 1e-12) before it is timed, so that both do the same work. Times are
 medians of the CPU time (:func:`time.process_time`) of ``--repeat`` calls,
-package and floor alternated. The C compiler is needed only here, never by the
-package.
+package and floor alternated. The vectorized environment's C step is compiled
+here, into a temporary folder; it is not part of the package.
 """
 
 from __future__ import annotations
@@ -44,38 +45,6 @@ __all__ = ["compile_kernels", "dmp_floor", "main", "vector_env_floor"]
 
 _C_SOURCE = r"""
 #include <math.h>
-
-/* methods.dmp.numerics._rollout2 with one goal: the same operations in the same order */
-void rollout2(int k, const double *y, const double *g, const double *f, const double *s,
-              double az, double azbz, double *out) {
-    double y0 = y[0], yz = y[1], yx = y[2], z0 = 0.0, zz = 0.0, zx = 0.0;
-    double g0 = g[0], gz = g[1], gx = g[2];
-    out[0] = y0; out[1] = yz; out[2] = yx;
-    for (int j = 0; j < k; j++) {
-        double r = hypot(yz, yx);
-        double cu = r > 0.0 ? yz / r : 1.0, su = r > 0.0 ? yx / r : 0.0;
-        double det = (y0 + r) * (y0 - r), sq = sqrt(det);
-        double ug = cu * gz + su * gx, inv_det = 1.0 / det;
-        double m0 = (y0 * g0 - r * ug) * inv_det;
-        double tm = ((y0 - sq) * ug - r * g0) * inv_det;
-        double mz = gz / sq + tm * cu, mx = gx / sq + tm * su;
-        double rm = hypot(mz, mx);
-        double h = 0.5 * (log(m0 + rm) + log(m0 - rm));
-        double kr = rm > 0.0 ? atanh(rm / m0) / rm : 1.0 / m0;
-        double sl = s[j];
-        z0 = z0 + sl * (azbz * h - az * z0 + f[3 * j]);
-        zz = zz + sl * (azbz * (kr * mz) - az * zz + f[3 * j + 1]);
-        zx = zx + sl * (azbz * (kr * mx) - az * zx + f[3 * j + 2]);
-        double w0 = sl * z0, wz = sl * zz, wx = sl * zx;
-        double re = hypot(wz, wx), xh = exp(w0 + re), xl = exp(w0 - re);
-        double e0 = 0.5 * (xh + xl), ke = re > 0.0 ? 0.5 * (xh - xl) / re : xh;
-        double ez = ke * wz, ex = ke * wx, ue = cu * ez + su * ex;
-        double tp = r * e0 + (y0 - sq) * ue;
-        double n0 = y0 * e0 + r * ue, nz = sq * ez + tp * cu, nx = sq * ex + tp * su;
-        y0 = n0; yz = nz; yx = nx;
-        out[3 * j + 3] = y0; out[3 * j + 4] = yz; out[3 * j + 5] = yx;
-    }
-}
 
 /* steps critically damped zero-order-hold steps of n 2-DoF mass-spring-dampers.
    k: (steps, n, 2, 2) stiffnesses; prev: (3, n) (half, mean, b) of the previous ones;
@@ -145,13 +114,10 @@ def compile_kernels(folder: Path) -> ctypes.CDLL:
     if run.returncode != 0:
         raise RuntimeError(f"compiling the floor kernels failed: {run.stderr.strip()}")
     dll = ctypes.CDLL(str(lib))
-    dll.rollout2.argtypes = [ctypes.c_int, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P,
-                             ctypes.c_double, ctypes.c_double, _DOUBLE_P]
     dll.msd_steps.argtypes = [ctypes.c_int, ctypes.c_int, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P,
                               _DOUBLE_P, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                               ctypes.c_double, _DOUBLE_P]
-    for fn in (dll.rollout2, dll.msd_steps):
-        fn.restype = None
+    dll.msd_steps.restype = None
     return dll
 
 
@@ -172,47 +138,59 @@ def _rel(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
-def dmp_floor(dll: ctypes.CDLL, repeat: int) -> dict[str, float]:
-    """SPD-DMP's ``reproduce()`` on the paper's demonstration against the C loop.
+def dmp_floor(repeat: int) -> dict[str, float]:
+    """SPD-DMP's ``reproduce()`` on the paper's demonstration against its compiled loop.
 
-    Returns the median seconds of ``reproduce``, of its Python loop
-    (``_rollout2``) and of the C loop, and the largest relative difference of the
-    C states from the Python loop's.
+    Returns the median seconds of ``reproduce`` with the Python kernel and with
+    the compiled one, of the Python loop (``_rollout2``) and of the compiled
+    loop alone, and the largest difference of the compiled loop's states from
+    the Python loop's, relative to their largest entry.
+
+    Raises
+    ------
+    methods.dmp.compiled_rollout.CompiledRolloutUnavailable
+        Where the compiled kernel does not build here (the reason in the message).
     """
     import itertools
 
     from methods import SPDDMP
+    from methods.dmp import compiled_rollout
     from methods.dmp import numerics as nx
     from spd_envs.demos import rotating_stiffness
     from spd_envs.geometry import spd2
 
+    lib = compiled_rollout.library("c")
     policy = SPDDMP().fit(rotating_stiffness())
     model = policy._model()
     grid = model.t
     s = np.diff(grid) / model.tau
     alpha_z, beta_z, alpha_x = model.gains[1:4]
     phases = nx.phase(grid[:-1], tau=model.tau, alpha_x=alpha_x, t0=grid[0])
-    forcing = SPDDMP._forcing(phases, model) @ spd2.MANDEL_TO_PAULI.T
-    y0 = spd2.pauli(nx.to_frame(model.start, model.inv_root))
-    goal = spd2.pauli(nx.to_frame(model.goal, model.inv_root))
+    forcing = np.ascontiguousarray(SPDDMP._forcing(phases, model) @ spd2.MANDEL_TO_PAULI.T)
+    y0 = nx.to_frame(model.start, model.inv_root)
+    goal = nx.to_frame(model.goal, model.inv_root)[None]
     k = s.size
-    out = np.empty((k + 1, 3))
-    forcing_c = np.ascontiguousarray(forcing)
+    out, z = np.empty((k + 1, 2, 2)), np.zeros(3)
+    address = compiled_rollout._address
+    arguments = (k, address(y0), address(goal), 0, address(forcing), address(s), alpha_z,
+                 alpha_z * beta_z, address(z), None, address(out))
 
     def compiled() -> None:
-        dll.rollout2(k, y0, goal, forcing_c, s, alpha_z, alpha_z * beta_z, out)
+        z[:] = 0.0
+        lib.spd_rollout2(*arguments)
 
-    y_list, goal_list, f_list, s_list = tuple(y0.tolist()), goal.tolist(), forcing.tolist(), \
-        s.tolist()
+    y_list, goal_list = tuple(spd2.pauli(y0).tolist()), spd2.pauli(goal[0]).tolist()
+    f_list, s_list = forcing.tolist(), s.tolist()
 
     def python_loop() -> object:
         return nx._rollout2(y_list, itertools.repeat(goal_list, k), f_list, s_list,
                             alpha_z, beta_z)
 
     compiled()
-    diff = _rel(out, np.array(python_loop()[0]))
-    times = _alternated({"reproduce": policy.reproduce, "python loop": python_loop,
-                         "compiled loop": compiled}, repeat)
+    diff = _rel(out, spd2.from_pauli(np.array(python_loop()[0])))
+    times = _alternated({"reproduce": lambda: policy.reproduce(kernel="python"),
+                         "reproduce compiled": lambda: policy.reproduce(kernel="c"),
+                         "python loop": python_loop, "compiled loop": compiled}, repeat)
     return {**times, "rel_diff": diff}
 
 
@@ -277,11 +255,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"load {os.getloadavg()}; medians of {args.repeat} calls, CPU time")
     with tempfile.TemporaryDirectory() as folder:
         dll = compile_kernels(Path(folder))
-        d = dmp_floor(dll, args.repeat)
+        d = dmp_floor(args.repeat)
         print(f"SPD-DMP reproduce, paper's demo (400 x 2x2): package {d['reproduce'] * 1e3:.3f} "
-              f"ms, its Python loop {d['python loop'] * 1e3:.3f} ms, compiled loop "
-              f"{d['compiled loop'] * 1e3:.3f} ms: {d['reproduce'] / d['compiled loop']:.0f}x "
-              f"the floor (C states within {d['rel_diff']:.1e})")
+              f"ms with the Python kernel, {d['reproduce compiled'] * 1e3:.3f} ms with the "
+              f"compiled one ({d['reproduce'] / d['reproduce compiled']:.1f}x); the Python loop "
+              f"{d['python loop'] * 1e3:.3f} ms, the compiled loop "
+              f"{d['compiled loop'] * 1e3:.3f} ms: reproduce "
+              f"{d['reproduce'] / d['compiled loop']:.0f}x "
+              f"(Python kernel) and {d['reproduce compiled'] / d['compiled loop']:.1f}x (compiled) "
+              f"the floor (compiled states within {d['rel_diff']:.1e})")
         for n in args.num_envs:
             v = vector_env_floor(dll, n, 200, max(3, args.repeat // 20))
             print(f"vector env step, N = {n}: package {v['step'] * 1e6:.1f} us, compiled loop "

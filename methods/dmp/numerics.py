@@ -36,6 +36,7 @@ validation); the public entry points of :class:`methods.SPDDMP` validate.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Iterable, Sequence
@@ -43,6 +44,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from methods.dmp import compiled_rollout
 from spd_envs.geometry import spd2
 from spd_envs.geometry.kernels import (
     apply,
@@ -582,12 +584,15 @@ def single_step(
     s: float,
     alpha_z: float,
     beta_z: float,
+    *,
+    kernel: str | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """:func:`integration_step` for one state, by the kernel :func:`rollout` uses.
 
     The online form of the policy calls this once per control period; it runs
     the same arithmetic as one step of :func:`rollout` (the scalar kernel for
-    2x2), so both give the same profile.
+    2x2, compiled or in Python as ``kernel`` selects), so both give the same
+    profile.
 
     Parameters
     ----------
@@ -597,6 +602,8 @@ def single_step(
     forcing : ndarray, shape (n,)
     s, alpha_z, beta_z : float
         As in :func:`integration_step`.
+    kernel : {"auto", "python", "c"}, optional
+        As in :func:`rollout`.
 
     Returns
     -------
@@ -606,6 +613,18 @@ def single_step(
     if y.shape[-1] != 2:
         ys, z_next = rollout(y, goal[None], forcing[None], np.array([s]), alpha_z, beta_z, z0=z)
         return ys[-1], z_next
+    lib = compiled_rollout.library(kernel)
+    if lib is not None:
+        done = compiled_rollout.rollout2(
+            lib, y, goal[None], (forcing @ spd2.MANDEL_TO_PAULI.T)[None], np.array([s]),
+            alpha_z, beta_z, z @ spd2.MANDEL_TO_PAULI.T,
+        )
+        if done is None:
+            raise _diverged()
+        y_next = done[0][-1]
+        if not np.all(np.isfinite(y_next)):
+            raise _diverged()
+        return y_next, done[1] @ spd2.PAULI_TO_MANDEL.T
     try:
         states, z_next = _rollout2(
             tuple(spd2.pauli(y).tolist()),
@@ -668,11 +687,11 @@ def spd_or_diverged(out: NDArray[np.float64]) -> NDArray[np.float64]:
     with np.errstate(invalid="ignore", over="ignore"):
         if out.shape[-1] == 2:
             a, b, d = out[..., 0, 0], out[..., 0, 1], out[..., 1, 1]
-            ok = bool(np.all(a > 0.0)) and bool(np.all(a * d - b * b > 0.0))
+            ok = bool((a > 0.0).all()) and bool((a * d - b * b > 0.0).all())
         else:
-            ok = bool(np.all(np.isfinite(out))) and bool(
-                np.all(np.linalg.eigvalsh(out)[..., 0] > 0.0))
-    if not ok or not np.all(np.isfinite(out)):
+            ok = bool(np.isfinite(out).all()) and bool(
+                (np.linalg.eigvalsh(out)[..., 0] > 0.0).all())
+    if not ok or not np.isfinite(out).all():
         raise _diverged()
     return out
 
@@ -699,13 +718,16 @@ def rollout(
     z0: NDArray[np.float64] | None = None,
     *,
     root: NDArray[np.float64] | None = None,
+    kernel: str | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Integrate the transformation system over a time grid, in the base frame.
 
     Repeats :func:`integration_step` for every interval of the grid, all
     rollouts of a batch in one vectorized step (one Python iteration per time
     step, none per rollout). A single 2x2 rollout runs in scalar arithmetic,
-    which is several times faster than numpy on one small matrix.
+    which is several times faster than numpy on one small matrix. For 2x2
+    states the loops run compiled (:mod:`methods.dmp.compiled_rollout`) where
+    ``kernel`` selects it: the same operations, in the same order.
 
     Parameters
     ----------
@@ -725,6 +747,11 @@ def rollout(
         :math:`X_1^{1/2}`: return the states mapped back from the base frame
         (:func:`from_frame`), for a batch of 2x2 states in one product with
         the Pauli coordinates (:func:`_from_pauli_frame`).
+    kernel : {"auto", "python", "c"}, optional
+        The 2x2 loops: compiled where available (``"auto"``, the default, else
+        ``$SPD_DMP_KERNEL``), in Python and numpy (``"python"``, the
+        reference), or compiled or an error (``"c"``); see
+        :mod:`methods.dmp.compiled_rollout`.
 
     Returns
     -------
@@ -757,13 +784,17 @@ def rollout(
             beta_z,
             np.broadcast_to(z0, batch + (n,)).reshape(n),
             root=root,
+            kernel=kernel,
         )
         return y.reshape(batch + y.shape), z.reshape(batch + (n,))
     if m == 2 and batch != ():
         size = math.prod(batch)
         flat_goals = np.broadcast_to(goals, goals.shape[:1] + batch + (2, 2))
+        lib = compiled_rollout.library(kernel)
+        batched = _rollout2_batched if lib is None else functools.partial(
+            compiled_rollout.rollout2_batch, lib)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            y, z = _rollout2_batched(
+            y, z = batched(
                 spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),
                 spd2.pauli(flat_goals.reshape(goals.shape[0], size, 2, 2)),
                 forcing @ spd2.MANDEL_TO_PAULI.T,
@@ -780,6 +811,16 @@ def rollout(
             raise _diverged()
         return out, (z @ spd2.PAULI_TO_MANDEL.T).reshape(batch + (n,))
     if m == 2 and batch == ():
+        lib = compiled_rollout.library(kernel)
+        if lib is not None:
+            done = compiled_rollout.rollout2(
+                lib, y0, goals if goals.shape[0] == k else goals[:1],
+                forcing @ spd2.MANDEL_TO_PAULI.T, s, alpha_z, beta_z,
+                np.broadcast_to(z0, (3,)) @ spd2.MANDEL_TO_PAULI.T, root,
+            )
+            if done is None or not np.isfinite(done[0][-1]).all():
+                raise _diverged()
+            return done[0], done[1] @ spd2.PAULI_TO_MANDEL.T
         if goals.shape[0] == k:
             goal_coords = spd2.pauli(goals).tolist()
         else:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from methods.base import Policy, as_demonstrations
+from methods.dmp import compiled_rollout
 from methods.dmp import numerics as nx
 from methods.dmp.checks import check_matrix, dmp_gains, online_arguments, rollout_arguments
 from methods.registry import register
@@ -360,6 +361,7 @@ class SPDDMP(Policy):
         goal_switch: tuple[float, ArrayLike] | None = None,
         start: ArrayLike | None = None,
         tau: float | None = None,
+        kernel: str | None = None,
     ) -> NDArray[np.float64]:
         """Integrate the SPD-DMP over a time grid.
 
@@ -383,6 +385,12 @@ class SPDDMP(Policy):
         tau : float, optional
             Time constant; ``tau_`` (the demonstration's duration) by default.
             ``k * tau_`` runs the same path ``k`` times slower.
+        kernel : {"auto", "python", "c"}, optional
+            The integration loop of 2x2 matrices: compiled where it builds
+            (``"auto"``, the default, else the environment variable
+            ``SPD_DMP_KERNEL``), the Python and numpy reference (``"python"``),
+            or compiled or an error (``"c"``); the same operations in the same
+            order (:mod:`methods.dmp.compiled_rollout`).
 
         Returns
         -------
@@ -399,7 +407,7 @@ class SPDDMP(Policy):
         alpha_z, beta_z, alpha_x, alpha_g = md.gains[1:5]
         phases = nx.phase(grid[:-1], tau=tau_run, alpha_x=alpha_x, t0=grid[0])
         forcing = md.forcing_at(phases)
-        g = nx.to_frame(goal_x, md.inv_root)
+        g = md.in_frame(goal_x)
         goals = np.broadcast_to(g, (1,) + batch + g.shape[-2:])
         if switch is not None and s.size:
             k = int(np.searchsorted(grid[:-1], switch[0], side="left"))
@@ -411,9 +419,10 @@ class SPDDMP(Policy):
                 goals = np.empty((s.size,) + batch + g.shape[-2:])
                 goals[: k + 1] = g
                 goals[k + 1 :] = geodesic_at(factors, u.reshape((-1,) + (1,) * len(batch)))
-        y0 = nx.to_frame(start_x, md.inv_root)
+        y0 = md.in_frame(start_x)
         try:
-            x, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z, root=md.root)
+            x, _ = nx.rollout(y0, goals, forcing, s, alpha_z, beta_z, root=md.root,
+                              kernel=kernel)
         except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
             raise nx._diverged() from None
         return nx.spd_or_diverged(x)
@@ -427,6 +436,7 @@ class SPDDMP(Policy):
         goal: ArrayLike | None = None,
         start: ArrayLike | None = None,
         tau: float | None = None,
+        kernel: str | None = None,
     ) -> None:
         """Start an online rollout with control period ``dt``.
 
@@ -442,13 +452,19 @@ class SPDDMP(Policy):
             As in :meth:`reproduce` (no batch).
         tau : float, optional
             As in :meth:`reproduce`.
+        kernel : {"auto", "python", "c"}, optional
+            As in :meth:`reproduce`, chosen here for the whole rollout.
         """
         md = self._model()
         dt, tau_run, goal_x, start_x = online_arguments(
             dt, goal, start, tau, fitted=(md.tau, md.goal, md.start), m=md.m, gains=md.gains[1:3],
         )
         n = md.m * (md.m + 1) // 2
+        kernel = compiled_rollout.resolve_kernel(kernel)
+        if md.m == 2:
+            kernel = "python" if compiled_rollout.library(kernel) is None else "c"
         self._online = {
+            "kernel": kernel,
             "model": md,
             "dt": dt,
             "tau": tau_run,
@@ -496,7 +512,8 @@ class SPDDMP(Policy):
         out = nx.spd_or_diverged(nx.from_frame(y, md.root))
         try:
             state["y"], state["z"] = nx.single_step(
-                y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z
+                y, state["z"], state["g"], forcing[0], s, alpha_z, beta_z,
+                kernel=state["kernel"],
             )
         except ZeroDivisionError:  # a state that degenerated in the 2x2 closed form
             raise nx._diverged() from None
@@ -625,6 +642,18 @@ class _Model:
         forcing.flags.writeable = False
         self.memo["forcing"] = (key, forcing)
         return forcing
+
+    def in_frame(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``to_frame(x)``, computed once (read-only) for the model's own start and goal."""
+        for name, own in (("start", self.start), ("goal", self.goal)):
+            if x is own:
+                frame = self.memo.get(name)
+                if frame is None:
+                    frame = nx.to_frame(own, self.inv_root)
+                    frame.flags.writeable = False
+                    self.memo[name] = frame
+                return frame
+        return nx.to_frame(x, self.inv_root)
 
     @property
     def start(self) -> NDArray[np.float64]:

@@ -74,6 +74,9 @@ __all__ = [
 ]
 
 _SQRT2 = math.sqrt(2.0)
+#: Below this, exp underflows to exactly 0.0 (e^-746 < 2^-1076, a quarter of the
+#: smallest subnormal).
+_EXP_ZERO = -746.0
 
 
 # ---------------------------------------------------------------------------
@@ -165,9 +168,13 @@ def forcing_features(
     # Shifting the exponents by their maximum leaves the ratio unchanged and
     # keeps the sum away from zero far from every centre (small phases).
     psi -= psi.max(axis=-1, keepdims=True)
-    np.exp(psi, out=psi)
-    psi *= x / psi.sum(axis=-1, keepdims=True)
-    return psi
+    # exp is exactly 0 below _EXP_ZERO (far from a centre: a quarter of the entries
+    # on the paper's demonstration); leaving those at 0 gives the same values
+    # without libm's slow underflow path, a third of the time of the exponentials
+    out = np.zeros_like(psi)
+    np.exp(psi, out=out, where=~(psi < _EXP_ZERO))
+    out *= x / out.sum(axis=-1, keepdims=True)
+    return out
 
 
 #: Largest m * n * k of a matrix product that OpenBLAS runs on one thread.
@@ -235,7 +242,7 @@ def ridge_weights(
     ndarray, shape (N, n)
     """
     gram = _gram(features)
-    gram.flat[:: gram.shape[0] + 1] += regularization  # the diagonal
+    gram.reshape(-1)[:: gram.shape[0] + 1] += regularization  # the diagonal (a view)
     rhs = _gram(features, targets)
     try:
         return np.linalg.solve(gram, rhs)
@@ -268,25 +275,33 @@ def _whitened_logs(
     """:math:`\\mathrm{logm}(Y^{-1/2} G Y^{-1/2})` for each ``G`` of ``targets``.
 
     For 2x2 the arithmetic of the kernel
-    :func:`spd_envs.geometry.spd2.whitened_log_pauli` on arrays, the structure of
-    ``Y`` (:func:`spd2.pauli_structure`) computed once for every ``G``: about a
-    third of the numpy calls of an inverse square root, a congruence and a
-    logarithm by :mod:`spd_envs.manifold`.
+    :func:`spd_envs.geometry.spd2.whitened_log_pauli` on arrays
+    (:func:`_pauli_whitened_logs`): about a third of the numpy calls of an
+    inverse square root, a congruence and a logarithm by :mod:`spd_envs.manifold`.
     """
     if y.shape[-1] == 2:
-        yc = spd2.pauli(y)
-        y0 = yc[..., 0]
-        structure = spd2.pauli_structure((y0, yc[..., 1], yc[..., 2]), spd2.ArrayOps)
-        out = []
-        for g in targets:
-            gc = spd2.pauli(g)
-            h, lz, lx = spd2.whitened_log_by(
-                y0, structure, (gc[..., 0], gc[..., 1], gc[..., 2]), spd2.ArrayOps
-            )
-            out.append(spd2.from_pauli(np.stack(np.broadcast_arrays(h, lz, lx), axis=-1)))
-        return out
+        logs = _pauli_whitened_logs(spd2.pauli(y), [spd2.pauli(g) for g in targets])
+        return [spd2.from_pauli(np.stack(np.broadcast_arrays(*c), axis=-1)) for c in logs]
     inv_root = _inv_sqrt(y, "X")
     return [apply(congruence(inv_root, g), np.log, name="X") for g in targets]
+
+
+def _pauli_whitened_logs(
+    yc: NDArray[np.float64], targets: Sequence[NDArray[np.float64]]
+) -> list[tuple[NDArray[np.float64], ...]]:
+    """:func:`_whitened_logs` of 2x2 matrices in Pauli coordinates ``(..., 3)``, as the
+    coordinates ``(h, lz, lx)`` of each logarithm; the structure of ``Y``
+    (:func:`spd2.pauli_structure`) is computed once for every ``G``."""
+    y0 = yc[..., 0]
+    structure = spd2.pauli_structure((y0, yc[..., 1], yc[..., 2]), spd2.ArrayOps)
+    return [spd2.whitened_log_by(y0, structure, (gc[..., 0], gc[..., 1], gc[..., 2]),
+                                 spd2.ArrayOps) for gc in targets]
+
+
+def _pauli_mandel(h: NDArray[np.float64], lz: NDArray[np.float64],
+                  lx: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``vec(from_pauli((h, lz, lx)))`` with the same roundings, without the matrices."""
+    return np.stack(np.broadcast_arrays(h + lz, h - lz, lx * _SQRT2), axis=-1)
 
 
 def frame_velocities(y: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -378,9 +393,15 @@ def forcing_targets(
     """
     s = (np.diff(t) / tau)[:, None]
     z = np.zeros((y.shape[0], y.shape[-1] * (y.shape[-1] + 1) // 2))
-    velocity, goal_term = _whitened_logs(y[:-1], [y[1:], goal])
-    z[1:] = vec(velocity) / s
-    g = vec(goal_term)
+    if y.shape[-1] == 2:
+        yc = spd2.pauli(y)  # once for Y_l and Y_{l+1}
+        velocity, g = (_pauli_mandel(*c) for c in
+                       _pauli_whitened_logs(yc[:-1], [yc[1:], spd2.pauli(goal)]))
+        z[1:] = velocity / s
+    else:
+        velocity, goal_term = _whitened_logs(y[:-1], [y[1:], goal])
+        z[1:] = vec(velocity) / s
+        g = vec(goal_term)
     return (z[1:] - z[:-1]) / s - alpha_z * (beta_z * g - z[:-1])
 
 

@@ -235,7 +235,7 @@ class SPDDMP(Policy):
         if not self.whiten:
             target = target @ coords.T
         weights = nx.ridge_weights(np.concatenate(features), target, reg)
-        if not np.all(np.isfinite(weights)):
+        if not np.isfinite(weights).all():
             raise ValueError(
                 "the forcing-term regression gave non-finite weights; increase "
                 "regularization, or reduce n_basis or alpha_x"

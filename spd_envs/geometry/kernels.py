@@ -135,6 +135,10 @@ def sqrt_invsqrt(
     x: NDArray[np.float64], name: str
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Square root and inverse square root from one eigendecomposition."""
+    if x.shape == (2, 2):
+        one = spd2.sqrt_invsqrt_one(x)
+        if one is not None:
+            return one[0], one[1]
     root, inv_root = apply_many(x, (np.sqrt, inv_sqrt), name=name)
     return root, inv_root
 

@@ -187,6 +187,48 @@ def eig(x: Array, det_x: Det | None = None) -> tuple[Array, Array, Array, Array,
     return lo, hi, c2, s2, b / two_r
 
 
+def sqrt_invsqrt_one(x: NDArray[np.float64]) -> tuple[Array, Array, float] | None:
+    """Square root and inverse square root of one matrix of shape (2, 2), by :func:`eig`
+    and :func:`assemble` in Python floats (the same operations, so the same bits: a
+    tenth of the numpy calls' time on one matrix), and its smaller eigenvalue.
+
+    None where :func:`eig` would rescale the entries (an entry outside
+    ``2**-400 .. 2**400``, or not finite), where its trace is not positive, or
+    where the smaller eigenvalue is not: the array functions handle those.
+    """
+    (a, b1), (b2, d) = x.tolist()
+    top = max(abs(a), abs(d), abs(b1), abs(b2))
+    if not 2.0**-_SAFE_EXP < top < 2.0**_SAFE_EXP:
+        return None
+    b = 0.5 * (b1 + b2)
+    half = 0.5 * (a - d)
+    mean = 0.5 * (a + d)
+    r = float(np.hypot(half, b))  # libm's, as np.hypot on arrays: not math.hypot
+    p, q = a * d, b * b
+    dm = p - q
+    if abs(dm) < _CANCELLATION * abs(p):
+        dm = dm + (_product_error(a, d, p) - _product_error(b, b, q))
+    big = mean + r
+    if not (mean >= 0 and big != 0.0):
+        return None
+    lo, hi = dm / big, big
+    if not lo > 0.0:
+        return None
+    degenerate = float(r + abs(half) == 0.0)
+    u = r + abs(half) + degenerate
+    two_r = 2.0 * r + degenerate
+    along = u / two_r
+    across = b * b / (two_r * u)
+    c2, s2 = (across, along) if half < 0 else (along, across)
+    cs = b / two_r
+    out = []
+    for f_lo, f_hi in ((math.sqrt(lo), math.sqrt(hi)),
+                       (1.0 / math.sqrt(lo), 1.0 / math.sqrt(hi))):
+        off = (f_hi - f_lo) * cs
+        out.append(np.array([[f_hi * c2 + f_lo * s2, off], [off, f_hi * s2 + f_lo * c2]]))
+    return out[0], out[1], lo
+
+
 def positive_definite(x: Array) -> Array:
     """Whether symmetric 2x2 matrices are positive definite, shape ``(...)``.
 

@@ -47,6 +47,21 @@ def test_phase_solves_the_canonical_system():
     np.testing.assert_allclose(0.7 * dxdt[1:-1], -4.0 * x[1:-1], rtol=1e-6)
 
 
+def test_forcing_features_are_the_plain_formula_to_the_bit():
+    """The exponentials left at 0 where they underflow change no bit."""
+    centers, widths = nx.rbf_basis(50, 4.0)
+    x = np.concatenate([nx.phase(np.linspace(0, 4, 400), tau=4.0, alpha_x=4.0),
+                        np.geomspace(1e-8, 1.0, 300)])
+    psi = -widths * (x[:, None] - centers) ** 2
+    psi = np.exp(psi - psi.max(axis=-1, keepdims=True))
+    expected = psi * (x[:, None] / psi.sum(axis=-1, keepdims=True))
+    features = nx.forcing_features(x, centers, widths)
+    assert (features[:400] == 0.0).mean() > 0.2  # the skipped exponentials are many
+    np.testing.assert_array_equal(features, expected)
+    assert np.all(np.exp(np.linspace(-1000.0, nx._EXP_ZERO, 10001)) == 0.0)
+    assert np.isnan(nx.forcing_features(np.array([np.nan]), centers, widths)).all()
+
+
 def test_rbf_basis_follows_the_paper():
     centers, widths = nx.rbf_basis(5, 2.0)
     expected = np.exp(-2.0 * np.arange(5) / 4)

@@ -211,3 +211,34 @@ def test_positive_definite_is_the_sign_of_the_closed_form_small_eigenvalue(seed,
     np.testing.assert_array_equal(got, exact)
     assert list(got) == list(_spd2.eig(x)[0] > 0)
     assert not _spd2.positive_definite(np.full((2, 2), np.nan))
+
+
+@given(seeds, conds, scales)
+def test_one_matrix_square_roots_are_the_array_kernels_bits(seed, cond, scale):
+    """sqrt_invsqrt of one matrix runs eig and assemble in Python floats: the same
+    operations, so the same bits (hypot from numpy, as in eig)."""
+    from spd_envs.geometry import kernels
+
+    x = mf.random_spd(2, rng=np.random.default_rng(seed), cond=cond, scale=scale)
+    for m in (x, np.diag(np.diag(x)), np.diag(np.diag(x))[::-1, ::-1], x[0, 0] * np.eye(2)):
+        reference = kernels.apply_many(m, (np.sqrt, kernels.inv_sqrt), name="x")
+        one = _spd2.sqrt_invsqrt_one(m)
+        if one is None:  # rescaled entries or a non-positive eigenvalue: the array path
+            assert not 2.0**-400 < np.abs(m).max() < 2.0**400 or np.linalg.eigvalsh(m)[0] <= 0
+            continue
+        np.testing.assert_array_equal(one[0], reference[0])
+        np.testing.assert_array_equal(one[1], reference[1])
+        np.testing.assert_array_equal(kernels.sqrt_invsqrt(m, "x")[0], reference[0])
+
+
+def test_one_matrix_square_roots_refuse_what_the_array_kernels_refuse():
+    from spd_envs.geometry import kernels
+
+    near = np.array([[1.0, 1.0 - 1e-9], [1.0 - 1e-9, 1.0]])  # the det's cancellation branch
+    np.testing.assert_array_equal(_spd2.sqrt_invsqrt_one(near)[1],
+                                  kernels.apply_many(near, (np.sqrt, kernels.inv_sqrt))[1])
+    for bad in (np.array([[1.0, 2.0], [2.0, 1.0]]), np.diag([1.0, 0.0]), np.diag([-1.0, -2.0]),
+                np.diag([np.nan, 1.0]), np.diag([1e-300, 1e300])):
+        assert _spd2.sqrt_invsqrt_one(bad) is None
+    with pytest.raises(ValueError, match=r"base must be symmetric positive definite; smallest"):
+        kernels.sqrt_invsqrt(np.array([[1.0, 2.0], [2.0, 1.0]]), "base")

@@ -24,7 +24,10 @@ Groups of cases (``--group``, repeatable):
 - ``env``: its ``bench_env`` and ``bench_vector_env`` rows.
 
 ``--rlasa`` adds the wall-clock time of ``spd-eval rlasa`` (its defaults, figures
-off) in each tree, once, old first (minutes each).
+off) in each tree, once, old first (minutes each). ``--kernel python`` (or ``c``)
+runs the new tree with ``SPD_DMP_KERNEL`` set to it: SPD-DMP's 2x2 integration
+loop in Python (the reference) rather than compiled (``auto``, the default,
+compiled where a C compiler builds it); older trees have no compiled loop.
 
 Both trees run with this interpreter and its installed dependencies, each first
 on ``PYTHONPATH`` and as the working directory; a worker checks that it imported
@@ -257,9 +260,12 @@ def run_worker(keys: Sequence[str], repeat: int, budget: float, min_repeat: int)
                           "methods": methods.__file__}), flush=True)
 
 
-def _worker_env(tree: Path) -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": os.pathsep.join(
+def _worker_env(tree: Path, kernel: str | None = None) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(tree), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    if kernel is not None:
+        env["SPD_DMP_KERNEL"] = kernel
+    return env
 
 
 def _run_tree(tree: Path, keys: Sequence[str], args: argparse.Namespace
@@ -269,8 +275,8 @@ def _run_tree(tree: Path, keys: Sequence[str], args: argparse.Namespace
     command = [sys.executable, "-P", str(Path(__file__).resolve()),
                "--repeat", str(args.repeat), "--budget", str(args.budget),
                "--min-repeat", str(args.min_repeat), "--worker", *keys]
-    run = subprocess.run(command, env=_worker_env(tree), cwd=tree, capture_output=True,
-                         text=True)
+    run = subprocess.run(command, env=_worker_env(tree, args.kernel), cwd=tree,
+                         capture_output=True, text=True)
     if run.returncode != 0:
         raise RuntimeError(f"the worker of {tree} failed (exit {run.returncode}): "
                            f"{run.stderr.strip()[-2000:]}")
@@ -347,6 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fewest timed calls of a slow case (default: 3)")
     parser.add_argument("--rlasa", action="store_true",
                         help="also time spd-eval rlasa end to end in each tree, once")
+    parser.add_argument("--kernel", choices=["auto", "python", "c"],
+                        help="SPD_DMP_KERNEL for the trees' workers: SPD-DMP's 2x2 loop compiled "
+                             "where available (auto, the default) or in Python")
     parser.add_argument("--list", action="store_true", help="list the cases and exit")
     parser.add_argument("--worker", nargs="+", metavar="CASE", help=argparse.SUPPRESS)
     return parser
@@ -379,6 +388,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     trees = {"old": old_tree, "new": HERE}
     print(f"old {old_tree}, new {HERE}: {args.rounds} rounds of fresh interpreters "
           f"alternated, median CPU time of up to {args.repeat} calls (budget {args.budget} s), "
+          f"SPD_DMP_KERNEL={args.kernel or os.environ.get('SPD_DMP_KERNEL') or 'auto'}, "
           f"{os.cpu_count()} cores, load {os.getloadavg()}", flush=True)
     times: dict[str, dict[str, list[Any]]] = {t: {k: [] for k in keys} for t in trees}
     for r in range(args.rounds):

@@ -1,5 +1,6 @@
 """The before/after command, the floor's compiled loops and the asv suite."""
 
+import os
 import shutil
 import sys
 import time
@@ -36,6 +37,13 @@ def test_against_lists_every_group_and_refuses_bad_input(capsys, tmp_path):
     with pytest.raises(SystemExit):
         against.main([str(against.HERE), "--case", "no such case"])
     assert "no case of" in capsys.readouterr().err
+
+
+def test_the_kernel_flag_reaches_the_workers(tmp_path):
+    assert against.build_parser().parse_args([str(tmp_path), "--kernel", "python"]).kernel == \
+        "python"
+    assert against._worker_env(tmp_path, "python")["SPD_DMP_KERNEL"] == "python"
+    assert against._worker_env(tmp_path)["PYTHONPATH"].split(os.pathsep)[0] == str(tmp_path)
 
 
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,

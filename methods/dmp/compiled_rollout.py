@@ -213,21 +213,8 @@ def rollout2_batch(
     beta_z: float,
     z0: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`methods.dmp.numerics._rollout2_batched` compiled (same arguments and results).
-
-    Parameters
-    ----------
-    y0, z0 : ndarray, shape (B, 3)
-    goals : ndarray, shape (K or 1, B, 3)
-    forcing : ndarray, shape (K, 3) or (K, B, 3)
-    s : ndarray, shape (K,)
-    alpha_z, beta_z : float
-
-    Returns
-    -------
-    y : ndarray, shape (B, K + 1, 3)
-    z : ndarray, shape (B, 3)
-    """
+    """:func:`methods.dmp.numerics._rollout2_batched` compiled: the same arguments (Pauli
+    coordinates; a forcing term for the batch or one per rollout) and results."""
     b, k = y0.shape[0], s.shape[0]
     y0 = np.ascontiguousarray(y0, dtype=np.float64)
     s = np.ascontiguousarray(s, dtype=np.float64)

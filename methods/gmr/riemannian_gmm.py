@@ -993,6 +993,26 @@ def _m_step_windows(
     return GMMParams(nk / n, means_t, means_X, covariances), windows
 
 
+def _normalized_windows(
+    log_w: NDArray[np.float64], lo: NDArray[np.intp], hi: NDArray[np.intp]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_normalized` of ``log_w.T`` for ``log_w`` (K, N) of ``-inf`` outside each row's
+    window ``lo[k]:hi[k]``: the same arithmetic, the exponential of the windows only
+    (``exp(-inf)`` takes numpy's slow path)."""
+    top = log_w.max(axis=0)
+    top[np.isneginf(top)] = 0.0
+    shifted = np.zeros(log_w.shape)
+    for k, (a, b) in enumerate(zip(lo, hi)):
+        window = shifted[k, a:b]
+        np.subtract(log_w[k, a:b], top[a:b], out=window)
+        np.exp(window, out=window)
+    total = shifted.sum(axis=0)
+    with np.errstate(divide="ignore"):
+        log_total = np.log(total) + top
+    shifted /= total
+    return log_total, shifted.T
+
+
 def _e_step_windows(
     samples: _Sorted2x2, params: GMMParams, windows: _Windows
 ) -> tuple[float, NDArray[np.float64], _Windows]:
@@ -1040,7 +1060,7 @@ def _e_step_windows(
         piece[1:] = logs
         evaluate(k, a, b, piece)
         u[k] = np.concatenate([piece, u[k]] if b <= lo[k] else [u[k], piece], axis=1)
-    log_prob, resp = _normalized(exact.T)
+    log_prob, resp = _normalized_windows(exact, new_lo, new_hi)
     return float(log_prob.mean()), resp, windows._replace(
         lo=new_lo, hi=new_hi, u=u, reach_lo=reach_lo, reach_hi=reach_hi)
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,6 +67,7 @@ __all__ = [
     "forcing_targets",
     "integration_step",
     "rollout",
+    "rollout2_batched_kernel",
     "max_stable_step",
     "StepSizeWarning",
     "single_step",
@@ -597,6 +598,14 @@ def _rollout2_batched(
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
 
 
+def rollout2_batched_kernel(kernel: str | None = None) -> Callable[..., tuple[NDArray, NDArray]]:
+    """:func:`_rollout2_batched`, or its compiled form (the same arguments and
+    results) where ``kernel`` selects it (see :func:`rollout`)."""
+    lib = compiled_rollout.library(kernel)
+    return _rollout2_batched if lib is None else functools.partial(
+        compiled_rollout.rollout2_batch, lib)
+
+
 def single_step(
     y: NDArray[np.float64],
     z: NDArray[np.float64],
@@ -811,9 +820,7 @@ def rollout(
     if m == 2 and batch != ():
         size = math.prod(batch)
         flat_goals = np.broadcast_to(goals, goals.shape[:1] + batch + (2, 2))
-        lib = compiled_rollout.library(kernel)
-        batched = _rollout2_batched if lib is None else functools.partial(
-            compiled_rollout.rollout2_batch, lib)
+        batched = rollout2_batched_kernel(kernel)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y, z = batched(
                 spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),

@@ -211,14 +211,16 @@ class DMPParameters:
 
     def _rollout2(self, forcing: NDArray[np.float64]) -> NDArray[np.float64]:
         """The batched 2x2 closed-form rollout of :mod:`methods.dmp.numerics`, one
-        forcing term per member of the population."""
+        forcing term per member of the population (compiled unless
+        ``SPD_DMP_KERNEL=python``)."""
         k = forcing.shape[0]
         alpha_z, beta_z = self._gains
         f = np.swapaxes(forcing @ spd2.MANDEL_TO_PAULI.T, 0, 1)  # (T-1, K, 3)
         y0 = np.broadcast_to(spd2.pauli(self._y0), (k, 3))
         goals = np.broadcast_to(spd2.pauli(self._goal), (1, k, 3))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            y, _ = nx._rollout2_batched(y0, goals, f, self._s, alpha_z, beta_z, np.zeros((k, 3)))
+            y, _ = nx.rollout2_batched_kernel()(y0, goals, f, self._s, alpha_z, beta_z,
+                                                np.zeros((k, 3)))
         states = spd2.from_pauli(y)
         if not np.all(np.isfinite(states)):
             raise ValueError(

@@ -1,5 +1,7 @@
 """Policy search on SPD-DMP: parameter vector, batched rollouts, PI^BB and CMA-ES."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -38,6 +40,19 @@ def test_population_rollout_matches_one_dmp_per_member(params):
         one = fitted.rollout(fitted.theta0)
         np.testing.assert_allclose(params.bound(one), profile, rtol=1e-7)
         np.testing.assert_allclose(params.to_dmp(theta).reproduce(), one, rtol=1e-7)
+
+
+@pytest.mark.skipif(not any(shutil.which(c) for c in ("cc", "gcc", "clang")),
+                    reason="no C compiler")
+def test_population_rollout_is_the_same_with_either_kernel(params, monkeypatch):
+    rng = np.random.default_rng(2)
+    thetas = params.theta0 + 0.3 * rng.standard_normal((5, params.size))
+    profiles = []
+    for kernel in ("c", "python"):
+        monkeypatch.setenv("SPD_DMP_KERNEL", kernel)
+        profiles.append(params.rollout(thetas))
+    scale = np.abs(profiles[1]).max()
+    np.testing.assert_allclose(profiles[0], profiles[1], rtol=1e-12, atol=1e-12 * scale)
 
 
 def test_outputs_are_spd_within_the_bounds_for_large_perturbations(params):

@@ -123,11 +123,13 @@ def library(kernel: str | None = None) -> ctypes.CDLL | None:
     found = _loaded.get("lib")
     if found is None:
         with _lock:
-            try:
-                found = load()
-            except CompiledRolloutUnavailable as exc:
-                found = exc
-            _loaded["lib"] = found
+            found = _loaded.get("lib")  # another thread may have loaded it meanwhile
+            if found is None:
+                try:
+                    found = load()
+                except CompiledRolloutUnavailable as exc:
+                    found = exc
+                _loaded["lib"] = found
     if isinstance(found, ctypes.CDLL):
         return found
     if choice == "c":

@@ -302,7 +302,11 @@ def _pauli_whitened_logs(
 def _pauli_mandel(h: NDArray[np.float64], lz: NDArray[np.float64],
                   lx: NDArray[np.float64]) -> NDArray[np.float64]:
     """``vec(from_pauli((h, lz, lx)))`` with the same roundings, without the matrices."""
-    return np.stack(np.broadcast_arrays(h + lz, h - lz, lx * _SQRT2), axis=-1)
+    out = np.empty(np.broadcast_shapes(h.shape, lz.shape, lx.shape) + (3,))
+    out[..., 0] = h + lz
+    out[..., 1] = h - lz
+    out[..., 2] = lx * _SQRT2
+    return out
 
 
 def frame_velocities(y: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -396,8 +400,11 @@ def forcing_targets(
     z = np.zeros((y.shape[0], y.shape[-1] * (y.shape[-1] + 1) // 2))
     if y.shape[-1] == 2:
         yc = spd2.pauli(y)  # once for Y_l and Y_{l+1}
-        velocity, g = (_pauli_mandel(*c) for c in
-                       _pauli_whitened_logs(yc[:-1], [yc[1:], spd2.pauli(goal)]))
+        # Y_{l+1} and the goal as one stack of targets: each numpy call serves both
+        targets = np.empty((2,) + yc[1:].shape)
+        targets[0] = yc[1:]
+        targets[1] = spd2.pauli(goal)
+        velocity, g = _pauli_mandel(*_pauli_whitened_logs(yc[:-1], [targets])[0])
         z[1:] = velocity / s
     else:
         velocity, goal_term = _whitened_logs(y[:-1], [y[1:], goal])

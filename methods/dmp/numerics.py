@@ -39,7 +39,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,6 +67,7 @@ __all__ = [
     "forcing_targets",
     "integration_step",
     "rollout",
+    "rollout2_batched_kernel",
     "max_stable_step",
     "StepSizeWarning",
     "single_step",
@@ -301,7 +302,11 @@ def _pauli_whitened_logs(
 def _pauli_mandel(h: NDArray[np.float64], lz: NDArray[np.float64],
                   lx: NDArray[np.float64]) -> NDArray[np.float64]:
     """``vec(from_pauli((h, lz, lx)))`` with the same roundings, without the matrices."""
-    return np.stack(np.broadcast_arrays(h + lz, h - lz, lx * _SQRT2), axis=-1)
+    out = np.empty(np.broadcast_shapes(h.shape, lz.shape, lx.shape) + (3,))
+    out[..., 0] = h + lz
+    out[..., 1] = h - lz
+    out[..., 2] = lx * _SQRT2
+    return out
 
 
 def frame_velocities(y: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -395,8 +400,11 @@ def forcing_targets(
     z = np.zeros((y.shape[0], y.shape[-1] * (y.shape[-1] + 1) // 2))
     if y.shape[-1] == 2:
         yc = spd2.pauli(y)  # once for Y_l and Y_{l+1}
-        velocity, g = (_pauli_mandel(*c) for c in
-                       _pauli_whitened_logs(yc[:-1], [yc[1:], spd2.pauli(goal)]))
+        # Y_{l+1} and the goal as one stack of targets: each numpy call serves both
+        targets = np.empty((2,) + yc[1:].shape)
+        targets[0] = yc[1:]
+        targets[1] = spd2.pauli(goal)
+        velocity, g = _pauli_mandel(*_pauli_whitened_logs(yc[:-1], [targets])[0])
         z[1:] = velocity / s
     else:
         velocity, goal_term = _whitened_logs(y[:-1], [y[1:], goal])
@@ -595,6 +603,14 @@ def _rollout2_batched(
         y, z = _step_pauli(y, z, tuple(g), tuple(forcing_rows[j]), sl, az, azbz, spd2.ArrayOps)
         out[j + 1] = y
     return np.transpose(out, (2, 0, 1)), np.stack(z, axis=-1)
+
+
+def rollout2_batched_kernel(kernel: str | None = None) -> Callable[..., tuple[NDArray, NDArray]]:
+    """:func:`_rollout2_batched`, or its compiled form (the same arguments and
+    results) where ``kernel`` selects it (see :func:`rollout`)."""
+    lib = compiled_rollout.library(kernel)
+    return _rollout2_batched if lib is None else functools.partial(
+        compiled_rollout.rollout2_batch, lib)
 
 
 def single_step(
@@ -811,9 +827,7 @@ def rollout(
     if m == 2 and batch != ():
         size = math.prod(batch)
         flat_goals = np.broadcast_to(goals, goals.shape[:1] + batch + (2, 2))
-        lib = compiled_rollout.library(kernel)
-        batched = _rollout2_batched if lib is None else functools.partial(
-            compiled_rollout.rollout2_batch, lib)
+        batched = rollout2_batched_kernel(kernel)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             y, z = batched(
                 spd2.pauli(np.broadcast_to(y0, batch + (2, 2)).reshape(size, 2, 2)),

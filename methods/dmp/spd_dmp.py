@@ -399,6 +399,7 @@ class SPDDMP(Policy):
             new goal is a batch.
         """
         md = self._model()
+        kernel = compiled_rollout.resolve_kernel(kernel)
         run = rollout_arguments(
             t, goal, goal_switch, start, tau,
             fitted=(md.t, md.tau, md.goal, md.start), m=md.m, gains=md.gains[1:3],

@@ -19,8 +19,8 @@ import pytest
 from methods import SPDDMP
 from methods.dmp import compiled_rollout
 from methods.dmp import numerics as nx
+from spd_envs import Demonstration, native
 from spd_envs import manifold as mf
-from spd_envs import native
 from spd_envs.geometry import spd2
 from spd_envs.mass_spring_damper.demos import rotating_stiffness
 
@@ -182,6 +182,11 @@ def test_the_choice_by_argument_and_environment_variable(policy, monkeypatch):
         policy.reproduce(kernel="numba")
     with pytest.raises(ValueError, match="kernel must be one of"):
         policy.reset(dt=0.01, kernel="numba")
+    larger = SPDDMP(n_basis=5).fit(Demonstration(t=np.linspace(0.0, 1.0, 200), X=mf.geodesic(
+        np.eye(3), np.diag([1.0, 2.0, 3.0]), np.linspace(0.0, 1.0, 200))))
+    with pytest.raises(ValueError, match="kernel must be one of"):  # checked for any size
+        larger.reproduce(kernel="numba")
+    assert larger.reproduce(kernel="c").shape == (200, 3, 3)  # 3x3 has no compiled loop
 
 
 def test_without_a_compiler_auto_falls_back_once_and_c_says_why(policy, tmp_path, monkeypatch):

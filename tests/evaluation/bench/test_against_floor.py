@@ -70,6 +70,10 @@ def test_asv_benchmarks_run_on_cpu_time():
         batch.setup(b)
         batch.time_reproduce(b)
     assert batch.goals.shape == (1, 2, 2)
+    kernels = bench_methods.SPDDMPKernels()
+    for kernel in bench_methods.SPDDMPKernels.params[0]:
+        kernels.setup(kernel, "demo")
+        kernels.time_reproduce(kernel, "demo")
     memory = bench_methods.Memory()
     memory.setup("spd-dmp batch")
     assert callable(memory.call)

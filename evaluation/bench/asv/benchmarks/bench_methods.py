@@ -126,6 +126,30 @@ class BatchGoals(_CPUTimed):
         self.dmp.reproduce(goal=self.goals)
 
 
+class SPDDMPKernels(_CPUTimed):
+    """SPD-DMP's reproduction with each 2x2 loop: compiled (``auto``, the default where a
+    C compiler builds it) and the Python reference, the paper's demonstration and 1000
+    goals; skipped on revisions without ``reproduce(kernel=...)``."""
+
+    params = [["auto", "python"], ["demo", "1000 goals"]]
+    param_names = ["kernel", "case"]
+
+    def setup(self, kernel: str, case: str) -> None:
+        import inspect
+
+        from methods import SPDDMP
+
+        if "kernel" not in inspect.signature(SPDDMP.reproduce).parameters:
+            raise NotImplementedError("this revision has no compiled loop")
+        self.dmp = _policy("spd-dmp").fit(_demo(CFG))
+        self.goals = (None if case == "demo" else
+                      manifold.random_spd(2, 1000, rng=0, cond=4.0, scale=100.0))
+        self.dmp.reproduce(goal=self.goals, kernel=kernel)  # loads the compiled loop, untimed
+
+    def time_reproduce(self, kernel: str, case: str) -> None:
+        self.dmp.reproduce(goal=self.goals, kernel=kernel)
+
+
 class RLASAShape(_CPUTimed):
     """The R-LASA targets: one shape (4 demonstrations x 1,000 samples)."""
 

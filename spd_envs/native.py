@@ -268,14 +268,17 @@ def warn_fallback(what: str, reason: str, *, env_var: str, instead: str = "the P
                   stacklevel: int = 2) -> None:
     """Warn once per process that ``what`` is unavailable for ``reason``.
 
-    The message says that ``instead`` runs (same results, slower) and that
-    ``env_var=python`` chooses it and silences the warning.
+    The message says that ``instead``, the reference the kernel is tested against,
+    runs (the same results to round-off, slower; the robot's control loop is even
+    equal to the bit) and that ``env_var=python`` chooses it and silences the
+    warning.
     """
     if (what, reason) in _warned:
         return
     _warned.add((what, reason))
     warnings.warn(
-        f"{what} is unavailable ({reason}); using {instead} (same results, slower). "
+        f"{what} is unavailable ({reason}); using {instead} (the reference it is tested "
+        "against: the same results to round-off, slower). "
         f"Set {env_var}=python to choose it and silence this warning.",
         UserWarning,
         stacklevel=stacklevel + 1,

@@ -192,7 +192,9 @@ def rollout2(
                              for a in (y0, goals, forcing, s))
     z = np.array(z0, dtype=np.float64)
     out = np.empty((k + 1, 2, 2))
-    root_address = None if root is None else _address(np.ascontiguousarray(root))
+    # the contiguous copy must outlive the call: a temporary's address would dangle
+    root = None if root is None else np.ascontiguousarray(root, dtype=np.float64)
+    root_address = None if root is None else _address(root)
     failed = lib.spd_rollout2(k, _address(y0), _address(goals), 4 if goals.shape[0] == k else 0,
                               _address(forcing), _address(s), alpha_z, alpha_z * beta_z,
                               _address(z), root_address, _address(out))

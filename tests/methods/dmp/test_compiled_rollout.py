@@ -123,6 +123,25 @@ def test_the_scalar_kernel_follows_the_python_loop_through_the_isotropic_branche
     assert tuple(iso[1]) == ref[1]
 
 
+def test_a_root_that_is_not_contiguous_is_copied_for_the_whole_call():
+    # a Fortran-ordered or strided root is copied; the copy must outlive the C call
+    lib = compiled_rollout.library("c")
+    rng = np.random.default_rng(3)
+    y0 = mf.random_spd(2, rng=rng, cond=10.0)
+    goals = mf.random_spd(2, 1, rng=rng, cond=10.0)
+    forcing, s = rng.standard_normal((30, 3)), np.full(30, 0.01)
+    root = mf.random_spd(2, rng=rng, cond=5.0)
+    expected, _ = compiled_rollout.rollout2(lib, y0, goals, forcing, s, 25.0, 6.25,
+                                            np.zeros(3), root)
+    wide = np.zeros((2, 4))
+    wide[:, ::2] = root
+    for other in (np.asfortranarray(root), wide[:, ::2]):
+        assert not other.flags.c_contiguous
+        got, _ = compiled_rollout.rollout2(lib, y0, goals, forcing, s, 25.0, 6.25,
+                                           np.zeros(3), other)
+        np.testing.assert_array_equal(got, expected)
+
+
 def test_the_online_step_is_the_same_in_both_kernels(policy):
     profiles = []
     for kernel in ("c", "python"):
